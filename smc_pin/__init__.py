@@ -1,0 +1,43 @@
+"""smc-pin: adaptive-gain smooth sliding-mode observer-controller with online payload and
+disturbance identification, on any URDF robot through Pinocchio."""
+
+from smc_pin.dynamics import (
+    PAPER_COEFFICIENTS,
+    DynamicsModel,
+    PayloadSplit,
+    RobotModel,
+    TwoLinkClosedForm,
+    TwoLinkCoefficients,
+    load_robot,
+    shipped_robot_names,
+)
+from smc_pin.errors import (
+    ConfigError,
+    FrameError,
+    RobotLoadError,
+    SignalError,
+    SimulationDiverged,
+    SmcPinError,
+    UnknownRobotError,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PAPER_COEFFICIENTS",
+    "ConfigError",
+    "DynamicsModel",
+    "FrameError",
+    "PayloadSplit",
+    "RobotLoadError",
+    "RobotModel",
+    "SignalError",
+    "SimulationDiverged",
+    "SmcPinError",
+    "TwoLinkClosedForm",
+    "TwoLinkCoefficients",
+    "UnknownRobotError",
+    "__version__",
+    "load_robot",
+    "shipped_robot_names",
+]

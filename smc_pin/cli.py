@@ -1,0 +1,106 @@
+"""The ``smc-pin`` command line: it parses arguments and calls the library, nothing more."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from smc_pin.errors import SmcPinError
+
+
+def _cmd_urdf(args: argparse.Namespace) -> int:
+    from smc_pin.dynamics.two_link import fit_table, format_fit_table, write_two_link_urdf
+
+    path = write_two_link_urdf(args.output)
+    print(f"wrote {path}")
+    print("Fit of the rigid two-link arm to the paper's eqs. (42)-(45):")
+    print(format_fit_table(fit_table()))
+    return 0
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from smc_pin.dynamics import load_robot, shipped_robot_names
+
+    if args.name is None:
+        print(f"{'name':28s} {'joints':>6s}  movable joints")
+        for name in shipped_robot_names(short_only=not args.all):
+            try:
+                robot = load_robot(name)
+            except SmcPinError as exc:
+                print(f"{name:28s} {'-':>6s}  (not loadable: {exc})")
+                continue
+            print(f"{name:28s} {robot.nv:6d}  {', '.join(robot.joint_names)}")
+        return 0
+    robot = load_robot(args.name)
+    print(f"{robot.name}: {robot.nv} movable joints")
+    print(f"{'joint':28s} {'lower':>9s} {'upper':>9s} {'velocity':>9s} {'effort':>9s} {'damping':>8s}")
+    for i, j in enumerate(robot.joint_names):
+        print(
+            f"{j:28s} {robot.position_lower[i]:9.3f} {robot.position_upper[i]:9.3f} "
+            f"{robot.velocity_limit[i]:9.3f} {robot.torque_limit[i]:9.3f} {robot.friction[i]:8.3f}"
+        )
+    print("frames:", ", ".join(robot.frame_names))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from smc_pin.sim.runner import run_config_file
+
+    result = run_config_file(
+        Path(args.config), out=args.out, overrides=args.set or [], progress=not args.quiet
+    )
+    return 0 if not result.summary.get("diverged") else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="smc-pin",
+        description="Adaptive smooth sliding-mode observer-controller with payload identification "
+        "on any URDF robot (Pinocchio).",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a config and write its results")
+    run.add_argument("config", help="YAML config file")
+    run.add_argument("--out", help="results folder (default runs/<config>-<UTC time>)")
+    run.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set model.error=0 (VALUE is YAML); repeatable",
+    )
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    urdf = sub.add_parser("urdf", help="generate a URDF")
+    urdf.add_argument("which", choices=["two-link"], help="which robot")
+    urdf.add_argument("-o", "--output", default="urdf/two_link.urdf", help="output path")
+    urdf.set_defaults(func=_cmd_urdf)
+
+    robots = sub.add_parser("robots", help="list robots shipped by example-robot-data")
+    robots.add_argument("name", nargs="?", help="show one robot's joints, limits and frames")
+    robots.add_argument("--all", action="store_true", help="list every shipped URDF, not only short names")
+    robots.set_defaults(func=_cmd_robots)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except SmcPinError as exc:
+        if args.debug:
+            raise
+        print(f"smc-pin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("smc-pin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,358 @@
+"""A URDF robot in Pinocchio, with a payload of known shape and unknown mass on a named frame.
+
+The payload is a rigid body of mass ``m_p`` whose centre of mass and normalised rotational inertia
+are fixed in the frame it is attached to. A body's 10 inertial parameters
+``(m, m c, I)`` are then linear in ``m_p``, and CRBA/RNEA are linear in the inertial parameters, so
+``H = H1 + m_p H2`` (eqs. 7–9 of the paper) holds exactly for any URDF. The payload is applied by
+setting the inertia of its parent joint in place (no model is rebuilt per call).
+"""
+
+from __future__ import annotations
+
+import copy
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from smc_pin.dynamics.catalog import find_shipped_robot
+from smc_pin.dynamics.interface import Array, PayloadSplit
+from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
+
+#: URDF joint types that have nq == nv == 1 once continuous joints are read as unbounded revolute.
+_SUPPORTED_JOINTS = {"revolute", "continuous", "prismatic", "fixed"}
+
+
+def _as_vector(x: Sequence[float] | Array | float, n: int, what: str) -> Array:
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{what}: expected {n} values, got shape {arr.shape}")
+    return arr.copy()
+
+
+def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
+    """Check the URDF's joints and read continuous joints as unbounded revolute ones.
+
+    A continuous joint has the same dynamics as a revolute joint; Pinocchio would represent its
+    angle by (cos, sin) (nq = 2, nv = 1), which the paper's state space x1 = q ∈ R^n cannot hold.
+    Reading it as revolute with infinite position limits keeps q an angle, exactly.
+    """
+    try:
+        root = ET.fromstring(xml_text)
+    except ET.ParseError as exc:
+        raise RobotLoadError(f"{origin}: not a well-formed URDF (XML error: {exc})") from exc
+    if root.tag != "robot":
+        raise RobotLoadError(f"{origin}: the root element is <{root.tag}>, a URDF needs <robot>")
+    continuous: list[str] = []
+    for joint in root.iter("joint"):
+        if joint.get("type") is None and joint.find("parent") is None:
+            continue  # e.g. a <joint> inside <transmission>
+        name, jtype = joint.get("name", "?"), joint.get("type", "")
+        if jtype not in _SUPPORTED_JOINTS:
+            raise RobotLoadError(
+                f"{origin}: joint {name!r} is of type {jtype!r}; smc-pin supports "
+                f"{', '.join(sorted(_SUPPORTED_JOINTS))} joints (a floating or planar joint has "
+                "a configuration that is not a vector of joint coordinates)"
+            )
+        if jtype == "continuous":
+            continuous.append(name)
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", "-1e10")
+            limit.set("upper", "1e10")
+            limit.set("effort", limit.get("effort", "0"))
+            limit.set("velocity", limit.get("velocity", "0"))
+    return ET.tostring(root, encoding="unicode"), continuous
+
+
+class RobotModel:
+    """Rigid-body dynamics of a URDF robot with a payload, computed by Pinocchio.
+
+    Implements :class:`smc_pin.dynamics.interface.DynamicsModel`. ``friction`` and
+    ``torque_limit`` are plain arrays that may be edited.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        name: str,
+        urdf_xml: str,
+        package_dirs: Sequence[str | Path] = (),
+        payload_frame: str | None = None,
+        payload_com: Sequence[float] = (0.0, 0.0, 0.0),
+        payload_inertia: Sequence[Sequence[float]] | Array | None = None,
+        friction: Sequence[float] | Array | float | None = None,
+        torque_limit: Sequence[float] | Array | float | None = None,
+        locked_joints: Sequence[str] = (),
+        continuous_joints: Sequence[str] = (),
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+        self.urdf_xml = urdf_xml
+        self.package_dirs = [str(p) for p in package_dirs]
+        self.locked_joints = list(locked_joints)
+        self.continuous_joints = list(continuous_joints)
+        self.nq: int = model.nq
+        self.nv: int = model.nv
+        self.joint_names: list[str] = [model.names[i] for i in range(1, model.njoints)]
+        self.frame_names: list[str] = [f.name for f in model.frames]
+        self.friction: Array = (
+            np.array(model.damping, dtype=np.float64)
+            if friction is None
+            else _as_vector(friction, self.nv, "friction")
+        )
+        if torque_limit is None:
+            lim = np.array(model.effortLimit, dtype=np.float64)
+            lim[~(lim > 0)] = np.inf  # an effort of 0 in a URDF means "not given"
+        else:
+            lim = _as_vector(torque_limit, self.nv, "torque_limit")
+            if np.any(lim <= 0):
+                raise ValueError("torque_limit must be positive")
+        self.torque_limit: Array = lim
+        self.position_lower: Array = np.array(model.lowerPositionLimit, dtype=np.float64)
+        self.position_upper: Array = np.array(model.upperPositionLimit, dtype=np.float64)
+        self.velocity_limit: Array = np.array(model.velocityLimit, dtype=np.float64)
+
+        self.payload_frame = payload_frame
+        self.payload_com: Array = _as_vector(payload_com, 3, "payload_com")
+        if payload_inertia is None:
+            inertia = np.zeros((3, 3))
+        else:
+            inertia = np.asarray(payload_inertia, dtype=np.float64)
+            if inertia.shape != (3, 3) or not np.allclose(inertia, inertia.T):
+                raise ValueError("payload_inertia must be a symmetric 3x3 matrix (per kg)")
+            if np.linalg.eigvalsh(inertia).min() < -1e-12:
+                raise ValueError("payload_inertia must be positive semi-definite")
+        self.payload_inertia: Array = inertia
+        self._payload_joint = 0
+        self._unit_params = np.zeros(10)
+        if payload_frame is not None:
+            self._attach_payload(payload_frame)
+        self._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
+        self._m_p = 0.0
+
+    # -- payload -----------------------------------------------------------------------------
+    def _attach_payload(self, frame: str) -> None:
+        if not self.model.existFrame(frame):
+            raise FrameError(
+                f"robot {self.name!r} has no frame {frame!r} for the payload.{suggest(frame, self.frame_names)} "
+                f"Available frames: {listing(self.frame_names, 60)}."
+            )
+        f = self.model.frames[self.model.getFrameId(frame)]
+        if f.parentJoint == 0:
+            raise FrameError(
+                f"payload frame {frame!r} of robot {self.name!r} is fixed to the base: a payload "
+                "there does not move and cannot be identified. Choose a frame on a moving link."
+            )
+        self._payload_joint = int(f.parentJoint)
+        placement: pin.SE3 = f.placement
+        com_in_joint = placement.act(self.payload_com)
+        rot = placement.rotation
+        unit = pin.Inertia(1.0, com_in_joint, rot @ self.payload_inertia @ rot.T)
+        self._unit_params = np.array(unit.toDynamicParameters())
+
+    @property
+    def has_payload(self) -> bool:
+        """True when a payload frame was given."""
+        return self._payload_joint != 0
+
+    def _set_payload(self, m_p: float) -> None:
+        m_p = float(m_p)
+        if m_p == self._m_p:
+            return
+        if not self.has_payload and m_p != 0.0:
+            raise ValueError(f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0")
+        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(
+            self._base_params + m_p * self._unit_params
+        )
+        self._m_p = m_p
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def mass_matrix(self, q: Array, m_p: float = 0.0) -> Array:
+        """H(q, m_p), full and symmetric (CRBA fills the upper triangle only)."""
+        self._set_payload(m_p)
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis(self, q: Array, v: Array, m_p: float = 0.0) -> Array:
+        """C(q, v, m_p) with C v the Coriolis/centrifugal torques and dH/dt − 2C skew."""
+        self._set_payload(m_p)
+        return np.array(pin.computeCoriolisMatrix(self.model, self.data, q, v))
+
+    def gravity(self, q: Array, m_p: float = 0.0) -> Array:
+        """G(q, m_p)."""
+        self._set_payload(m_p)
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+
+    def bias(self, q: Array, v: Array, m_p: float = 0.0) -> Array:
+        """C(q, v, m_p) v + G(q, m_p) (one RNEA with zero acceleration)."""
+        self._set_payload(m_p)
+        return np.array(pin.nonLinearEffects(self.model, self.data, q, v))
+
+    def inverse_dynamics(self, q: Array, v: Array, a: Array, m_p: float = 0.0) -> Array:
+        """H a + C v + G by RNEA (friction excluded)."""
+        self._set_payload(m_p)
+        return np.array(pin.rnea(self.model, self.data, q, v, a))
+
+    def forward_dynamics(self, q: Array, v: Array, tau: Array, m_p: float = 0.0) -> Array:
+        """H⁻¹ (tau − C v − G) by ABA (friction excluded: pass ``tau − F v``)."""
+        self._set_payload(m_p)
+        return np.array(pin.aba(self.model, self.data, q, v, tau))
+
+    def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
+        """``H2 a + C2 v + G2``: the torque of a 1 kg payload, the regressor column of m_p."""
+        return self.inverse_dynamics(q, v, a, 1.0) - self.inverse_dynamics(q, v, a, 0.0)
+
+    def payload_split(self, q: Array, v: Array) -> PayloadSplit:
+        """H1, H2, C1, C2, G1, G2 from the nominal model and the model with a 1 kg payload."""
+        H1, C1, G1 = self.mass_matrix(q, 0.0), self.coriolis(q, v, 0.0), self.gravity(q, 0.0)
+        H, C, G = self.mass_matrix(q, 1.0), self.coriolis(q, v, 1.0), self.gravity(q, 1.0)
+        self._set_payload(0.0)
+        return PayloadSplit(H1=H1, H2=H - H1, C1=C1, C2=C - C1, G1=G1, G2=G - G1)
+
+    # -- model error ---------------------------------------------------------------------------
+    def perturbed(self, error: float, seed: int | None = None) -> RobotModel:
+        """A copy whose link inertial parameters and friction carry a relative error.
+
+        Without a seed every inertial parameter of every body (mass, first moment, rotational
+        inertia: the 10 dynamic parameters) and every friction coefficient is scaled by
+        ``1 + error``; with a seed each is scaled by ``1 ± error`` with an independent random sign.
+        The payload is not perturbed: it is what the identifier estimates.
+        """
+        error = float(error)
+        if not np.isfinite(error) or error <= -1.0:
+            raise ValueError(f"model error must be a finite number > -1, got {error}")
+        rng = np.random.default_rng(seed) if seed is not None else None
+
+        def scale(size: int) -> Array:
+            if rng is None:
+                return np.full(size, 1.0 + error)
+            return 1.0 + error * rng.choice([-1.0, 1.0], size=size)
+
+        self._set_payload(0.0)
+        model = pin.Model(self.model)
+        for j in range(1, model.njoints):
+            params = np.array(model.inertias[j].toDynamicParameters())
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(params * scale(10))
+        twin = copy.copy(self)
+        twin.model = model
+        twin.data = model.createData()
+        twin.friction = self.friction * scale(self.nv)
+        twin.torque_limit = self.torque_limit.copy()
+        twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
+        twin._m_p = 0.0
+        return twin
+
+    def neutral(self) -> Array:
+        """The neutral configuration (all joint coordinates zero for revolute/prismatic joints)."""
+        return np.array(pin.neutral(self.model))
+
+    def __repr__(self) -> str:
+        payload = f", payload on {self.payload_frame!r}" if self.has_payload else ""
+        return f"RobotModel({self.name!r}, nv={self.nv}{payload})"
+
+
+def load_robot(
+    source: str | Path,
+    payload_frame: str | None = None,
+    payload_com: Sequence[float] = (0.0, 0.0, 0.0),
+    payload_inertia: Sequence[Sequence[float]] | Array | None = None,
+    package_dirs: Sequence[str | Path] | None = None,
+    locked_joints: Sequence[str] = (),
+    *,
+    friction: Sequence[float] | Array | float | None = None,
+    torque_limit: Sequence[float] | Array | float | None = None,
+) -> RobotModel:
+    """Load a URDF robot into Pinocchio, with a payload of known shape on ``payload_frame``.
+
+    Args:
+        source: a URDF path, ``"two_link"`` (the paper's arm, generated in memory), or the name of a
+            robot shipped by example-robot-data (``"ur5"``, ``"panda"``, a URDF file stem, ...).
+        payload_frame: any Pinocchio frame (link, joint or fixed frame) the payload is attached to.
+        payload_com: the payload's centre of mass in that frame's coordinates (m).
+        payload_inertia: its rotational inertia per kilogram about its COM (default: point mass).
+        package_dirs: folders that ``package://`` mesh URIs resolve against (for the viewer).
+        locked_joints: joint names fixed at their neutral value (e.g. a gripper's fingers).
+        friction: viscous friction per joint, overriding the URDF's ``<dynamics damping>``.
+        torque_limit: per-joint torque bound, overriding the URDF's ``<limit effort>``.
+
+    Raises:
+        RobotLoadError: missing or malformed URDF, unsupported joint, no movable joint.
+        UnknownRobotError: an unknown robot name (the message lists close matches).
+        FrameError: an unknown payload frame or locked joint (the message lists what exists).
+    """
+    dirs = [Path(p) for p in (package_dirs or ())]
+    text = str(source)
+    path = Path(text).expanduser()
+    if text.lower().replace("-", "_") == "two_link" and not path.exists():
+        from smc_pin.dynamics.two_link import two_link_urdf
+
+        name, xml_text = "two_link", two_link_urdf()
+    elif path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
+        if not path.is_file():
+            raise RobotLoadError(f"URDF file not found: {path}")
+        try:
+            xml_text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RobotLoadError(f"cannot read URDF file {path}: {exc}") from exc
+        name = path.stem
+        dirs.append(path.resolve().parent)
+    else:
+        shipped = find_shipped_robot(text)
+        name, xml_text = shipped.name, shipped.urdf.read_text(encoding="utf-8")
+        dirs.append(shipped.package_dir)
+
+    prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}")
+    try:
+        full = pin.buildModelFromXML(prepared)
+    except (RuntimeError, ValueError) as exc:
+        raise RobotLoadError(f"Pinocchio cannot build a model from the URDF of {name!r}: {exc}") from exc
+    for jname in continuous:
+        if full.existJointName(jname):
+            jid = full.getJointId(jname)
+            idx = full.joints[jid].idx_q
+            full.lowerPositionLimit[idx] = -np.inf
+            full.upperPositionLimit[idx] = np.inf
+
+    locked = list(locked_joints)
+    if locked:
+        names = [full.names[i] for i in range(1, full.njoints)]
+        unknown = [j for j in locked if j not in names]
+        if unknown:
+            raise FrameError(
+                f"robot {name!r} has no joint {unknown[0]!r} to lock.{suggest(unknown[0], names)} "
+                f"Joints: {listing(names, 60)}."
+            )
+        ids = [full.getJointId(j) for j in locked]
+        model = pin.buildReducedModel(full, ids, pin.neutral(full))
+    else:
+        model = full
+    if model.nv == 0:
+        raise RobotLoadError(f"robot {name!r} has no movable joint (after locking {locked})")
+    if model.nq != model.nv:  # pragma: no cover - excluded by _prepare_urdf
+        raise RobotLoadError(f"robot {name!r}: nq={model.nq} != nv={model.nv} is not supported")
+
+    try:
+        return RobotModel(
+            model,
+            name=name,
+            urdf_xml=xml_text,
+            package_dirs=dirs,
+            payload_frame=payload_frame,
+            payload_com=payload_com,
+            payload_inertia=payload_inertia,
+            friction=friction,
+            torque_limit=torque_limit,
+            locked_joints=locked,
+            continuous_joints=continuous,
+        )
+    except ValueError as exc:
+        raise RobotLoadError(f"robot {name!r}: {exc}") from exc
