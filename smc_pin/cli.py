@@ -35,7 +35,9 @@ def _cmd_robots(args: argparse.Namespace) -> int:
         return 0
     robot = load_robot(args.name)
     print(f"{robot.name}: {robot.nv} movable joints")
-    print(f"{'joint':28s} {'lower':>9s} {'upper':>9s} {'velocity':>9s} {'effort':>9s} {'damping':>8s}")
+    print(
+        f"{'joint':28s} {'lower':>9s} {'upper':>9s} {'velocity':>9s} {'effort':>9s} {'damping':>8s}"
+    )
     for i, j in enumerate(robot.joint_names):
         print(
             f"{j:28s} {robot.position_lower[i]:9.3f} {robot.position_upper[i]:9.3f} "
@@ -82,7 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     robots = sub.add_parser("robots", help="list robots shipped by example-robot-data")
     robots.add_argument("name", nargs="?", help="show one robot's joints, limits and frames")
-    robots.add_argument("--all", action="store_true", help="list every shipped URDF, not only short names")
+    robots.add_argument(
+        "--all", action="store_true", help="list every shipped URDF, not only short names"
+    )
     robots.set_defaults(func=_cmd_robots)
     return parser
 

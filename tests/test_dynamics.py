@@ -198,7 +198,9 @@ def test_perturbed_with_seed_is_reproducible_and_random(panda, rng):
     h = [panda.perturbed(0.1, seed=s).mass_matrix(q, 1.0) for s in (1, 1, 2)]
     np.testing.assert_array_equal(h[0], h[1])
     assert np.abs(h[0] - h[2]).max() > 1e-6
-    assert np.abs(h[0] - 1.1 * panda.mass_matrix(q, 0.0) - panda.payload_split(q, v).H2).max() > 1e-6
+    assert (
+        np.abs(h[0] - 1.1 * panda.mass_matrix(q, 0.0) - panda.payload_split(q, v).H2).max() > 1e-6
+    )
 
 
 def test_closed_form_perturbed(rng):

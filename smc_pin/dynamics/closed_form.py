@@ -120,8 +120,11 @@ class TwoLinkClosedForm:
         )
 
     def perturbed(self, error: float, seed: int | None = None) -> TwoLinkClosedForm:
-        """A copy with every robot coefficient and friction scaled by ``1 + error`` (or ``1 ± error``
-        with random signs when ``seed`` is given). The payload terms are exact."""
+        """A copy with every robot coefficient and friction scaled by ``1 + error``.
+
+        With a ``seed`` each is scaled by ``1 ± error`` with a random sign. The payload terms stay
+        exact: they are what the identifier estimates.
+        """
         error = float(error)
         if not np.isfinite(error) or error <= -1.0:
             raise ValueError(f"model error must be a finite number > -1, got {error}")
@@ -131,9 +134,9 @@ class TwoLinkClosedForm:
         else:
             rng = np.random.default_rng(seed)
             factors = 1.0 + error * rng.choice([-1.0, 1.0], size=len(names) + 2)
-        coeffs = TwoLinkCoefficients(
-            **{n: v * f for (n, v), f in zip(self.coefficients.as_dict().items(), factors)}
-        )
+        values = self.coefficients.as_dict()
+        scaled = {n: values[n] * f for n, f in zip(names, factors[: len(names)], strict=True)}
+        coeffs = TwoLinkCoefficients(**scaled)
         return TwoLinkClosedForm(
             coeffs,
             g=self.g,

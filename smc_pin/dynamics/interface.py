@@ -22,7 +22,10 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class PayloadSplit:
-    """The affine split of eqs. (7)–(9): ``H = H1 + m_p H2``, ``C = C1 + m_p C2``, ``G = G1 + m_p G2``."""
+    """The affine split of eqs. (7)–(9).
+
+    ``H = H1 + m_p H2``, ``C = C1 + m_p C2``, ``G = G1 + m_p G2``.
+    """
 
     H1: Array
     H2: Array

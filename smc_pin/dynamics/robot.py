@@ -143,7 +143,8 @@ class RobotModel:
     def _attach_payload(self, frame: str) -> None:
         if not self.model.existFrame(frame):
             raise FrameError(
-                f"robot {self.name!r} has no frame {frame!r} for the payload.{suggest(frame, self.frame_names)} "
+                f"robot {self.name!r} has no frame {frame!r} for the payload."
+                f"{suggest(frame, self.frame_names)} "
                 f"Available frames: {listing(self.frame_names, 60)}."
             )
         f = self.model.frames[self.model.getFrameId(frame)]
@@ -169,7 +170,9 @@ class RobotModel:
         if m_p == self._m_p:
             return
         if not self.has_payload and m_p != 0.0:
-            raise ValueError(f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0")
+            raise ValueError(
+                f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
+            )
         self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(
             self._base_params + m_p * self._unit_params
         )
@@ -314,7 +317,9 @@ def load_robot(
     try:
         full = pin.buildModelFromXML(prepared)
     except (RuntimeError, ValueError) as exc:
-        raise RobotLoadError(f"Pinocchio cannot build a model from the URDF of {name!r}: {exc}") from exc
+        raise RobotLoadError(
+            f"Pinocchio cannot build a model from the URDF of {name!r}: {exc}"
+        ) from exc
     for jname in continuous:
         if full.existJointName(jname):
             jid = full.getJointId(jname)
