@@ -48,7 +48,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from smc_pin.sim.runner import run_config_file
+    from smc_pin.runner import run_config_file
 
     result = run_config_file(
         Path(args.config), out=args.out, overrides=args.set or [], progress=not args.quiet

@@ -1,0 +1,310 @@
+"""Configuration: YAML validated into typed objects (pydantic), with errors that name the key.
+
+Loading has two stages. :func:`parse_config` checks a mapping against the schema alone (types,
+signs, unknown keys). :func:`resolve` then loads the robot and checks what depends on it: lengths
+against the number of joints n, the payload frame, the number of unknowns n_p ≤ n.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+
+from smc_pin.errors import ConfigError
+from smc_pin.sim.signals import Signal
+
+SignalText = str | float
+
+
+def _gain_check(test: Any, words: str) -> AfterValidator:
+    def check(value: float | list[float]) -> float | list[float]:
+        values = value if isinstance(value, list) else [value]
+        if not values:
+            raise ValueError("expected a number or a non-empty list of numbers")
+        bad = [v for v in values if not test(v)]
+        if bad:
+            raise ValueError(f"every value must be {words}; {bad[0]} is not")
+        return value
+
+    return AfterValidator(check)
+
+
+#: A diagonal gain: a scalar for every joint or one value per joint.
+Gain = Annotated[
+    float | list[float], _gain_check(lambda v: v == v and abs(v) < float("inf"), "finite")
+]
+PositiveGain = Annotated[
+    float | list[float], _gain_check(lambda v: 0 < v < float("inf"), "positive")
+]
+NonNegativeGain = Annotated[
+    float | list[float], _gain_check(lambda v: 0 <= v < float("inf"), ">= 0")
+]
+NegativeGain = Annotated[
+    float | list[float], _gain_check(lambda v: -float("inf") < v < 0, "negative")
+]
+NonPositiveGain = Annotated[
+    float | list[float], _gain_check(lambda v: -float("inf") < v <= 0, "<= 0")
+]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, frozen=False)
+
+
+class RobotConfig(_Section):
+    urdf: str = Field(
+        description="URDF path (relative to the config file), 'two_link', or a robot name"
+    )
+    package_dirs: list[str] = Field(default_factory=list)
+    payload_frame: str
+    payload_com: list[float] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3
+    )
+    payload_inertia: list[list[float]] | None = None
+    friction: Gain | None = None
+    torque_limit: Gain | None = None
+    locked_joints: list[str] = Field(default_factory=list)
+
+
+class ModelConfig(_Section):
+    dynamics: Literal["plant", "urdf", "paper_closed_form"] = "plant"
+    error: float = Field(0.0, gt=-1.0, le=1.0)
+    seed: int | None = None
+
+
+class PlantConfig(_Section):
+    dynamics: Literal["urdf", "paper_closed_form"] = "urdf"
+    payload_mass: SignalText = 0.0
+    disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)
+    disturbance_input: list[list[float]] | None = None
+    q0: Gain = 0.0
+    dq0: Gain = 0.0
+
+
+class ReferenceConfig(_Section):
+    q: list[SignalText] = Field(min_length=1)
+
+
+class ObserverConfig(_Section):
+    gamma1: PositiveGain = 10.0
+    gamma2: PositiveGain = 5000.0
+    k: float = Field(10.0, gt=0)
+    theta1_0: NegativeGain = -10.0
+    theta2_0: NegativeGain = -100.0
+    lambda1: NonNegativeGain = 1.0
+    lambda2: NonNegativeGain = 1.0
+    rho1: NonNegativeGain = 1.0
+    rho2: NonNegativeGain = 1.0
+    q_hat0: Gain | None = None
+    dq_hat0: Gain = 0.0
+    use_disturbance: bool = True
+
+
+class ControllerConfig(_Section):
+    type: Literal["adaptive_smc"] = "adaptive_smc"
+    psi: PositiveGain = 20.0
+    k: float = Field(1.0, gt=0)
+    eta0: NonPositiveGain = -5.0
+    lambda_: NonNegativeGain = Field(1.0, alias="lambda")
+    rho: NonNegativeGain = 1.0
+    disturbance_feedforward: bool = True
+
+
+def _yaml_off(value: Any) -> Any:
+    """YAML 1.1 reads an unquoted ``off`` as False."""
+    return "off" if value is False else value
+
+
+class FeedbackConfig(_Section):
+    mode: Annotated[Literal["lowpass", "raw", "off"], BeforeValidator(_yaml_off)] = "lowpass"
+    tau: float = Field(0.05, gt=0)
+
+
+class FeedbackSection(_Section):
+    controller: FeedbackConfig = Field(default_factory=FeedbackConfig)
+    observer: FeedbackConfig = Field(
+        default_factory=lambda: FeedbackConfig(mode="lowpass", tau=0.2)
+    )
+
+
+class IdentifierConfig(_Section):
+    enabled: bool = True
+    p0: list[float] | None = None
+    p_min: list[float] | None = None
+    p_max: list[float] | None = None
+    pairing: Literal["consistent", "current"] = "consistent"
+    min_rcond: float = Field(1e-3, ge=0, lt=1)
+    feedback: FeedbackSection = Field(default_factory=FeedbackSection)
+
+
+class SimConfig(_Section):
+    duration: float = Field(10.0, gt=0, le=1e5)
+    control_dt: float = Field(1e-3, gt=0, le=1.0)
+    substeps: int = Field(1, ge=1, le=1000)
+    state_bound: float = Field(1e3, gt=0)
+
+
+class MetricsConfig(_Section):
+    after: float = Field(2.0, ge=0)
+
+
+class Config(_Section):
+    """A whole run. ``path`` is where it was read from (relative paths resolve against it)."""
+
+    robot: RobotConfig
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    plant: PlantConfig = Field(default_factory=PlantConfig)
+    reference: ReferenceConfig
+    observer: ObserverConfig = Field(default_factory=ObserverConfig)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    identifier: IdentifierConfig = Field(default_factory=IdentifierConfig)
+    sim: SimConfig = Field(default_factory=SimConfig)
+    metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved config as plain data (aliases, e.g. ``lambda``, as in YAML)."""
+        return self.model_dump(by_alias=True, mode="json")
+
+
+# -- loading ---------------------------------------------------------------------------------------
+def _format_validation_error(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid configuration"]
+    for err in exc.errors():
+        loc = _format_loc(err["loc"])
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            lines.append(f"  - {loc}: unknown key{_allowed_keys(err['loc'])}")
+        elif kind == "missing":
+            lines.append(f"  - {loc}: required key is missing")
+        else:
+            got = err.get("input")
+            shown = repr(got) if not isinstance(got, (dict, list)) or len(repr(got)) < 60 else "..."
+            msg = str(err["msg"]).removeprefix("Value error, ")
+            lines.append(f"  - {loc}: {msg} (got {shown})")
+    return "\n".join(_dedupe(lines))
+
+
+_UNION_TAGS = {"float", "str", "int", "bool", "list", "none", "dict"}
+
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    """``('controller', 'lambda_', 'list[float]', 1)`` -> ``controller.lambda[1]``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+            continue
+        text = str(part)
+        if text in _UNION_TAGS or "[" in text or "-" in text or text.startswith("function-"):
+            continue
+        text = "lambda" if text == "lambda_" else text
+        out += f".{text}" if out else text
+    return out
+
+
+def _dedupe(lines: list[str]) -> list[str]:
+    seen: set[str] = set()
+    out = []
+    for line in lines:
+        key = line.split(":")[0]
+        if key in seen and "unknown key" not in line:
+            continue
+        seen.add(key)
+        out.append(line)
+    return out
+
+
+def _allowed_keys(loc: tuple[Any, ...]) -> str:
+    model: type[BaseModel] = Config
+    for part in loc[:-1]:
+        field = model.model_fields.get(str(part))
+        if field is None or not isinstance(field.annotation, type):
+            return ""
+        if not issubclass(field.annotation, BaseModel):
+            return ""
+        model = field.annotation
+    names = [f.alias or n for n, f in model.model_fields.items()]
+    return f" (allowed: {', '.join(names)})"
+
+
+def _signal_errors(cfg: Config) -> None:
+    """Parse every signal now, so an unparsable one is reported with its key and column."""
+    items: list[tuple[str, SignalText]] = [("plant.payload_mass", cfg.plant.payload_mass)]
+    items += [(f"plant.disturbance[{i}]", s) for i, s in enumerate(cfg.plant.disturbance)]
+    items += [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q)]
+    for key, value in items:
+        try:
+            Signal(value)
+        except ConfigError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+
+
+def parse_config(data: Any, source: str = "config") -> Config:
+    """Validate a mapping (e.g. parsed YAML) into a :class:`Config`."""
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{source}: the top level must be a mapping of sections, got {type(data).__name__}"
+        )
+    try:
+        cfg = Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation_error(exc, source)) from None
+    _signal_errors(cfg)
+    return cfg
+
+
+def read_yaml(path: Path) -> Any:
+    """Read a YAML file; errors name the file, line and column."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{path}: YAML syntax error{where}: {exc.problem}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: YAML error: {exc}") from None
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``dotted.key=VALUE`` overrides (VALUE parsed as YAML) to a copy of ``data``."""
+    out = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. model.error=0")
+        key, raw = item.split("=", 1)
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise ConfigError(f"--set {item!r}: empty key")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--set {item!r}: VALUE is not valid YAML ({exc})") from None
+        node = out
+        for p in parts[:-1]:
+            if not isinstance(node.get(p, {}), dict):
+                raise ConfigError(f"--set {item!r}: {p!r} is not a section")
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+def load_config(path: str | Path, overrides: list[str] | None = None) -> tuple[Config, Path]:
+    """Read, override and validate a config file; returns it and the folder paths resolve against."""
+    path = Path(path)
+    data = read_yaml(path)
+    if data is None:
+        raise ConfigError(f"{path}: the file is empty")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections")
+    data = apply_overrides(data, overrides or [])
+    return parse_config(data, str(path)), path.resolve().parent

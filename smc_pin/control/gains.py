@@ -1,0 +1,43 @@
+"""Diagonal gains given as a scalar or one value per joint."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array
+
+GainLike = float | Sequence[float] | Array
+
+
+def diag_gain(value: GainLike, n: int, name: str) -> Array:
+    """The diagonal of a gain matrix as a float64 vector of length ``n``.
+
+    Raises:
+        ValueError: wrong length or a non-finite entry; the message names the gain.
+    """
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected a scalar or {n} values (one per joint), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: every value must be finite")
+    return arr.copy()
+
+
+def disturbance_map(b_d: Sequence[Sequence[float]] | Array | None, n: int, k: int) -> Array:
+    """The n × k disturbance input map ``B_d``; ``None`` means one channel on every joint."""
+    if b_d is None:
+        if k != 1:
+            raise ValueError(
+                f"disturbance_input: with {k} disturbance channels give the {n} x {k} map"
+            )
+        return np.ones((n, 1))
+    arr = np.asarray(b_d, dtype=np.float64)
+    if arr.ndim == 1 and k == 1:
+        arr = arr.reshape(n if arr.size == n else -1, 1)
+    if arr.shape != (n, k):
+        raise ValueError(f"disturbance_input: expected an {n} x {k} matrix, got shape {arr.shape}")
+    return arr

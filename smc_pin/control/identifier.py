@@ -1,0 +1,142 @@
+"""Projected least-squares identification of p = [m_p, d] (eqs. 19–41, solved by eq. 32).
+
+At each sample, with a first-order finite difference ``a`` of the observer's x̂2 (as the paper
+says),
+
+    Φ p = ω,   Φ = [ Ĥ2 a + Ĉ2 x̂2 + Ĝ2 ,  −B_d ]              (n × n_p)
+               ω = u − Ĥ1 a − Ĉ1 x̂2 − F̂ x̂2 − Ĝ1              (n)
+
+``Ĥ2 a + Ĉ2 x̂2 + Ĝ2`` is RNEA with a 1 kg payload minus RNEA without it, and
+``Ĥ1 a + Ĉ1 x̂2 + Ĝ1`` is the latter. Eq. (32): ``p̂ = clip((ΦᵀΦ)⁻¹ Φᵀ ω, p_min, p_max)``.
+
+Which sample ``a`` is paired with is the caller's choice (``pairing`` in the simulation):
+
+- ``"consistent"`` (default): ``a = (x̂2[k+1] − x̂2[k]) / T`` with q[k], x̂2[k], u[k], the sample the
+  difference was integrated from. With the observer's Euler step this is exactly the acceleration
+  the observer applied at sample k, and p̂ is then p̂_model + (ΦᵀΦ)⁻¹Φᵀ Ĥ (observer correction).
+- ``"current"``: ``a = (x̂2[k] − x̂2[k−1]) / T`` with q[k], x̂2[k], u[k]. The torque u[k] has not yet
+  acted on the difference, so ω carries ``u[k] − u[k−1]``; fed back raw this is a dead-beat loop on
+  a delayed signal and the torque chatters between its limits (measured: total variation about
+  16 000 N·m/s on the two-link, against 21 with the low-pass).
+
+ΦᵀΦ is singular for ``n_p > n`` (refused) and may become ill-conditioned along a trajectory: when
+the column-equilibrated reciprocal condition number of Φ falls below ``min_rcond``, or a column
+vanishes, the step keeps the last estimate and counts it (``ill_conditioned_steps``).
+
+Fed back raw into the controller, p̂ closes a high-gain discrete loop through the
+finite-difference acceleration and the torque chatters between its limits (see the notes). The
+fed-back value goes through :class:`EstimateFilter`, a first-order low-pass by default.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array, DynamicsModel
+
+
+class ProjectedIdentifier:
+    """State ``p_hat`` (the last estimate) and ``ill_conditioned_steps`` (a counter)."""
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        disturbance_input: Array,
+        p0: Sequence[float] | Array,
+        p_min: Sequence[float] | Array,
+        p_max: Sequence[float] | Array,
+        min_rcond: float = 1e-3,
+        min_column_norm: float = 1e-9,
+    ) -> None:
+        n, k = disturbance_input.shape
+        if n != model.nv:
+            raise ValueError(f"disturbance_input has {n} rows, the model has {model.nv} joints")
+        self.n_p = 1 + k
+        if self.n_p > n:
+            raise ValueError(
+                f"{self.n_p} unknowns (m_p and {k} disturbance channels) but only {n} equations: "
+                "Φ^T Φ is singular; use at most n - 1 disturbance channels"
+            )
+        self.model = model
+        self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
+        self.p_min = np.asarray(p_min, dtype=np.float64)
+        self.p_max = np.asarray(p_max, dtype=np.float64)
+        self.p_hat = np.asarray(p0, dtype=np.float64).copy()
+        for name, arr in (("p0", self.p_hat), ("p_min", self.p_min), ("p_max", self.p_max)):
+            if arr.shape != (self.n_p,):
+                raise ValueError(f"{name}: expected {self.n_p} values [m_p, d...], got {arr.size}")
+        if np.any(self.p_min > self.p_max):
+            raise ValueError("p_min must not exceed p_max")
+        self.min_rcond = float(min_rcond)
+        self.min_column_norm = float(min_column_norm)
+        self.ill_conditioned_steps = 0
+        self.last_well_conditioned = True
+        self._phi = np.empty((n, self.n_p))
+        self._phi[:, 1:] = -self.disturbance_input
+
+    def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
+        """Φ and ω of the linear regression Φ p = ω at one sample."""
+        tau0 = self.model.inverse_dynamics(q, dq_hat, a, 0.0)
+        tau1 = self.model.inverse_dynamics(q, dq_hat, a, 1.0)
+        phi = self._phi.copy()
+        phi[:, 0] = tau1 - tau0
+        omega = u - tau0 - self.model.friction * dq_hat
+        return phi, omega
+
+    def solve(self, phi: Array, omega: Array) -> Array | None:
+        """The least-squares solution of Φ p = ω, or None when Φ is ill-conditioned."""
+        norms = np.sqrt(np.einsum("ij,ij->j", phi, phi))
+        if not np.all(np.isfinite(norms)) or norms.min() < self.min_column_norm:
+            return None
+        sv = np.linalg.svd(phi / norms, compute_uv=False)
+        if sv[-1] < self.min_rcond * sv[0]:
+            return None
+        p = np.linalg.solve(phi.T @ phi, phi.T @ omega)
+        return p if np.all(np.isfinite(p)) else None
+
+    def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
+        """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
+        phi, omega = self.regression(q, dq_hat, a, u)
+        p = self.solve(phi, omega)
+        if p is None:
+            self.ill_conditioned_steps += 1
+            self.last_well_conditioned = False
+        else:
+            self.p_hat = np.clip(p, self.p_min, self.p_max)
+            self.last_well_conditioned = True
+        return self.p_hat
+
+
+class EstimateFilter:
+    """What the controller (and optionally the observer) is fed of the estimate p̂.
+
+    ``mode``:
+      - ``"lowpass"``: first-order low-pass with time constant ``tau`` (exact discretisation,
+        ``p_f += (1 − e^{−T/τ}) (p̂ − p_f)``); the documented default.
+      - ``"raw"``: p̂ itself, each sample (the paper's literal scheme; it chatters, see the notes).
+      - ``"off"``: the initial value ``p0`` throughout (identification runs open loop).
+    """
+
+    MODES = ("lowpass", "raw", "off")
+
+    def __init__(self, p0: Sequence[float] | Array, *, mode: str = "lowpass", tau: float = 0.05):
+        if mode not in self.MODES:
+            raise ValueError(f"feedback mode {mode!r}: allowed {', '.join(self.MODES)}")
+        if mode == "lowpass" and not tau > 0:
+            raise ValueError("feedback tau must be positive")
+        self.mode = mode
+        self.tau = float(tau)
+        self.value = np.asarray(p0, dtype=np.float64).copy()
+
+    def step(self, p_hat: Array, dt: float) -> Array:
+        """Update with the newest estimate; returns the value to feed back."""
+        if self.mode == "raw":
+            self.value = p_hat.copy()
+        elif self.mode == "lowpass":
+            alpha = 1.0 - math.exp(-dt / self.tau)
+            self.value = self.value + alpha * (p_hat - self.value)
+        return self.value

@@ -1,0 +1,94 @@
+"""The paper's two figures from a run log: Fig. 1 (tracking) and Fig. 2 (identification)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.output.files import write_atomic
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    return write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+
+
+def tracking_figure(
+    log: dict[str, Array], joint_names: list[str], torque_limit: Array, title: str = ""
+) -> Figure:
+    """Fig. 1: q vs y_r, tracking errors, torques with their limits, observer errors."""
+    t = log["t"]
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
+    colors = [f"C{i % 10}" for i in range(len(joint_names))]
+    ax = axes[0, 0]
+    for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
+        ax.plot(t, log["q"][:, i], color=c, label=f"q {name}")
+        ax.plot(t, log["q_ref"][:, i], color=c, ls="--", lw=1, label=f"y_r {name}")
+    ax.set_ylabel("position (rad)")
+    ax.set_title("joint positions and references")
+    ax.legend(fontsize=7, ncol=2)
+    ax = axes[0, 1]
+    for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
+        ax.plot(t, log["q"][:, i] - log["q_ref"][:, i], color=c, label=name)
+    ax.set_ylabel("q − y_r (rad)")
+    ax.set_title("tracking error")
+    ax.set_yscale("symlog", linthresh=1e-4)
+    ax.legend(fontsize=7)
+    ax = axes[1, 0]
+    for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
+        ax.plot(t, log["u"][:, i], color=c, lw=1, label=name)
+        if np.isfinite(torque_limit[i]):
+            ax.axhline(torque_limit[i], color=c, ls=":", lw=0.8)
+            ax.axhline(-torque_limit[i], color=c, ls=":", lw=0.8)
+    ax.set_ylabel("torque (N·m)")
+    ax.set_xlabel("t (s)")
+    ax.set_title("applied torque (dotted: limits)")
+    ax.legend(fontsize=7)
+    ax = axes[1, 1]
+    for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
+        ax.plot(t, log["dq_hat"][:, i] - log["dq"][:, i], color=c, label=f"x̂2 − q̇ {name}")
+        ax.plot(
+            t, log["q_hat"][:, i] - log["q"][:, i], color=c, ls="--", lw=1, label=f"x̂1 − q {name}"
+        )
+    ax.set_ylabel("observer error")
+    ax.set_xlabel("t (s)")
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_title("observer errors")
+    ax.legend(fontsize=7, ncol=2)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
+    """Fig. 2: m̂_p vs m_p(t) and d̂ vs d(t) (raw estimate and the fed-back, filtered one)."""
+    t = log["t"]
+    k = log["p_true"].shape[1] - 1
+    fig = Figure(figsize=(10, 3.2 * (1 + k)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1 + k, 1, sharex=True))
+    labels = ["payload m_p (kg)"] + [f"disturbance d{j + 1} (N·m)" for j in range(k)]
+    for j, ax in enumerate(axes):
+        ax.plot(t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate (eq. 32)")
+        ax.plot(t, log["p_fb"][:, j], color="C1", lw=1.2, label="fed back to the controller")
+        ax.plot(t, log["p_true"][:, j], color="k", ls="--", lw=1.2, label="true")
+        ax.set_ylabel(labels[j])
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def write_figures(
+    out_dir: Path, log: dict[str, Array], joint_names: list[str], torque_limit: Array, title: str
+) -> list[Path]:
+    """Write ``tracking.png`` and ``identification.png`` into ``out_dir``."""
+    return [
+        _save(tracking_figure(log, joint_names, torque_limit, title), out_dir / "tracking.png"),
+        _save(identification_figure(log, title), out_dir / "identification.png"),
+    ]

@@ -1,0 +1,401 @@
+"""From a validated config to a finished run: build the objects, simulate, measure, write.
+
+This is the only module that knows about configs *and* the algorithms; the CLI calls it, the
+algorithms never see it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from smc_pin.config import Config, load_config
+from smc_pin.control import AdaptiveSmoothSMC, EstimateFilter, ProjectedIdentifier, SlidingObserver
+from smc_pin.control.gains import diag_gain, disturbance_map
+from smc_pin.dynamics import TwoLinkClosedForm, load_robot
+from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.robot import RobotModel
+from smc_pin.errors import ConfigError, FrameError, RobotLoadError
+from smc_pin.output.files import write_atomic, write_text_atomic
+from smc_pin.sim.metrics import summarize
+from smc_pin.sim.signals import Signal
+from smc_pin.sim.simulation import LoopSettings, Plant, SimulationResult, simulate
+
+
+@dataclass
+class Setup:
+    """Every object of one run, built from a config (no state shared with another run)."""
+
+    config: Config
+    robot: RobotModel
+    plant: Plant
+    controller_model: DynamicsModel
+    controller: AdaptiveSmoothSMC
+    observer: SlidingObserver
+    identifier: ProjectedIdentifier | None
+    feedback: EstimateFilter
+    observer_feedback: EstimateFilter
+    reference: list[Signal]
+    settings: LoopSettings
+    resolved: dict[str, Any]
+
+
+@dataclass
+class RunResult:
+    setup: Setup
+    sim: SimulationResult
+    summary: dict[str, Any]
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+
+def _resolve_path(value: str, base: Path) -> str:
+    p = Path(value).expanduser()
+    return str(p if p.is_absolute() else (base / p).resolve())
+
+
+def _looks_like_path(value: str) -> bool:
+    return "/" in value or value.lower().endswith((".urdf", ".xml"))
+
+
+def _vector(value: Any, n: int, key: str) -> Array:
+    try:
+        return diag_gain(value, n, key)
+    except ValueError as exc:
+        raise ConfigError(f"{exc}") from None
+
+
+def _guard(section: str, fn: Callable[[], Any]) -> Any:
+    """Run ``fn``; a ValueError from an algorithm's checks becomes a ConfigError on ``section``."""
+    try:
+        return fn()
+    except ValueError as exc:
+        raise ConfigError(f"{section}.{exc}") from None
+
+
+def build(cfg: Config, base_dir: Path) -> Setup:
+    """Load the robot and build plant, controller, observer and identifier from ``cfg``."""
+    rc = cfg.robot
+    urdf = _resolve_path(rc.urdf, base_dir) if _looks_like_path(rc.urdf) else rc.urdf
+    package_dirs = [_resolve_path(p, base_dir) for p in rc.package_dirs]
+    try:
+        robot = load_robot(
+            urdf,
+            payload_frame=rc.payload_frame,
+            payload_com=rc.payload_com,
+            payload_inertia=rc.payload_inertia,
+            package_dirs=package_dirs,
+            locked_joints=rc.locked_joints,
+            friction=rc.friction,
+            torque_limit=rc.torque_limit,
+        )
+    except FrameError as exc:
+        key = "robot.locked_joints" if "to lock" in str(exc) else "robot.payload_frame"
+        raise ConfigError(f"{key}: {exc}") from None
+    except RobotLoadError as exc:
+        raise ConfigError(f"robot.urdf: {exc}") from None
+    n = robot.nv
+
+    def closed_form(key: str) -> TwoLinkClosedForm:
+        if n != 2:
+            raise ConfigError(
+                f"{key}: paper_closed_form is the two-link arm; {robot.name} has {n} joints"
+            )
+        return TwoLinkClosedForm()
+
+    plant_model: DynamicsModel = robot
+    if cfg.plant.dynamics == "paper_closed_form":
+        plant_model = closed_form("plant.dynamics")
+    base_model: DynamicsModel = {
+        "plant": plant_model,
+        "urdf": robot,
+        "paper_closed_form": plant_model if cfg.model.dynamics != "paper_closed_form" else None,
+    }[cfg.model.dynamics] or closed_form("model.dynamics")
+    controller_model = base_model.perturbed(cfg.model.error, seed=cfg.model.seed)
+
+    # -- plant -------------------------------------------------------------------------------
+    k = len(cfg.plant.disturbance)
+    b_d = _guard("plant", lambda: disturbance_map(cfg.plant.disturbance_input, n, k))
+    if 1 + k > n:
+        raise ConfigError(
+            f"plant.disturbance: {k} channel(s) make n_p = {1 + k} unknowns for {n} equations "
+            f"({robot.name} has {n} joints): Φ^T Φ would be singular. Use at most {n - 1}."
+        )
+    q0 = _vector(cfg.plant.q0, n, "plant.q0")
+    dq0 = _vector(cfg.plant.dq0, n, "plant.dq0")
+    if len(cfg.reference.q) != n:
+        raise ConfigError(
+            f"reference.q: expected {n} signals (one per joint of {robot.name}: "
+            f"{', '.join(robot.joint_names)}), got {len(cfg.reference.q)}"
+        )
+    plant = Plant(
+        model=plant_model,
+        payload_mass=Signal(cfg.plant.payload_mass),
+        disturbance=[Signal(s) for s in cfg.plant.disturbance],
+        disturbance_input=b_d,
+        q0=q0,
+        dq0=dq0,
+        torque_limit=plant_model.torque_limit.copy(),
+    )
+
+    # -- observer and controller ---------------------------------------------------------------
+    oc = cfg.observer
+    observer = _guard(
+        "observer",
+        lambda: SlidingObserver(
+            controller_model,
+            gamma1=oc.gamma1,
+            gamma2=oc.gamma2,
+            k=oc.k,
+            lambda1=oc.lambda1,
+            lambda2=oc.lambda2,
+            rho1=oc.rho1,
+            rho2=oc.rho2,
+            disturbance_input=b_d,
+            use_disturbance=oc.use_disturbance,
+        ),
+    )
+    q_hat0 = q0 if oc.q_hat0 is None else oc.q_hat0
+    _guard("observer", lambda: observer.reset(q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0))
+    cc = cfg.controller
+    controller = _guard(
+        "controller",
+        lambda: AdaptiveSmoothSMC(
+            controller_model,
+            psi=cc.psi,
+            k=cc.k,
+            lambda_c=cc.lambda_,
+            rho_c=cc.rho,
+            disturbance_input=b_d,
+            disturbance_feedforward=cc.disturbance_feedforward,
+        ),
+    )
+    _guard("controller", lambda: controller.reset(cc.eta0))
+
+    # -- identifier ----------------------------------------------------------------------------
+    ic = cfg.identifier
+    n_p = 1 + k
+    p0 = ic.p0 if ic.p0 is not None else [0.0] * n_p
+    p_min = ic.p_min if ic.p_min is not None else [0.0] + [-math.inf] * k
+    p_max = ic.p_max if ic.p_max is not None else [math.inf] * n_p
+    for key, arr in (("p0", p0), ("p_min", p_min), ("p_max", p_max)):
+        if len(arr) != n_p:
+            raise ConfigError(
+                f"identifier.{key}: expected {n_p} values [m_p, d1..d{k}], got {len(arr)}"
+            )
+    identifier = None
+    if ic.enabled:
+        identifier = _guard(
+            "identifier",
+            lambda: ProjectedIdentifier(
+                controller_model,
+                disturbance_input=b_d,
+                p0=p0,
+                p_min=p_min,
+                p_max=p_max,
+                min_rcond=ic.min_rcond,
+            ),
+        )
+    fbc, fbo = ic.feedback.controller, ic.feedback.observer
+    feedback = EstimateFilter(p0, mode=fbc.mode if ic.enabled else "off", tau=fbc.tau)
+    observer_feedback = EstimateFilter(p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau)
+
+    sc = cfg.sim
+    if sc.duration / sc.control_dt > 5e7:
+        raise ConfigError(
+            f"sim: duration / control_dt = {sc.duration / sc.control_dt:.3g} samples (at most 5e7)"
+        )
+    settings = LoopSettings(
+        duration=sc.duration,
+        control_dt=sc.control_dt,
+        substeps=sc.substeps,
+        state_bound=sc.state_bound,
+        pairing=ic.pairing,
+    )
+    resolved = cfg.to_dict()
+    resolved["robot"]["urdf"] = urdf
+    resolved["robot"]["package_dirs"] = package_dirs
+    resolved["observer"]["q_hat0"] = np.asarray(q_hat0, dtype=float).tolist()
+    resolved["identifier"].update(p0=list(p0), p_min=list(p_min), p_max=list(p_max))
+    return Setup(
+        config=cfg,
+        robot=robot,
+        plant=plant,
+        controller_model=controller_model,
+        controller=controller,
+        observer=observer,
+        identifier=identifier,
+        feedback=feedback,
+        observer_feedback=observer_feedback,
+        reference=[Signal(s) for s in cfg.reference.q],
+        settings=settings,
+        resolved=resolved,
+    )
+
+
+def run(setup: Setup, progress: bool = False) -> tuple[SimulationResult, dict[str, Any]]:
+    """Simulate a built setup and summarise it."""
+    bar = None
+    callback = None
+    if progress:
+        from tqdm import tqdm
+
+        total = int(round(setup.settings.duration / setup.settings.control_dt))
+        bar = tqdm(total=total, unit="step", unit_scale=True, desc="simulating", leave=False)
+        every = max(1, total // 200)
+
+        def callback(k: int) -> None:
+            if (k + 1) % every == 0:
+                bar.update(every)
+
+    try:
+        result = simulate(
+            setup.plant,
+            setup.controller,
+            setup.observer,
+            setup.identifier,
+            setup.feedback,
+            setup.observer_feedback,
+            setup.reference,
+            setup.settings,
+            progress=callback,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = summarize(
+        result.log, after=setup.config.metrics.after, torque_limit=setup.plant.torque_limit
+    )
+    summary.update(
+        ill_conditioned_steps=(
+            setup.identifier.ill_conditioned_steps if setup.identifier is not None else 0
+        ),
+        diverged=result.diverged,
+        divergence_reason=result.reason if result.diverged else "",
+        interrupted=result.interrupted,
+        steps=result.steps,
+        sim_time_s=result.steps * setup.settings.control_dt,
+        loop_wall_time_s=result.loop_wall_time_s,
+        joint_names=setup.robot.joint_names,
+    )
+    return result, summary
+
+
+def default_out_dir(config_path: Path) -> Path:
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return Path("runs") / f"{config_path.stem}-{stamp}"
+
+
+def write_results(
+    out_dir: Path, setup: Setup, result: SimulationResult, summary: dict[str, Any]
+) -> list[Path]:
+    """Write config.yaml, summary.json, log.npz and the two figures, each whole or not at all."""
+    from smc_pin.output.plots import write_figures
+
+    files = [
+        write_text_atomic(out_dir / "config.yaml", yaml.safe_dump(setup.resolved, sort_keys=False)),
+    ]
+
+    def write_npz(fh: io.BufferedWriter) -> None:
+        np.savez_compressed(fh, **result.log)
+
+    files.append(write_atomic(out_dir / "log.npz", write_npz))
+    if result.steps > 1:
+        title = f"{setup.robot.name}: {out_dir.name}"
+        files += write_figures(
+            out_dir, result.log, setup.robot.joint_names, setup.plant.torque_limit, title
+        )
+    files.append(
+        write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
+    )
+    return files
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, np.generic):
+        return _jsonable(x.item())
+    return x
+
+
+def prepare_out_dir(out: str | Path | None, config_path: Path) -> Path:
+    """The results folder; an existing non-empty folder is refused (never overwritten)."""
+    out_dir = Path(out) if out is not None else default_out_dir(config_path)
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise ConfigError(
+            f"results folder {out_dir} already exists and is not empty; choose another --out"
+        )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A small text table of the per-joint metrics and the scalars."""
+    names = summary["joint_names"]
+    rows = [
+        ("tracking_rms (rad)", "tracking_rms", "{:.3e}"),
+        ("tracking_max (rad)", "tracking_max", "{:.3e}"),
+        ("velocity_error_rms (rad/s)", "velocity_error_rms", "{:.3e}"),
+        ("control_tv_per_s (N·m/s)", "control_tv_per_s", "{:.1f}"),
+        ("max_abs_torque (N·m)", "max_abs_torque", "{:.2f}"),
+        ("saturation_fraction", "saturation_fraction", "{:.4f}"),
+    ]
+    width = max(12, *(len(n) for n in names))
+    lines = [f"{'metric (t >= ' + str(summary['metrics_after_s']) + ' s)':30s}"
+             + "".join(f"{n:>{width + 2}s}" for n in names)]  # fmt: skip
+    for label, key, fmt in rows:
+        lines.append(
+            f"{label:30s}" + "".join(f"{fmt.format(v):>{width + 2}s}" for v in summary[key])
+        )
+    lines.append(f"{'payload_error_rms (kg)':30s}{summary['payload_error_rms']:.4f}")
+    d = ", ".join(f"{v:.4f}" for v in summary["disturbance_error_rms"])
+    lines.append(f"{'disturbance_error_rms (N·m)':30s}{d}")
+    lines.append(f"{'ill_conditioned_steps':30s}{summary['ill_conditioned_steps']}")
+    lines.append(
+        f"{'steps':30s}{summary['steps']}  (simulated {summary['sim_time_s']:.3f} s, "
+        f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s)"
+    )
+    if summary["diverged"]:
+        lines.append(f"DIVERGED: {summary['divergence_reason']}")
+    if summary.get("interrupted"):
+        lines.append("INTERRUPTED: results so far were written")
+    return "\n".join(lines)
+
+
+def run_config_file(
+    path: Path,
+    out: str | Path | None = None,
+    overrides: list[str] | None = None,
+    progress: bool = True,
+    echo: Callable[[str], None] = print,
+) -> RunResult:
+    """``smc-pin run``: load, build, simulate, write, print the summary."""
+    start = time.perf_counter()
+    cfg, base = load_config(path, overrides)
+    setup = build(cfg, base)
+    out_dir = prepare_out_dir(out, Path(path))
+    result, summary = run(setup, progress=progress)
+    summary["wall_time_s"] = time.perf_counter() - start
+    files = write_results(out_dir, setup, result, summary)
+    summary["wall_time_s"] = time.perf_counter() - start
+    write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
+    echo(format_summary(summary))
+    echo(f"results: {out_dir}")
+    if result.interrupted:
+        raise KeyboardInterrupt
+    return RunResult(setup=setup, sim=result, summary=summary, out_dir=out_dir, files=files)

@@ -1,0 +1,64 @@
+"""Summary figures of a closed-loop run, over t ≥ ``after`` (the transient excluded)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array
+
+
+def _rms(x: Array) -> list[float]:
+    if x.shape[0] == 0:
+        return [float("nan")] * x.shape[1]
+    return np.sqrt(np.mean(x**2, axis=0)).tolist()
+
+
+def _max_abs(x: Array) -> list[float]:
+    if x.shape[0] == 0:
+        return [float("nan")] * x.shape[1]
+    return np.max(np.abs(x), axis=0).tolist()
+
+
+def summarize(log: dict[str, Array], *, after: float, torque_limit: Array) -> dict[str, Any]:
+    """The metrics of ``summary.json``; per-joint lists where the quantity is per joint.
+
+    - ``tracking_rms``, ``tracking_max``: q − y_r (rad)
+    - ``velocity_error_rms``: the observer's velocity error x̂2 − q̇ (rad/s)
+    - ``velocity_tracking_rms``: q̇ − ẏ_r (rad/s)
+    - ``payload_error_rms`` (kg), ``disturbance_error_rms`` (one per channel): p̂ − p
+    - ``control_tv_per_s``: total variation of the applied torque per second (the chattering
+      index), ``Σ |u[k+1] − u[k]| / duration``
+    - ``max_abs_torque``; ``saturation_fraction``: share of samples with ``|û_i| ≥ u_max,i``
+    """
+    t = log["t"]
+    w = t >= after
+    u = log["u"][w]
+    span = float(t[w][-1] - t[w][0]) if w.sum() > 1 else float("nan")
+    tv = (
+        (np.sum(np.abs(np.diff(u, axis=0)), axis=0) / span).tolist()
+        if w.sum() > 1
+        else [float("nan")] * u.shape[1]
+    )
+    p_err = log["p_hat"][w] - log["p_true"][w]
+    sat = np.abs(log["u_cmd"][w]) >= torque_limit
+    return {
+        "tracking_rms": _rms(log["q"][w] - log["q_ref"][w]),
+        "tracking_max": _max_abs(log["q"][w] - log["q_ref"][w]),
+        "velocity_error_rms": _rms(log["dq_hat"][w] - log["dq"][w]),
+        "velocity_tracking_rms": _rms(log["dq"][w] - log["dq_ref"][w]),
+        "payload_error_rms": _rms(p_err[:, :1])[0],
+        "disturbance_error_rms": _rms(p_err[:, 1:]),
+        "payload_error_mean": float(np.mean(p_err[:, 0])) if w.any() else float("nan"),
+        "disturbance_error_mean": np.mean(p_err[:, 1:], axis=0).tolist() if w.any() else [],
+        "control_tv_per_s": tv,
+        "max_abs_torque": _max_abs(log["u"][w]),
+        "saturation_fraction": (np.mean(sat, axis=0) if w.any() else np.full(u.shape[1], np.nan))
+        .astype(float)
+        .tolist(),
+        "saturation_fraction_all": np.mean(np.abs(log["u_cmd"]) >= torque_limit, axis=0)
+        .astype(float)
+        .tolist(),
+        "metrics_after_s": after,
+    }
