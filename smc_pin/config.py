@@ -299,7 +299,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> tuple[Config, Path]:
-    """Read, override and validate a config file; returns it and the folder paths resolve against."""
+    """Read, override and validate a config file; returns it and the folder it resolves from."""
     path = Path(path)
     data = read_yaml(path)
     if data is None:

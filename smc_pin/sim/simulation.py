@@ -141,6 +141,7 @@ def simulate(
     p0 = feedback.value.copy()
     q, v = plant.q0.astype(np.float64).copy(), plant.dq0.astype(np.float64).copy()
     result = SimulationResult(log=log, steps=0)
+    dq_hat_prev = observer.dq_hat
     start = time.perf_counter()
     k = 0
     try:
