@@ -39,5 +39,7 @@ def disturbance_map(b_d: Sequence[Sequence[float]] | Array | None, n: int, k: in
     if arr.ndim == 1 and k == 1:
         arr = arr.reshape(n if arr.size == n else -1, 1)
     if arr.shape != (n, k):
-        raise ValueError(f"disturbance_input: expected an {n} x {k} matrix, got shape {arr.shape}")
+        raise ValueError(
+            f"disturbance_input: expected {n} x {k} (joints x channels), got shape {arr.shape}"
+        )
     return arr
