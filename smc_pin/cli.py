@@ -51,9 +51,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from smc_pin.runner import run_config_file
 
     result = run_config_file(
-        Path(args.config), out=args.out, overrides=args.set or [], progress=not args.quiet
+        Path(args.config),
+        out=args.out,
+        overrides=args.set or [],
+        progress=not args.quiet,
+        viz=True if args.viz else None,
+        html=False if args.no_html else None,
     )
     return 0 if not result.summary.get("diverged") else 1
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from smc_pin.runner import view_run
+
+    view_run(Path(args.run_dir), speed=args.speed, hold=args.hold)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,7 +87,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a config value, e.g. --set model.error=0 (VALUE is YAML); repeatable",
     )
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--viz", action="store_true", help="show the run live in MeshCat (127.0.0.1 only)"
+    )
+    run.add_argument("--no-html", action="store_true", help="do not write animation.html")
     run.set_defaults(func=_cmd_run)
+
+    view = sub.add_parser("view", help="replay a saved run in a live MeshCat viewer")
+    view.add_argument("run_dir", help="a results folder of smc-pin run")
+    view.add_argument("--speed", type=float, default=1.0, help="replay speed (1 = real time)")
+    view.add_argument(
+        "--hold",
+        type=float,
+        default=float("inf"),
+        help="seconds to keep the viewer open after the replay (default: until Ctrl-C)",
+    )
+    view.set_defaults(func=_cmd_view)
 
     urdf = sub.add_parser("urdf", help="generate a URDF")
     urdf.add_argument("which", choices=["two-link"], help="which robot")

@@ -148,6 +148,17 @@ class SimConfig(_Section):
     state_bound: float = Field(1e3, gt=0)
 
 
+class VizConfig(_Section):
+    meshcat: bool = False
+    speed: float = Field(1.0, gt=0, le=1000)
+    fps: float = Field(30.0, gt=0, le=240)
+    html: bool = True
+    ghost: bool = True
+    payload_radius: float | None = Field(None, gt=0)
+    start_delay: float = Field(3.0, ge=0, le=600)
+    hold: float = Field(0.0, ge=0)
+
+
 class MetricsConfig(_Section):
     after: float = Field(2.0, ge=0)
 
@@ -164,6 +175,7 @@ class Config(_Section):
     identifier: IdentifierConfig = Field(default_factory=IdentifierConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+    viz: VizConfig = Field(default_factory=VizConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain data (aliases, e.g. ``lambda``, as in YAML)."""

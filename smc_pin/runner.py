@@ -243,10 +243,14 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     )
 
 
-def run(setup: Setup, progress: bool = False) -> tuple[SimulationResult, dict[str, Any]]:
+def run(
+    setup: Setup,
+    progress: bool = False,
+    callbacks: list[Callable[[int, dict[str, Array]], None]] | None = None,
+) -> tuple[SimulationResult, dict[str, Any]]:
     """Simulate a built setup and summarise it."""
     bar = None
-    callback = None
+    callbacks = list(callbacks or [])
     if progress:
         from tqdm import tqdm
 
@@ -254,9 +258,11 @@ def run(setup: Setup, progress: bool = False) -> tuple[SimulationResult, dict[st
         bar = tqdm(total=total, unit="step", unit_scale=True, desc="simulating", leave=False)
         every = max(1, total // 200)
 
-        def callback(k: int) -> None:
+        def tick(k: int, log: dict[str, Array]) -> None:
             if (k + 1) % every == 0:
                 bar.update(every)
+
+        callbacks.append(tick)
 
     try:
         result = simulate(
@@ -268,7 +274,7 @@ def run(setup: Setup, progress: bool = False) -> tuple[SimulationResult, dict[st
             setup.observer_feedback,
             setup.reference,
             setup.settings,
-            progress=callback,
+            callbacks=callbacks,
         )
     finally:
         if bar is not None:
@@ -377,25 +383,125 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def write_animation(out_dir: Path, setup: Setup, log: dict[str, Array]) -> Path:
+    """``animation.html``: the self-contained replay of the run."""
+    from smc_pin.viz import write_html
+
+    vc = setup.config.viz
+    return write_html(
+        setup.robot,
+        log,
+        out_dir / "animation.html",
+        fps=vc.fps,
+        title=f"{setup.robot.name}: {out_dir.name}",
+        ghost=vc.ghost,
+        payload_radius=vc.payload_radius,
+    )
+
+
+def _simulate_live(
+    setup: Setup, progress: bool, echo: Callable[[str], None]
+) -> tuple[SimulationResult, dict[str, Any]]:
+    """The run with a live MeshCat view; the server is closed on every way out."""
+    from smc_pin.viz import LiveViewer
+
+    vc = setup.config.viz
+    m_ref = float(np.max(setup.plant.payload_mass(np.linspace(0, setup.settings.duration, 200))))
+    with LiveViewer(
+        setup.robot, ghost=vc.ghost, payload_radius=vc.payload_radius, payload_mass_ref=m_ref
+    ) as viewer:
+        echo(f"MeshCat viewer (local only): {viewer.url}")
+        q0 = setup.plant.q0
+        viewer.show(q0, np.array([s(0.0) for s in setup.reference]), m_ref, t=0.0)
+        if vc.start_delay > 0:
+            echo(f"starting in {vc.start_delay:g} s (viz.start_delay)")
+            time.sleep(vc.start_delay)
+        streamer = viewer.streamer(speed=vc.speed, fps=vc.fps)
+        result, summary = run(setup, progress=progress, callbacks=[streamer])
+        if vc.hold > 0 and not result.interrupted:
+            echo(f"keeping the viewer open for {vc.hold:g} s (viz.hold; Ctrl-C to stop)")
+            try:
+                time.sleep(vc.hold)
+            except KeyboardInterrupt:
+                pass
+    return result, summary
+
+
 def run_config_file(
     path: Path,
     out: str | Path | None = None,
     overrides: list[str] | None = None,
     progress: bool = True,
     echo: Callable[[str], None] = print,
+    viz: bool | None = None,
+    html: bool | None = None,
 ) -> RunResult:
-    """``smc-pin run``: load, build, simulate, write, print the summary."""
+    """``smc-pin run``: load, build, simulate (optionally live in MeshCat), write, summarise."""
     start = time.perf_counter()
     cfg, base = load_config(path, overrides)
+    if viz is not None:
+        cfg.viz.meshcat = viz
+    if html is not None:
+        cfg.viz.html = html
     setup = build(cfg, base)
+    setup.resolved["viz"] = cfg.viz.model_dump(mode="json")
     out_dir = prepare_out_dir(out, Path(path))
-    result, summary = run(setup, progress=progress)
+    if cfg.viz.meshcat:
+        result, summary = _simulate_live(setup, progress, echo)
+    else:
+        result, summary = run(setup, progress=progress)
     summary["wall_time_s"] = time.perf_counter() - start
     files = write_results(out_dir, setup, result, summary)
+    if cfg.viz.html and result.steps > 0:
+        files.append(write_animation(out_dir, setup, result.log))
     summary["wall_time_s"] = time.perf_counter() - start
     write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     echo(format_summary(summary))
     echo(f"results: {out_dir}")
+    if cfg.viz.html and result.steps > 0:
+        echo(f"replay:  {out_dir / 'animation.html'} (open in any browser)")
     if result.interrupted:
         raise KeyboardInterrupt
     return RunResult(setup=setup, sim=result, summary=summary, out_dir=out_dir, files=files)
+
+
+def view_run(
+    run_dir: Path,
+    speed: float = 1.0,
+    hold: float | None = None,
+    echo: Callable[[str], None] = print,
+) -> None:
+    """``smc-pin view``: replay a saved run in a live viewer."""
+    from smc_pin.viz import LiveViewer
+
+    run_dir = Path(run_dir)
+    for name in ("config.yaml", "log.npz"):
+        if not (run_dir / name).is_file():
+            raise ConfigError(f"{run_dir} is not a results folder: {name} is missing")
+    if not speed > 0:
+        raise ConfigError(f"--speed must be positive, got {speed}")
+    cfg, base = load_config(run_dir / "config.yaml")
+    setup = build(cfg, base)
+    with np.load(run_dir / "log.npz") as data:
+        log = {k: data[k] for k in data.files}
+    vc = cfg.viz
+    m_ref = float(np.max(log["p_true"][:, 0])) if len(log["t"]) else 1.0
+    with LiveViewer(
+        setup.robot, ghost=vc.ghost, payload_radius=vc.payload_radius, payload_mass_ref=m_ref
+    ) as viewer:
+        echo(f"MeshCat viewer (local only): {viewer.url}")
+        if vc.start_delay > 0 and hold is None:
+            time.sleep(vc.start_delay)
+        viewer.play(log, speed=speed, fps=vc.fps)
+        wait = vc.hold if hold is None else hold
+        if wait == float("inf"):
+            echo("replay finished; Ctrl-C to close the viewer")
+        try:
+            time.sleep(wait) if wait != float("inf") else _sleep_forever()
+        except KeyboardInterrupt:
+            pass
+
+
+def _sleep_forever() -> None:
+    while True:
+        time.sleep(3600)

@@ -92,8 +92,10 @@ class RobotModel:
         torque_limit: Sequence[float] | Array | float | None = None,
         locked_joints: Sequence[str] = (),
         continuous_joints: Sequence[str] = (),
+        prepared_xml: str | None = None,
     ) -> None:
         self.model = model
+        self._prepared_xml = prepared_xml if prepared_xml is not None else urdf_xml
         self.data = model.createData()
         self.name = name
         self.urdf_xml = urdf_xml
@@ -258,6 +260,29 @@ class RobotModel:
         """The neutral configuration (all joint coordinates zero for revolute/prismatic joints)."""
         return np.array(pin.neutral(self.model))
 
+    def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
+        """A kinematic model and the URDF's visual geometry, with the same joints as ``model``.
+
+        Meshes resolve through ``package_dirs``. Raises RobotLoadError when a mesh file named by
+        the URDF does not exist.
+        """
+        full = pin.buildModelFromXML(self._prepared_xml)
+        try:
+            geom = pin.buildGeomFromUrdfString(
+                full, self._prepared_xml, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
+            )
+        except (RuntimeError, ValueError) as exc:
+            raise RobotLoadError(
+                f"robot {self.name!r}: cannot load its visual geometry ({exc}); "
+                f"package dirs searched: {self.package_dirs}"
+            ) from exc
+        if self.locked_joints:
+            ids = [full.getJointId(j) for j in self.locked_joints]
+            model, geom = pin.buildReducedModel(full, geom, ids, pin.neutral(full))
+        else:
+            model = full
+        return model, geom
+
     def __repr__(self) -> str:
         payload = f", payload on {self.payload_frame!r}" if self.has_payload else ""
         return f"RobotModel({self.name!r}, nv={self.nv}{payload})"
@@ -358,6 +383,7 @@ def load_robot(
             torque_limit=torque_limit,
             locked_joints=locked,
             continuous_joints=continuous,
+            prepared_xml=prepared,
         )
     except ValueError as exc:
         raise RobotLoadError(f"robot {name!r}: {exc}") from exc

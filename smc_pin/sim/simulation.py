@@ -103,9 +103,13 @@ def simulate(
     observer_feedback: EstimateFilter,
     reference: Sequence[Signal],
     settings: LoopSettings,
-    progress: Callable[[int], None] | None = None,
+    callbacks: Sequence[Callable[[int, dict[str, Array]], None]] = (),
 ) -> SimulationResult:
-    """Run the closed loop; the components carry their initial state (``reset`` them first)."""
+    """Run the closed loop; the components carry their initial state (``reset`` them first).
+
+    Each callback is called as ``callback(k, log)`` after sample k is logged and integrated
+    (progress bars, live viewers).
+    """
     T = settings.control_dt
     N = int(round(settings.duration / T))
     n = plant.model.nv
@@ -187,8 +191,8 @@ def simulate(
             if reason:
                 result.diverged, result.reason = True, reason
                 break
-            if progress is not None:
-                progress(k)
+            for callback in callbacks:
+                callback(k, log)
     except KeyboardInterrupt:
         result.interrupted = True
         result.reason = f"interrupted at t = {tk[k]:.4f} s"

@@ -1,0 +1,361 @@
+"""See the arm move: a MeshCat scene of the robot, a ghost of its reference, and the payload.
+
+One scene, two outputs:
+
+- :class:`LiveViewer`: a MeshCat server on 127.0.0.1 (see :mod:`smc_pin.viz.server`), the robot
+  streamed at real time (``speed`` factor) with a text line showing t;
+- :func:`record_html` / :func:`write_html`: a self-contained HTML replay of a whole run that opens
+  in any browser with no server and no network (:mod:`smc_pin.viz.static`).
+
+The robot is drawn from its URDF visuals (meshes through the package dirs), the ghost is the same
+geometry, translucent, at the reference configuration, and the payload is a sphere on its frame
+whose volume follows m_p(t).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+from meshcat.animation import Animation
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.robot import RobotModel
+from smc_pin.output.files import write_text_atomic
+from smc_pin.viz.server import MeshcatServer
+from smc_pin.viz.static import RecordingWindow
+
+ROBOT_ROOT = "robot"
+GHOST_ROOT = "ghost"
+GHOST_COLOR = (0.3, 0.85, 0.4, 0.3)
+PAYLOAD_COLOR = 0xD62728
+
+
+class RobotScene:
+    """The robot, its ghost and the payload on a meshcat ``Visualizer`` (live or recording)."""
+
+    def __init__(
+        self,
+        vis: meshcat.Visualizer,
+        robot: RobotModel,
+        *,
+        ghost: bool = True,
+        payload_radius: float | None = None,
+        payload_mass_ref: float = 1.0,
+    ) -> None:
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.vis = vis
+        self.robot = robot
+        self.model, self.geom = robot.visual_model()
+        self.data = self.model.createData()
+        self.geom_data = pin.GeometryData(self.geom)
+        self.ghost = ghost
+        loader = MeshcatVisualizer(self.model, None, self.geom)
+        loader.initViewer(viewer=vis)
+        loader.loadViewerModel(rootNodeName=ROBOT_ROOT)  # URDF materials and mesh textures
+        if ghost:
+            self._load_ghost()
+        self.reach = self._reach()
+        self.payload_frame_id: int | None = None
+        if robot.payload_frame is not None:
+            self.payload_frame_id = self.model.getFrameId(robot.payload_frame)
+            self.payload_radius = payload_radius or 0.05 * max(self.reach, 0.6)
+            self.payload_mass_ref = max(float(payload_mass_ref), 1e-9)
+            vis["payload"].set_object(
+                mg.Sphere(1.0), mg.MeshLambertMaterial(color=PAYLOAD_COLOR, opacity=0.9)
+            )
+        self._set_camera()
+
+    # -- geometry ------------------------------------------------------------------------------
+    def _load_ghost(self) -> None:
+        """The same geometry, one translucent colour (mesh files as bare geometry, since a
+        Collada object keeps its own materials in the viewer)."""
+        from pinocchio.visualize.meshcat_visualizer import loadPrimitive
+
+        r, g, b, a = GHOST_COLOR
+        color = int(r * 255) << 16 | int(g * 255) << 8 | int(b * 255)
+        material = mg.MeshLambertMaterial(color=color, opacity=a, transparent=True)
+        loaders = {
+            ".dae": mg.DaeMeshGeometry.from_file,
+            ".stl": mg.StlMeshGeometry.from_file,
+            ".obj": mg.ObjMeshGeometry.from_file,
+        }
+        for obj in self.geom.geometryObjects:
+            suffix = Path(obj.meshPath).suffix.lower()
+            shape = loaders[suffix](obj.meshPath) if suffix in loaders else loadPrimitive(obj)
+            if shape is not None:
+                self.vis[f"{GHOST_ROOT}/visuals/{obj.name}"].set_object(shape, material)
+
+    def _reach(self) -> float:
+        q = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return float(max((np.linalg.norm(f.translation) for f in self.data.oMf), default=1.0))
+
+    def _set_camera(self) -> None:
+        """Place the camera so the whole arm is in view (the orbit target stays the origin:
+        meshcat 0.3.2 cannot move it)."""
+        kinds = {self.model.joints[j].shortname() for j in range(1, self.model.njoints)}
+        r = max(self.reach, 0.3)
+        if kinds == {"JointModelRY"}:  # planar arm in the x-z plane: look along y
+            position = r * np.array([0.0, -1.5, -0.25])
+        else:
+            position = r * np.array([1.0, -1.15, 0.75])
+        # three.js is y-up: (x, y, z) of the world is (x, z, -y) of the camera's rotated frame
+        self.vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(position[0]), float(position[2]), float(-position[1])]
+        )
+
+    def payload_scale(self, m_p: float) -> float:
+        """Sphere radius: ``payload_radius`` at ``payload_mass_ref``, volume ∝ m_p."""
+        return self.payload_radius * float(np.cbrt(max(m_p, 0.0) / self.payload_mass_ref))
+
+    def _place(self, target: Any, root: str, q: Array, animated: bool) -> None:
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data)
+        for i, obj in enumerate(self.geom.geometryObjects):
+            T = self.geom_data.oMg[i].homogeneous
+            scale = np.asarray(obj.meshScale, dtype=float).ravel()
+            node = target[f"{root}/visuals/{obj.name}"]
+            if animated:  # animation tracks carry position and rotation; scale is its own track
+                node.set_transform(T)
+                if not np.allclose(scale, 1.0):
+                    node.set_property("scale", "vector3", scale.tolist())
+            else:
+                node.set_transform(T @ np.diag(np.append(scale, 1.0)))
+
+    def _place_payload(self, target: Any, q: Array, m_p: float, animated: bool) -> None:
+        if self.payload_frame_id is None:
+            return
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[self.payload_frame_id]
+        T = np.eye(4)
+        T[:3, 3] = oMf.act(self.robot.payload_com)
+        s = max(self.payload_scale(m_p), 1e-6)
+        if animated:
+            target["payload"].set_transform(T)
+            target["payload"].set_property("scale", "vector3", [s, s, s])
+        else:
+            target["payload"].set_transform(T @ np.diag([s, s, s, 1.0]))
+
+    def show(self, q: Array, q_ref: Array | None = None, m_p: float | None = None) -> None:
+        """Place robot, ghost (at ``q_ref``) and payload (size from ``m_p``) once."""
+        self._place(self.vis, ROBOT_ROOT, q, animated=False)
+        if self.ghost and q_ref is not None:
+            self._place(self.vis, GHOST_ROOT, q_ref, animated=False)
+        if m_p is not None:
+            self._place_payload(self.vis, q, m_p, animated=False)
+
+    def add_frame(
+        self, anim: Animation, frame: int, q: Array, q_ref: Array | None, m_p: float | None
+    ) -> None:
+        """Record one animation frame."""
+        with anim.at_frame(self.vis, frame) as f:
+            self._place(f, ROBOT_ROOT, q, animated=True)
+            if self.ghost and q_ref is not None:
+                self._place(f, GHOST_ROOT, q_ref, animated=True)
+            if m_p is not None:
+                self._place_payload(f, q, m_p, animated=True)
+
+
+def _frame_indices(t: Array, fps: float, speed: float = 1.0) -> Array:
+    """Indices of the log samples nearest to frame times 0, speed/fps, 2 speed/fps, ..."""
+    if len(t) == 0:
+        return np.zeros(0, dtype=int)
+    frames = np.arange(t[0], t[-1] + 1e-12, speed / fps)
+    return np.minimum(np.searchsorted(t, frames - 1e-12), len(t) - 1)
+
+
+def _mass_ref(log: Mapping[str, Array]) -> float:
+    m = np.asarray(log.get("p_true", np.ones((1, 1))))[:, 0]
+    return float(np.max(m)) if m.size and np.max(m) > 0 else 1.0
+
+
+def record_html(
+    robot: RobotModel,
+    log: Mapping[str, Array],
+    *,
+    fps: float = 30.0,
+    title: str = "",
+    ghost: bool = True,
+    payload_radius: float | None = None,
+) -> str:
+    """A self-contained HTML replay of ``log`` (keys ``t``, ``q``, ``q_ref``, ``p_true``)."""
+    window = RecordingWindow()
+    vis = meshcat.Visualizer(window=window)
+    scene = RobotScene(
+        vis, robot, ghost=ghost, payload_radius=payload_radius, payload_mass_ref=_mass_ref(log)
+    )
+    t, q = np.asarray(log["t"]), np.asarray(log["q"])
+    q_ref = np.asarray(log["q_ref"]) if "q_ref" in log else None
+    m_p = np.asarray(log["p_true"])[:, 0] if "p_true" in log else None
+    idx = _frame_indices(t, fps)
+    if len(idx):
+        k0 = idx[0]
+        scene.show(q[k0], None if q_ref is None else q_ref[k0], None if m_p is None else m_p[k0])
+    anim = Animation(default_framerate=fps)
+    for frame, k in enumerate(idx):
+        scene.add_frame(
+            anim, frame, q[k], None if q_ref is None else q_ref[k], None if m_p is None else m_p[k]
+        )
+    vis.set_animation(anim, play=True, repetitions=1_000_000)
+    return window.html(title=title)
+
+
+def write_html(
+    robot: RobotModel, log: Mapping[str, Array], path: str | Path, **kwargs: Any
+) -> Path:
+    """Write :func:`record_html` to ``path`` whole or not at all."""
+    return write_text_atomic(Path(path), record_html(robot, log, **kwargs))
+
+
+def _text_png(text: str) -> bytes:
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.new("RGBA", (512, 64), (0, 0, 0, 150))
+    draw = ImageDraw.Draw(img)
+    try:
+        font = ImageFont.load_default(size=34)
+    except TypeError:  # pragma: no cover - Pillow < 10.1
+        font = ImageFont.load_default()
+    draw.text((14, 10), text, fill=(255, 255, 255, 255), font=font)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG")
+    return buf.getvalue()
+
+
+class LiveViewer:
+    """A live MeshCat view of a robot, on a server bound to 127.0.0.1.
+
+    ``with LiveViewer(robot) as viewer: print(viewer.url); viewer.show(q)``. The server ends with
+    :meth:`close`, at the end of the ``with`` block, on error and on Ctrl-C.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        ghost: bool = True,
+        payload_radius: float | None = None,
+        payload_mass_ref: float = 1.0,
+        hud: bool = True,
+        timeout: float = 10.0,
+    ) -> None:
+        self.server = MeshcatServer(timeout=timeout)
+        try:
+            self.scene = RobotScene(
+                self.server.visualizer,
+                robot,
+                ghost=ghost,
+                payload_radius=payload_radius,
+                payload_mass_ref=payload_mass_ref,
+            )
+        except BaseException:
+            self.server.close()
+            raise
+        self.hud = hud
+        self._hud_text = ""
+
+    @property
+    def url(self) -> str:
+        return self.server.web_url
+
+    @property
+    def visualizer(self) -> meshcat.Visualizer:
+        return self.server.visualizer
+
+    def show(
+        self,
+        q: Array,
+        q_ref: Array | None = None,
+        m_p: float | None = None,
+        t: float | None = None,
+    ) -> None:
+        """Place the robot (and ghost, payload); with ``t``, update the HUD line."""
+        self.scene.show(q, q_ref, m_p)
+        if self.hud and t is not None:
+            self.set_hud(f"t = {t:6.2f} s" + ("" if m_p is None else f"   m_p = {m_p:.2f} kg"))
+
+    def set_hud(self, text: str) -> None:
+        """A text panel above the robot (MeshCat has no 2-D overlay)."""
+        if text == self._hud_text:
+            return
+        self._hud_text = text
+        r = max(self.scene.reach, 0.3)
+        w = 0.9 * r
+        material = mg.MeshBasicMaterial(
+            map=mg.ImageTexture(image=mg.PngImage(_text_png(text))), transparent=True
+        )
+        node = self.visualizer["hud"]
+        node.set_object(mg.Box([w, 0.001, w / 8]), material)
+        T = np.eye(4)
+        T[:3, 3] = [0.0, 0.0, 0.45 * r]
+        node.set_transform(T)
+
+    def play(self, log: Mapping[str, Array], speed: float = 1.0, fps: float = 30.0) -> None:
+        """Replay a log at ``speed`` × real time."""
+        t = np.asarray(log["t"])
+        start = time.monotonic()
+        for k in _frame_indices(t, fps, speed=1.0):
+            due = start + (t[k] - t[0]) / speed
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            self.show(
+                log["q"][k],
+                log["q_ref"][k] if "q_ref" in log else None,
+                float(log["p_true"][k, 0]) if "p_true" in log else None,
+                t=float(t[k]),
+            )
+
+    def streamer(self, speed: float = 1.0, fps: float = 30.0) -> Streamer:
+        """A simulation callback that shows the run as it is computed, at ``speed`` × real time."""
+        return Streamer(self, speed=speed, fps=fps)
+
+    def close(self) -> None:
+        self.server.close()
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Streamer:
+    """Called by the simulation after each sample; draws a frame every 1/fps of simulated time
+    and sleeps so that the run goes no faster than ``speed`` × real time."""
+
+    def __init__(self, viewer: LiveViewer, speed: float = 1.0, fps: float = 30.0) -> None:
+        if not speed > 0 or not fps > 0:
+            raise ValueError("viewer speed and fps must be positive")
+        self.viewer = viewer
+        self.speed = speed
+        self.period = 1.0 / fps
+        self.next_t = 0.0
+        self.start: float | None = None
+
+    def __call__(self, k: int, log: Mapping[str, Array]) -> None:
+        t = float(log["t"][k])
+        if t + 1e-12 < self.next_t:
+            return
+        if self.start is None:
+            self.start = time.monotonic() - t / self.speed
+        delay = self.start + t / self.speed - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        self.viewer.show(log["q"][k], log["q_ref"][k], float(log["p_true"][k, 0]), t=t)
+        self.next_t = t + self.period * self.speed

@@ -1,0 +1,171 @@
+"""MeshCat: the HTML replay and the live server, checked in a real (headless) browser."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from smc_pin import load_robot
+from smc_pin.config import load_config
+from smc_pin.runner import build, run, write_animation
+from smc_pin.viz import LiveViewer, record_html
+
+from .browser import changed_pixels, chromium_page, screenshot
+from .conftest import REPO
+
+CONFIG = REPO / "configs" / "two_link.yaml"
+HIDE_ROBOT_JS = """() => {
+  viewer.scene_tree.find(["meshcat", "robot"]).set_property("visible", false);
+  viewer.scene_tree.find(["meshcat", "ghost"]).set_property("visible", false);
+  viewer.scene_tree.find(["meshcat", "payload"]).set_property("visible", false);
+  viewer.set_dirty();
+}"""
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    cfg, base = load_config(CONFIG, ["sim.duration=3", "model.error=0"])
+    setup = build(cfg, base)
+    result, _ = run(setup)
+    out = tmp_path_factory.mktemp("run")
+    path = write_animation(out, setup, result.log)
+    return setup, result, path
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses of LISTEN sockets on ``port``, read from /proc/net/tcp and tcp6."""
+    found = []
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(name).read().splitlines()[1:]
+        except OSError:  # pragma: no cover - no procfs
+            continue
+        for line in lines:
+            fields = line.split()
+            addr, state = fields[1], fields[3]
+            host, hexport = addr.rsplit(":", 1)
+            if state == "0A" and int(hexport, 16) == port:
+                found.append(host)
+    return found
+
+
+LOOPBACK = {"0100007F", "00000000000000000000000001000000"}
+
+
+def test_replay_is_self_contained(short_run):
+    _, _, path = short_run
+    html = path.read_text()
+    assert "<script src=" not in html and "<link " not in html
+    assert html.count("new MeshCat.Viewer") == 1 and len(html) > 100_000
+
+
+def test_static_replay_draws_the_robot_and_moves(short_run):
+    _, _, path = short_run
+    with chromium_page() as page:
+        page.goto(path.as_uri())
+        page.wait_for_function("() => window.viewer && viewer.animator.time > 0.3", timeout=20_000)
+        first = screenshot(page)
+        page.wait_for_timeout(1200)
+        second = screenshot(page)
+        assert changed_pixels(first, second) > 300  # the arm moved
+        hud = page.inner_text("#hud")
+        assert "t =" in hud
+        page.evaluate(HIDE_ROBOT_JS)
+        page.wait_for_timeout(300)
+        hidden = screenshot(page)
+        assert changed_pixels(second, hidden) > 1000  # the robot was drawn
+
+
+def test_live_viewer_draws_and_moves():
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    with LiveViewer(robot, payload_mass_ref=4.0) as viewer, chromium_page() as page:
+        viewer.show(np.array([0.3, 0.5]), np.array([0.3, 0.5]), 4.0, t=0.0)
+        page.goto(viewer.url)
+        page.wait_for_function(
+            "() => window.viewer && viewer.scene_tree.find(['meshcat', 'robot']).object"
+            " && viewer.scene_tree.find(['meshcat', 'payload']).object.children.length > 0",
+            timeout=20_000,
+        )
+        page.wait_for_timeout(1500)
+        before = screenshot(page)
+        viewer.show(np.array([-0.8, 1.2]), np.array([-0.8, 1.2]), 4.0, t=1.0)
+        page.wait_for_timeout(800)
+        moved = screenshot(page)
+        assert changed_pixels(before, moved) > 300
+        viewer.visualizer["robot"].set_property("visible", False)
+        viewer.visualizer["ghost"].set_property("visible", False)
+        viewer.visualizer["payload"].set_property("visible", False)
+        page.wait_for_timeout(800)
+        hidden = screenshot(page)
+        assert changed_pixels(moved, hidden) > 1000
+
+
+def test_live_server_is_loopback_only_and_leaves_nothing():
+    robot = load_robot("two_link", payload_frame="tip")
+    viewer = LiveViewer(robot)
+    web_port = viewer.server.port
+    zmq_port = int(viewer.server.zmq_url.rsplit(":", 1)[1])
+    process = viewer.server.process
+    try:
+        for port in (web_port, zmq_port):
+            hosts = _listening(port)
+            assert hosts, f"nothing listens on {port}"
+            assert set(hosts) <= LOOPBACK, f"port {port} listens on {hosts}"
+    finally:
+        viewer.close()
+    assert process.poll() is not None
+    assert _listening(web_port) == [] and _listening(zmq_port) == []
+
+
+def _run_cli(tmp_path, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-u", "-m", "smc_pin.cli", "run", str(CONFIG), "--out",
+           str(tmp_path / "out"), "-q", "--viz", "--set", "viz.start_delay=0", *extra]  # fmt: skip
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _port_from(line: str) -> int:
+    return int(line.rsplit(":", 1)[1].split("/")[0])
+
+
+def test_cli_viz_run_closes_its_server(tmp_path):
+    proc = _run_cli(tmp_path, "--set", "sim.duration=1", "--set", "viz.speed=4")
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    url = next(line for line in out.splitlines() if "MeshCat viewer" in line)
+    assert "127.0.0.1" in url
+    assert _listening(_port_from(url)) == []
+    assert (tmp_path / "out" / "animation.html").is_file()
+
+
+def test_ctrl_c_during_a_live_run_keeps_results_and_closes_the_server(tmp_path):
+    proc = _run_cli(tmp_path, "--set", "sim.duration=60")
+    assert proc.stdout is not None
+    line = ""
+    deadline = time.monotonic() + 60
+    while "MeshCat viewer" not in line and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+    port = _port_from(line)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert _listening(port) == []
+    summary = (tmp_path / "out" / "summary.json").read_text()
+    assert '"interrupted": true' in summary
+    assert os.path.getsize(tmp_path / "out" / "log.npz") > 0
+
+
+def test_record_html_for_a_mesh_robot_includes_its_meshes():
+    ur5 = load_robot("ur5", payload_frame="tool0")
+    t = np.linspace(0, 1, 50)
+    log = {"t": t, "q": np.outer(np.sin(t), np.ones(6)), "q_ref": np.zeros((50, 6)),
+           "p_true": np.ones((50, 2))}  # fmt: skip
+    with_ghost = record_html(ur5, log, fps=10)
+    without = record_html(ur5, log, fps=10, ghost=False)
+    assert len(with_ghost) > 1.5 * len(without) > 3_000_000  # meshes are embedded, twice
