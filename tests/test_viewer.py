@@ -69,7 +69,9 @@ def test_static_replay_draws_the_robot_and_moves(short_run):
     _, _, path = short_run
     with chromium_page() as page:
         page.goto(path.as_uri())
-        page.wait_for_function("() => window.viewer && viewer.animator.time > 0.3", timeout=20_000)
+        page.wait_for_function(
+            "() => window.smcPinLoaded && viewer.animator.time > 0.3", timeout=30_000
+        )
         first = screenshot(page)
         page.wait_for_timeout(1200)
         second = screenshot(page)

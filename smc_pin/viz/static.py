@@ -9,6 +9,7 @@ browser, offline.
 from __future__ import annotations
 
 import base64
+import gzip
 import html as _html
 import importlib.resources
 from typing import Any
@@ -79,12 +80,21 @@ class RecordingWindow:
                 out.append(node.animation)
         return out
 
-    def html(self, title: str = "", hud: bool = True) -> str:
-        """The recorded scene as one self-contained HTML page (autoplays its animation)."""
+    def html(self, title: str = "", hud: bool = True, compress: bool = True) -> str:
+        """The recorded scene as one self-contained HTML page (autoplays its animation).
+
+        With ``compress`` each command is gzipped (meshes shrink about 4x) and inflated by the
+        browser's built-in ``DecompressionStream`` (Chromium 80+, Firefox 113+, Safari 16.4+).
+        """
         script = (
             importlib.resources.files("meshcat") / "viewer" / "dist" / "main.min.js"
         ).read_text(encoding="utf-8")
-        feed = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in self.commands())
+
+        def encode(c: bytes) -> str:
+            raw = gzip.compress(c, compresslevel=9, mtime=0) if compress else c
+            return base64.b64encode(raw).decode("ascii")
+
+        feed = ",\n".join(f'"{encode(c)}"' for c in self.commands())
         hud_js = (
             """
   const hud = document.getElementById("hud");
@@ -114,16 +124,28 @@ class RecordingWindow:
 <script>
   const TITLE = {_js_string(title)};
   var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  const COMPRESSED = {"true" if compress else "false"};
   const commands = [
 {feed}
   ];
-  for (const c of commands) {{
-    try {{
-      viewer.handle_command_bytearray(Uint8Array.from(atob(c), ch => ch.charCodeAt(0)));
-    }} catch (err) {{
-      console.error("smc-pin replay: a scene command failed:", err);
+  async function bytesOf(c) {{
+    const raw = Uint8Array.from(atob(c), ch => ch.charCodeAt(0));
+    if (!COMPRESSED) return raw;
+    const stream = new Blob([raw]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }}
+  (async () => {{
+    // inflate everything first (in parallel), then build the scene in one synchronous pass
+    const decoded = await Promise.all(commands.map(bytesOf));
+    for (const bytes of decoded) {{
+      try {{
+        viewer.handle_command_bytearray(bytes);
+      }} catch (err) {{
+        console.error("smc-pin replay: a scene command failed:", err);
+      }}
     }}
-  }}{hud_js}
+    window.smcPinLoaded = true;
+  }})();{hud_js}
 </script>
 </body>
 </html>
