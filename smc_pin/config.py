@@ -12,7 +12,15 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from smc_pin.errors import ConfigError
 from smc_pin.sim.signals import Signal
@@ -81,16 +89,46 @@ class PlantConfig(_Section):
     payload_mass: SignalText = 0.0
     disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)
     disturbance_input: list[list[float]] | None = None
-    q0: Gain = 0.0
+    q0: Gain | None = None  # None: start on the reference, y_r(0)
     dq0: Gain = 0.0
 
 
+class SinusoidConfig(_Section):
+    """``offset + amplitude sin(2π frequency t + phase)``; each a scalar or one per joint."""
+
+    offset: Gain = 0.0
+    amplitude: Gain
+    frequency: PositiveGain = Field(description="Hz")
+    phase: Gain = 0.0
+
+
+class WaypointsConfig(_Section):
+    """Rest-to-rest minimum-jerk segments: ``q[i]`` reached at ``t[i]``."""
+
+    t: list[float] = Field(min_length=2)
+    q: list[list[float]] = Field(min_length=2)
+    repeat: bool = False
+
+
 class ReferenceConfig(_Section):
-    q: list[SignalText] = Field(min_length=1)
+    q: list[SignalText] | None = Field(None, min_length=1)
+    sinusoid: SinusoidConfig | None = None
+    waypoints: WaypointsConfig | None = None
+    check_limits: bool = True
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ReferenceConfig:
+        given = [k for k in ("q", "sinusoid", "waypoints") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "give exactly one of q (expressions), sinusoid, waypoints"
+                + (f"; got {', '.join(given)}" if given else "")
+            )
+        return self
 
 
 class ObserverConfig(_Section):
-    gamma1: PositiveGain = 10.0
+    gamma1: PositiveGain = 100.0
     gamma2: PositiveGain = 5000.0
     k: float = Field(10.0, gt=0)
     theta1_0: NegativeGain = -10.0
@@ -121,13 +159,13 @@ def _yaml_off(value: Any) -> Any:
 
 class FeedbackConfig(_Section):
     mode: Annotated[Literal["lowpass", "raw", "off"], BeforeValidator(_yaml_off)] = "lowpass"
-    tau: float = Field(0.05, gt=0)
+    tau: float = Field(0.01, gt=0)
 
 
 class FeedbackSection(_Section):
     controller: FeedbackConfig = Field(default_factory=FeedbackConfig)
     observer: FeedbackConfig = Field(
-        default_factory=lambda: FeedbackConfig(mode="lowpass", tau=0.2)
+        default_factory=lambda: FeedbackConfig(mode="lowpass", tau=0.02)
     )
 
 
@@ -247,7 +285,7 @@ def _signal_errors(cfg: Config) -> None:
     """Parse every signal now, so an unparsable one is reported with its key and column."""
     items: list[tuple[str, SignalText]] = [("plant.payload_mass", cfg.plant.payload_mass)]
     items += [(f"plant.disturbance[{i}]", s) for i, s in enumerate(cfg.plant.disturbance)]
-    items += [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q)]
+    items += [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q or [])]
     for key, value in items:
         try:
             Signal(value)

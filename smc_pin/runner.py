@@ -28,6 +28,13 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError, FrameError, RobotLoadError
 from smc_pin.output.files import write_atomic, write_text_atomic
 from smc_pin.sim.metrics import summarize
+from smc_pin.sim.references import (
+    ExpressionReference,
+    Reference,
+    SinusoidReference,
+    WaypointReference,
+    check_limits,
+)
 from smc_pin.sim.signals import Signal
 from smc_pin.sim.simulation import LoopSettings, Plant, SimulationResult, simulate
 
@@ -45,9 +52,10 @@ class Setup:
     identifier: ProjectedIdentifier | None
     feedback: EstimateFilter
     observer_feedback: EstimateFilter
-    reference: list[Signal]
+    reference: Reference
     settings: LoopSettings
     resolved: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -81,6 +89,51 @@ def _guard(section: str, fn: Callable[[], Any]) -> Any:
         return fn()
     except ValueError as exc:
         raise ConfigError(f"{section}.{exc}") from None
+
+
+def build_reference(cfg: Config, robot: RobotModel) -> Reference:
+    """The reference of ``cfg`` for ``robot``; checked against the joint limits unless told not."""
+    rc, n, names = cfg.reference, robot.nv, robot.joint_names
+    joints = f"one per joint of {robot.name}: {', '.join(names)}"
+    reference: Reference
+    if rc.q is not None:
+        if len(rc.q) != n:
+            raise ConfigError(f"reference.q: expected {n} signals ({joints}), got {len(rc.q)}")
+        reference = ExpressionReference([Signal(s) for s in rc.q])
+    elif rc.sinusoid is not None:
+        s = rc.sinusoid
+        parts = {
+            key: _vector(getattr(s, key), n, f"reference.sinusoid.{key}")
+            for key in ("offset", "amplitude", "frequency", "phase")
+        }
+        reference = SinusoidReference(**parts)
+    else:
+        w = rc.waypoints
+        assert w is not None
+        bad = [i for i, q in enumerate(w.q) if len(q) != n]
+        if bad:
+            raise ConfigError(
+                f"reference.waypoints.q[{bad[0]}]: expected {n} values ({joints}), "
+                f"got {len(w.q[bad[0]])}"
+            )
+        if len(w.t) != len(w.q):
+            raise ConfigError(f"reference.waypoints: {len(w.t)} times for {len(w.q)} waypoints")
+        try:
+            reference = WaypointReference(w.t, w.q, repeat=w.repeat)
+        except ValueError as exc:
+            raise ConfigError(f"reference.{exc}") from None
+    if rc.check_limits:
+        t = np.arange(0.0, cfg.sim.duration + 1e-12, min(cfg.sim.control_dt, 0.01))
+        try:
+            check_limits(
+                reference, t, robot.position_lower, robot.position_upper, robot.velocity_limit,
+                names,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise ConfigError(
+                f"reference: {exc} (set reference.check_limits: false to allow it)"
+            ) from None
+    return reference
 
 
 def build(cfg: Config, base_dir: Path) -> Setup:
@@ -131,13 +184,10 @@ def build(cfg: Config, base_dir: Path) -> Setup:
             f"plant.disturbance: {k} channel(s) make n_p = {1 + k} unknowns for {n} equations "
             f"({robot.name} has {n} joints): Φ^T Φ would be singular. Use at most {n - 1}."
         )
-    q0 = _vector(cfg.plant.q0, n, "plant.q0")
+    reference = build_reference(cfg, robot)
+    q0 = reference.sample(np.zeros(1))[0][0] if cfg.plant.q0 is None else cfg.plant.q0
+    q0 = _vector(q0, n, "plant.q0")
     dq0 = _vector(cfg.plant.dq0, n, "plant.dq0")
-    if len(cfg.reference.q) != n:
-        raise ConfigError(
-            f"reference.q: expected {n} signals (one per joint of {robot.name}: "
-            f"{', '.join(robot.joint_names)}), got {len(cfg.reference.q)}"
-        )
     plant = Plant(
         model=plant_model,
         payload_mass=Signal(cfg.plant.payload_mass),
@@ -165,6 +215,16 @@ def build(cfg: Config, base_dir: Path) -> Setup:
             use_disturbance=oc.use_disturbance,
         ),
     )
+    # Forward Euler of the observer's linear part is stable only if Γ2 T < Γ1 (its discrete poles
+    # have |z|² = 1 − Γ1 T + Γ2 T²); the Θ terms help only while they are large.
+    unstable = observer.gamma2 * cfg.sim.control_dt >= observer.gamma1
+    if np.any(unstable):
+        j = int(np.argmax(unstable))
+        raise ConfigError(
+            f"observer.gamma2: gamma2 * control_dt = {observer.gamma2[j] * cfg.sim.control_dt:g} "
+            f"is not below gamma1 = {observer.gamma1[j]:g} (joint {robot.joint_names[j]!r}): the "
+            "sampled observer is unstable. Raise gamma1, lower gamma2 or shorten sim.control_dt."
+        )
     q_hat0 = q0 if oc.q_hat0 is None else oc.q_hat0
     _guard("observer", lambda: observer.reset(q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0))
     cc = cfg.controller
@@ -207,6 +267,17 @@ def build(cfg: Config, base_dir: Path) -> Setup:
             ),
         )
     fbc, fbo = ic.feedback.controller, ic.feedback.observer
+    warnings: list[str] = []
+    if ic.enabled and fbo.mode != "off":
+        tau_o = 0.0 if fbo.mode == "raw" else fbo.tau
+        weak = tau_o * observer.gamma1 <= 1.0
+        if np.any(weak):
+            j = int(np.argmax(weak))
+            warnings.append(
+                f"identifier.feedback.observer: tau * gamma1 = {tau_o * observer.gamma1[j]:g} <= 1 "
+                f"on joint {robot.joint_names[j]!r}; the observer fed with its own estimate is a "
+                "third-order loop that is stable only for tau > 1/gamma1 (expect chattering)"
+            )
     feedback = EstimateFilter(p0, mode=fbc.mode if ic.enabled else "off", tau=fbc.tau)
     observer_feedback = EstimateFilter(p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau)
 
@@ -226,6 +297,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     resolved["robot"]["urdf"] = urdf
     resolved["robot"]["package_dirs"] = package_dirs
     resolved["observer"]["q_hat0"] = np.asarray(q_hat0, dtype=float).tolist()
+    resolved["plant"]["q0"] = q0.tolist()
     resolved["identifier"].update(p0=list(p0), p_min=list(p_min), p_max=list(p_max))
     return Setup(
         config=cfg,
@@ -237,9 +309,10 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         identifier=identifier,
         feedback=feedback,
         observer_feedback=observer_feedback,
-        reference=[Signal(s) for s in cfg.reference.q],
+        reference=reference,
         settings=settings,
         resolved=resolved,
+        warnings=warnings,
     )
 
 
@@ -293,6 +366,7 @@ def run(
         sim_time_s=result.steps * setup.settings.control_dt,
         loop_wall_time_s=result.loop_wall_time_s,
         joint_names=setup.robot.joint_names,
+        warnings=list(setup.warnings),
     )
     return result, summary
 
@@ -376,6 +450,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"{'steps':30s}{summary['steps']}  (simulated {summary['sim_time_s']:.3f} s, "
         f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s)"
     )
+    for warning in summary.get("warnings", []):
+        lines.append(f"WARNING: {warning}")
     if summary["diverged"]:
         lines.append(f"DIVERGED: {summary['divergence_reason']}")
     if summary.get("interrupted"):
@@ -412,7 +488,7 @@ def _simulate_live(
     ) as viewer:
         echo(f"MeshCat viewer (local only): {viewer.url}")
         q0 = setup.plant.q0
-        viewer.show(q0, np.array([s(0.0) for s in setup.reference]), m_ref, t=0.0)
+        viewer.show(q0, setup.reference.sample(np.zeros(1))[0][0], m_ref, t=0.0)
         if vc.start_delay > 0:
             echo(f"starting in {vc.start_delay:g} s (viz.start_delay)")
             time.sleep(vc.start_delay)

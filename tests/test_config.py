@@ -79,6 +79,7 @@ def test_schema_errors_name_the_key(overrides, pattern):
         (("robot.urdf=ur55",), r"robot\.urdf: unknown robot 'ur55'.*Did you mean: ur5"),
         (("robot.locked_joints=[elbow]",), r"robot\.locked_joints: .*no joint 'elbow'"),
         (("identifier.p_min=[5, 0]", "identifier.p_max=[1, 1]"), r"p_min must not exceed p_max"),
+        (("observer.gamma2=20000",), r"observer\.gamma2: gamma2 \* control_dt = 20 is not below"),
     ],
 )
 def test_robot_dependent_errors_name_the_key(overrides, pattern):
@@ -111,6 +112,12 @@ def test_set_overrides_are_parsed_as_yaml():
     assert data == {"a": {"b": [1, 2], "c": 0.5}, "d": {"e": "text"}}
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         apply_overrides({}, ["novalue"])
+
+
+def test_weak_observer_feedback_is_warned_about():
+    setup = build_with("identifier.feedback.observer.tau=0.05")  # gamma1 = 10: 0.5 <= 1
+    assert any("tau > 1/gamma1" in w for w in setup.warnings)
+    assert build_with().warnings == []  # the shipped tau = 0.2: 2 > 1
 
 
 def test_yaml_off_means_off():

@@ -25,6 +25,7 @@ import numpy as np
 from smc_pin.control import AdaptiveSmoothSMC, EstimateFilter, ProjectedIdentifier, SlidingObserver
 from smc_pin.control.controller import saturate
 from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.sim.references import Reference
 from smc_pin.sim.signals import Signal
 
 LOG_FIELDS = (
@@ -101,7 +102,7 @@ def simulate(
     identifier: ProjectedIdentifier | None,
     feedback: EstimateFilter,
     observer_feedback: EstimateFilter,
-    reference: Sequence[Signal],
+    reference: Reference,
     settings: LoopSettings,
     callbacks: Sequence[Callable[[int, dict[str, Array]], None]] = (),
 ) -> SimulationResult:
@@ -117,9 +118,7 @@ def simulate(
     h = T / sub
     tk = np.arange(N) * T
     # Everything that depends on time alone is evaluated once, vectorised.
-    d_ref = [s.derivative(1) for s in reference]
-    dd_ref = [s.derivative(2) for s in reference]
-    y_r, dy_r, ddy_r = (_signals_on(sig, tk) for sig in (reference, d_ref, dd_ref))
+    y_r, dy_r, ddy_r = reference.sample(tk)
     t_half = np.arange(2 * sub * N + 1) * (h / 2)  # every RK4 stage time
     m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
     d_true = _signals_on(plant.disturbance, t_half)
