@@ -24,14 +24,15 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     from smc_pin.dynamics import load_robot, shipped_robot_names
 
     if args.name is None:
-        print(f"{'name':28s} {'joints':>6s}  movable joints")
+        print(f"{'name':28s} {'joints':>6s}  {'suggested payload frame':28s} movable joints")
         for name in shipped_robot_names(short_only=not args.all):
             try:
                 robot = load_robot(name)
             except SmcPinError as exc:
                 print(f"{name:28s} {'-':>6s}  (not loadable: {exc})")
                 continue
-            print(f"{name:28s} {robot.nv:6d}  {', '.join(robot.joint_names)}")
+            frame = robot.suggested_payload_frame()
+            print(f"{name:28s} {robot.nv:6d}  {frame:28s} {', '.join(robot.joint_names)}")
         return 0
     robot = load_robot(args.name)
     print(f"{robot.name}: {robot.nv} movable joints")
@@ -44,6 +45,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
             f"{robot.velocity_limit[i]:9.3f} {robot.torque_limit[i]:9.3f} {robot.friction[i]:8.3f}"
         )
     print("frames:", ", ".join(robot.frame_names))
+    print(f"suggested payload frame: {robot.suggested_payload_frame()}")
     return 0
 
 

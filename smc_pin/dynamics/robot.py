@@ -260,6 +260,22 @@ class RobotModel:
         """The neutral configuration (all joint coordinates zero for revolute/prismatic joints)."""
         return np.array(pin.neutral(self.model))
 
+    def suggested_payload_frame(self) -> str:
+        """A frame at the end of the deepest revolute chain (gripper fingers, usually prismatic,
+        are skipped), preferring tool-like names (tcp, tool, flange, ee, hand)."""
+        depth = [0] * self.model.njoints
+        for j in range(1, self.model.njoints):
+            depth[j] = depth[self.model.parents[j]] + 1
+        joints = range(1, self.model.njoints)
+        revolute = [j for j in joints if self.model.joints[j].shortname().startswith("JointModelR")]
+        deepest = max(revolute or joints, key=lambda j: (depth[j], j))
+        frames = [f.name for f in self.model.frames if f.parentJoint == deepest]
+        for word in ("tcp", "tool", "flange", "end_effector", "ee", "eef", "hand"):
+            named = [f for f in frames if word in f.lower()]
+            if named:
+                return named[-1]
+        return frames[-1] if frames else self.model.names[deepest]
+
     def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
         """A kinematic model and the URDF's visual geometry, with the same joints as ``model``.
 

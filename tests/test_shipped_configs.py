@@ -1,0 +1,34 @@
+"""Every shipped config runs in full and meets the any-URDF targets (10 s at 1 kHz)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smc_pin.config import load_config
+from smc_pin.runner import build, run
+
+from .conftest import REPO
+
+ARMS = ["ur5", "panda", "kinova"]
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_arm_config_meets_targets(name):
+    cfg, base = load_config(REPO / "configs" / f"{name}.yaml")
+    assert cfg.sim.duration == 10.0 and cfg.sim.control_dt == 1e-3 and cfg.model.error == 0
+    setup = build(cfg, base)
+    assert setup.warnings == []
+    result, s = run(setup)
+    assert not s["diverged"] and s["steps"] == 10_000
+    assert max(s["tracking_max"]) < 0.01, s["tracking_max"]
+    mean_mass = float(np.mean(result.log["p_true"][result.log["t"] >= 2.0, 0]))
+    assert s["payload_error_rms"] < 0.05 * mean_mass
+    assert max(s["control_tv_per_s"]) < 100, s["control_tv_per_s"]
+    assert np.all(np.abs(result.log["u"]) <= setup.plant.torque_limit)
+    assert s["ill_conditioned_steps"] == 0
+
+
+def test_every_config_in_the_repo_is_tested():
+    shipped = {p.stem for p in (REPO / "configs").glob("*.yaml")}
+    assert shipped == {"two_link", *ARMS}
