@@ -18,41 +18,29 @@ import numpy as np
 
 from smc_pin.config import load_config
 from smc_pin.runner import build, run
+from smc_pin.sim.metrics import predicted_identification_bias
 
 
 def main(config: str = "configs/two_link.yaml") -> None:
     cfg, base = load_config(Path(config))
     setup = build(cfg, base)
-    e = cfg.model.error
-    result, summary = run(setup)
-    log, plant, b_d = result.log, setup.robot, setup.plant.disturbance_input
-    T = cfg.sim.control_dt
-    idx = np.nonzero(log["t"] >= cfg.metrics.after)[0][:-1]
-    predicted, torque_err, conds = [], [], []
-    for k in idx:
-        q, v = log["q"][k], log["dq"][k]
-        a = (log["dq"][k + 1] - v) / T
-        tau0 = plant.inverse_dynamics(q, v, a, 0.0)
-        phi = np.column_stack([plant.inverse_dynamics(q, v, a, 1.0) - tau0, -b_d])
-        err = -e * (tau0 + plant.friction * v)
-        predicted.append(np.linalg.lstsq(phi, err, rcond=None)[0])
-        torque_err.append(err)
-        conds.append(np.linalg.cond(phi))
-    predicted = np.array(predicted)
-    measured = (log["p_hat"] - log["p_true"])[idx]
+    result, _ = run(setup)
+    b_d = setup.plant.disturbance_input
+    bias = predicted_identification_bias(
+        setup.plant.model, result.log, b_d, cfg.model.error, cfg.sim.control_dt, cfg.metrics.after
+    )
+    pred, meas = bias["predicted"], bias["measured"]
     names = ["m_p (kg)"] + [f"d{j + 1} (N·m)" for j in range(b_d.shape[1])]
-    print(f"model error e = {e}; samples t >= {cfg.metrics.after} s: {len(idx)}")
-    rms_tau = np.sqrt(np.mean(np.square(torque_err), axis=0))
+    print(f"model error e = {cfg.model.error}; samples t >= {cfg.metrics.after} s: {len(pred)}")
     print("rms of the model's torque error e (H1 a + C1 q̇ + G1 + F q̇) per joint (N·m):",
-          np.array2string(rms_tau, precision=2))  # fmt: skip
-    print(f"cond(Φ): median {np.median(conds):.1f}, max {np.max(conds):.1f}")
+          np.array2string(bias["torque_error_rms"], precision=2))  # fmt: skip
+    print(f"cond(Φ): median {np.median(bias['cond']):.1f}, max {np.max(bias['cond']):.1f}")
     print(f"{'':10s} {'predicted mean':>15s} {'measured mean':>14s} {'predicted rms':>14s} "
           f"{'measured rms':>13s} {'correlation':>12s}")  # fmt: skip
     for j, name in enumerate(names):
-        corr = np.corrcoef(predicted[:, j], measured[:, j])[0, 1]
-        print(f"{name:10s} {predicted[:, j].mean():15.3f} {measured[:, j].mean():14.3f} "
-              f"{np.sqrt(np.mean(predicted[:, j] ** 2)):14.3f} "
-              f"{np.sqrt(np.mean(measured[:, j] ** 2)):13.3f} {corr:12.3f}")  # fmt: skip
+        rms_p, rms_m = np.sqrt(np.mean(pred[:, j] ** 2)), np.sqrt(np.mean(meas[:, j] ** 2))
+        print(f"{name:10s} {pred[:, j].mean():15.3f} {meas[:, j].mean():14.3f} {rms_p:14.3f} "
+              f"{rms_m:13.3f} {bias['correlation'][j]:12.3f}")  # fmt: skip
 
 
 if __name__ == "__main__":

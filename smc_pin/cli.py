@@ -133,6 +133,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("smc-pin: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `smc-pin robots | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

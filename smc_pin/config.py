@@ -140,6 +140,7 @@ class ObserverConfig(_Section):
     q_hat0: Gain | None = None
     dq_hat0: Gain = 0.0
     use_disturbance: bool = True
+    integrator: Literal["euler", "semi_implicit"] = "euler"
 
 
 class ControllerConfig(_Section):

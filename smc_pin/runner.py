@@ -213,6 +213,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
             rho2=oc.rho2,
             disturbance_input=b_d,
             use_disturbance=oc.use_disturbance,
+            integrator=oc.integrator,
         ),
     )
     # Forward Euler of the observer's linear part is stable only if Γ2 T < Γ1 (its discrete poles

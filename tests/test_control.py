@@ -148,3 +148,26 @@ def test_saturate():
     np.testing.assert_array_equal(
         saturate(np.array([200.0, -80.0, 3.0]), np.array([150.0, 75.0, 10.0])), [150, -75, 3]
     )
+
+
+def test_semi_implicit_observer_equals_euler_without_friction_and_is_stable_with_it():
+    def make(integrator, friction):
+        model = DoubleIntegrator()
+        model.friction = np.full(2, friction)
+        obs = SlidingObserver(model, gamma1=100, gamma2=5000, k=10, use_disturbance=False,
+                              integrator=integrator)  # fmt: skip
+        obs.reset([0.0, 0.0], [1.0, -1.0], -10, -100)
+        return obs
+
+    a, b = make("euler", 0.0), make("semi_implicit", 0.0)
+    for _ in range(100):
+        a.step(np.zeros(2), np.ones(2), 1e-3)
+        b.step(np.zeros(2), np.ones(2), 1e-3)
+    np.testing.assert_array_equal(a.dq_hat, b.dq_hat)
+    # friction/inertia = 5000 1/s: Euler's factor 1 - T F / H = -4 diverges, semi-implicit does not
+    stiff_euler, stiff_si = make("euler", 5000.0), make("semi_implicit", 5000.0)
+    for _ in range(50):
+        stiff_euler.step(np.zeros(2), np.zeros(2), 1e-3)
+        stiff_si.step(np.zeros(2), np.zeros(2), 1e-3)
+    assert not np.all(np.abs(stiff_euler.dq_hat) < 1e6)
+    assert np.all(np.abs(stiff_si.dq_hat) < 1.0)

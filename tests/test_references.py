@@ -70,7 +70,9 @@ def test_bad_waypoints():
 def test_limit_check_names_joint_time_and_limit():
     panda = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
     ref = SinusoidReference(np.zeros(7), [0, 0, 0, 0, 0, 0, 0.1], 0.1, 0.0)  # joint4 at 0 > -0.07
-    with pytest.raises(ValueError, match=r"position reference of joint 'panda_joint4' is 0 at t = 0"):
+    with pytest.raises(
+        ValueError, match=r"position reference of joint 'panda_joint4' is 0 at t = 0"
+    ):
         check_limits(ref, T, panda.position_lower, panda.position_upper, panda.velocity_limit,
                      panda.joint_names)  # fmt: skip
     fast = SinusoidReference([0, 0, 0, -1.5, 0, 1.5, 0], [0, 0, 0, 0, 0, 0, 0.5], 1.0, 0.0)
@@ -88,7 +90,9 @@ def test_config_reference_errors():
     assert setup.reference.n == 2
     with pytest.raises(ConfigError, match=r"reference\.waypoints\.q\[1\]: expected 2 values"):
         build_with("reference={waypoints: {t: [0, 1], q: [[0, 0], [1]]}}")
-    with pytest.raises(ConfigError, match=r"reference\.sinusoid\.amplitude: expected a scalar or 2"):
+    with pytest.raises(
+        ConfigError, match=r"reference\.sinusoid\.amplitude: expected a scalar or 2"
+    ):
         build_with("reference={sinusoid: {amplitude: [1, 2, 3], frequency: 1}}")
 
 

@@ -9,6 +9,12 @@
 ``B_d d̂`` term is an extension (eq. 11 has no disturbance estimate) and can be switched off. The
 observer is sampled: each :meth:`step` advances it by one control period with forward Euler,
 which is how it would run on a controller board.
+
+Forward Euler needs ``Γ2 T < Γ1`` (checked by the config) and, through the model term
+``−Ĥ⁻¹F̂ x̂2``, ``T λ_max(Ĥ⁻¹F̂) < 2``. A light joint with viscous friction breaks the second
+(xArm7's last joint: F/H ≈ 14 000 s⁻¹ at T = 1 ms). ``integrator="semi_implicit"`` takes the
+friction term at the new velocity, ``(Ĥ + T F̂) x̂2[k+1] = Ĥ (x̂2[k] + T (...))``, which is
+unconditionally stable in it and equals Euler when F̂ = 0.
 """
 
 from __future__ import annotations
@@ -37,7 +43,11 @@ class SlidingObserver:
         rho2: GainLike = 1.0,
         disturbance_input: Array | None = None,
         use_disturbance: bool = True,
+        integrator: str = "euler",
     ) -> None:
+        if integrator not in ("euler", "semi_implicit"):
+            raise ValueError(f"integrator {integrator!r}: allowed euler, semi_implicit")
+        self.integrator = integrator
         n = model.nv
         self.model = model
         self.n = n
@@ -94,7 +104,16 @@ class SlidingObserver:
         and the model's payload/disturbance estimates ``m_p``, ``d``."""
         d = np.zeros(self.disturbance_input.shape[1]) if d is None else d
         q_hat_dot, dq_hat_dot, theta1_dot, theta2_dot = self.derivatives(q, u, m_p, d)
+        if self.integrator == "semi_implicit" and np.any(self.model.friction):
+            # (H + T F) x̂2⁺ = H (x̂2 + T (x̂2' + H⁻¹ F x̂2)): the friction term at the new velocity
+            H = self.model.mass_matrix(q, m_p)
+            F = self.model.friction
+            explicit = self.dq_hat + dt * dq_hat_dot
+            rhs = H @ explicit + dt * F * self.dq_hat
+            new_dq_hat = np.linalg.solve(H + dt * np.diag(F), rhs)
+        else:
+            new_dq_hat = self.dq_hat + dt * dq_hat_dot
         self.q_hat = self.q_hat + dt * q_hat_dot
-        self.dq_hat = self.dq_hat + dt * dq_hat_dot
+        self.dq_hat = new_dq_hat
         self.theta1 = self.theta1 + dt * theta1_dot
         self.theta2 = self.theta2 + dt * theta2_dot

@@ -62,3 +62,42 @@ def summarize(log: dict[str, Array], *, after: float, torque_limit: Array) -> di
         .tolist(),
         "metrics_after_s": after,
     }
+
+
+def predicted_identification_bias(
+    plant: Any,
+    log: dict[str, Array],
+    disturbance_input: Array,
+    error: float,
+    dt: float,
+    after: float,
+) -> dict[str, Any]:
+    """The bias a uniform relative model error ``error`` puts into p̂, predicted along a run.
+
+    With the controller's model scaled by 1 + e and an accurate observer,
+    Φ p̂ = Φ p − e (H1 a + C1 q̇ + G1 + F q̇), so p̂ − p = −e Φ⁺ (H1 a + C1 q̇ + G1 + F q̇).
+    Returns the predicted and measured errors per sample (t ≥ after), the rms torque error and
+    the condition numbers of Φ.
+    """
+    idx = np.nonzero(log["t"] >= after)[0][:-1]
+    predicted, torque_err, conds = [], [], []
+    for k in idx:
+        q, v = log["q"][k], log["dq"][k]
+        a = (log["dq"][k + 1] - v) / dt
+        tau0 = plant.inverse_dynamics(q, v, a, 0.0)
+        phi = np.column_stack([plant.inverse_dynamics(q, v, a, 1.0) - tau0, -disturbance_input])
+        err = -error * (tau0 + plant.friction * v)
+        predicted.append(np.linalg.lstsq(phi, err, rcond=None)[0])
+        torque_err.append(err)
+        conds.append(np.linalg.cond(phi))
+    pred = np.array(predicted)
+    meas = (log["p_hat"] - log["p_true"])[idx]
+    return {
+        "predicted": pred,
+        "measured": meas,
+        "torque_error_rms": np.sqrt(np.mean(np.square(torque_err), axis=0)),
+        "cond": np.array(conds),
+        "correlation": [
+            float(np.corrcoef(pred[:, j], meas[:, j])[0, 1]) for j in range(pred.shape[1])
+        ],
+    }
