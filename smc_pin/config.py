@@ -28,7 +28,11 @@ from smc_pin.sim.signals import Signal
 SignalText = str | float
 
 
-def _gain_check(test: Any, words: str) -> AfterValidator:
+#: Larger magnitudes are not gains anyone means (a typo, a unit mix-up): refused, not simulated.
+GAIN_LIMIT = 1e6
+
+
+def _gain_check(test: Any, words: str, bounded: bool = True) -> AfterValidator:
     def check(value: float | list[float]) -> float | list[float]:
         values = value if isinstance(value, list) else [value]
         if not values:
@@ -36,26 +40,31 @@ def _gain_check(test: Any, words: str) -> AfterValidator:
         bad = [v for v in values if not test(v)]
         if bad:
             raise ValueError(f"every value must be {words}; {bad[0]} is not")
+        huge = [v for v in values if bounded and abs(v) > GAIN_LIMIT]
+        if huge:
+            raise ValueError(f"{huge[0]:g} is beyond the sane range ±{GAIN_LIMIT:g}")
         return value
 
     return AfterValidator(check)
 
 
+def _finite(v: float) -> bool:
+    return v == v and abs(v) < float("inf")
+
+
 #: A diagonal gain: a scalar for every joint or one value per joint.
-Gain = Annotated[
-    float | list[float], _gain_check(lambda v: v == v and abs(v) < float("inf"), "finite")
-]
+Gain = Annotated[float | list[float], _gain_check(_finite, "finite")]
 PositiveGain = Annotated[
-    float | list[float], _gain_check(lambda v: 0 < v < float("inf"), "positive")
+    float | list[float], _gain_check(lambda v: _finite(v) and v > 0, "positive")
 ]
 NonNegativeGain = Annotated[
-    float | list[float], _gain_check(lambda v: 0 <= v < float("inf"), ">= 0")
+    float | list[float], _gain_check(lambda v: _finite(v) and v >= 0, ">= 0")
 ]
 NegativeGain = Annotated[
-    float | list[float], _gain_check(lambda v: -float("inf") < v < 0, "negative")
+    float | list[float], _gain_check(lambda v: _finite(v) and v < 0, "negative")
 ]
 NonPositiveGain = Annotated[
-    float | list[float], _gain_check(lambda v: -float("inf") < v <= 0, "<= 0")
+    float | list[float], _gain_check(lambda v: _finite(v) and v <= 0, "<= 0")
 ]
 
 
@@ -73,8 +82,14 @@ class RobotConfig(_Section):
         default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3
     )
     payload_inertia: list[list[float]] | None = None
-    friction: Gain | None = None
-    torque_limit: Gain | None = None
+    friction: NonNegativeGain | None = None
+    torque_limit: (
+        Annotated[
+            float | list[float],
+            _gain_check(lambda v: v > 0, "positive (inf for no limit)", bounded=False),
+        ]
+        | None
+    ) = None
     locked_joints: list[str] = Field(default_factory=list)
 
 

@@ -136,6 +136,39 @@ def build_reference(cfg: Config, robot: RobotModel) -> Reference:
     return reference
 
 
+def controller_psi_bound(cfg: Config, n: int) -> str | None:
+    """ψ T must stay well below 1: the sampled PD (ψ², 2ψ) loses stability near ψ T ≈ 0.6."""
+    psi = _vector(cfg.controller.psi, n, "controller.psi")
+    worst = float(np.max(psi)) * cfg.sim.control_dt
+    if worst >= 0.5:
+        return (
+            f"controller.psi: psi * control_dt = {worst:g} (at most 0.5): a sampled loop at "
+            f"{1 / cfg.sim.control_dt:g} Hz cannot hold a {np.max(psi):g} rad/s bandwidth"
+        )
+    return None
+
+
+def _check_signals(cfg: Config, plant: Plant, reference: Reference) -> None:
+    """Every signal finite over the horizon, and the payload mass never negative."""
+    t = np.arange(0.0, cfg.sim.duration + 1e-12, min(cfg.sim.control_dt, 0.01))
+    with np.errstate(all="ignore"):
+        named = [("plant.payload_mass", plant.payload_mass(t))]
+        named += [(f"plant.disturbance[{i}]", s(t)) for i, s in enumerate(plant.disturbance)]
+        kinds = ("", " (velocity)", " (acceleration)")
+        for order, values in zip(kinds, reference.sample(t), strict=True):
+            named.append((f"reference{order}", values))
+    for key, values in named:
+        values = np.broadcast_to(values, t.shape + np.shape(values)[1:])
+        bad = ~np.isfinite(values)
+        if bad.any():
+            k = np.nonzero(bad.reshape(t.size, -1).any(axis=1))[0][0]
+            raise ConfigError(f"{key}: not a finite number at t = {t[k]:.4g} s")
+    m = np.broadcast_to(named[0][1], t.shape)
+    if np.any(m < 0):
+        k = int(np.argmax(m < 0))
+        raise ConfigError(f"plant.payload_mass: negative ({m[k]:.4g} kg) at t = {t[k]:.4g} s")
+
+
 def build(cfg: Config, base_dir: Path) -> Setup:
     """Load the robot and build plant, controller, observer and identifier from ``cfg``."""
     rc = cfg.robot
@@ -197,6 +230,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         dq0=dq0,
         torque_limit=plant_model.torque_limit.copy(),
     )
+    _check_signals(cfg, plant, reference)
 
     # -- observer and controller ---------------------------------------------------------------
     oc = cfg.observer
@@ -226,6 +260,9 @@ def build(cfg: Config, base_dir: Path) -> Setup:
             f"is not below gamma1 = {observer.gamma1[j]:g} (joint {robot.joint_names[j]!r}): the "
             "sampled observer is unstable. Raise gamma1, lower gamma2 or shorten sim.control_dt."
         )
+    fast = controller_psi_bound(cfg, n)
+    if fast is not None:
+        raise ConfigError(fast)
     q_hat0 = q0 if oc.q_hat0 is None else oc.q_hat0
     _guard("observer", lambda: observer.reset(q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0))
     cc = cfg.controller

@@ -110,8 +110,11 @@ def test_ill_conditioned_regression_is_counted_not_a_crash():
 
 
 def test_divergence_is_detected_and_reported():
-    # a PD bandwidth far beyond what a 1 kHz loop can hold, with no torque limit
-    _, result, s = run_case("controller.psi=3000", "robot.torque_limit=1e9", "sim.duration=1")
+    # a bandwidth the observer's estimate cannot support, with no torque limit to save it
+    _, result, s = run_case(
+        "controller.psi=300", "robot.torque_limit=.inf", "sim.duration=1",
+        "identifier.enabled=false",
+    )  # fmt: skip
     assert s["diverged"] and s["steps"] < 1000
     assert "joint" in s["divergence_reason"] and "t =" in s["divergence_reason"]
     assert len(result.log["t"]) == s["steps"]

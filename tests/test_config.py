@@ -80,6 +80,14 @@ def test_schema_errors_name_the_key(overrides, pattern):
         (("robot.locked_joints=[elbow]",), r"robot\.locked_joints: .*no joint 'elbow'"),
         (("identifier.p_min=[5, 0]", "identifier.p_max=[1, 1]"), r"p_min must not exceed p_max"),
         (("observer.gamma2=20000",), r"observer\.gamma2: gamma2 \* control_dt = 20 is not below"),
+        (("controller.psi=1e12",), r"controller\.psi: 1e\+12 is beyond the sane range"),
+        (("controller.psi=600",), r"controller\.psi: psi \* control_dt = 0\.6"),
+        (("plant.payload_mass='1 - t'",), r"plant\.payload_mass: negative .* at t = 1\.001 s"),
+        (("plant.disturbance=['exp(1000*t)']",), r"plant\.disturbance\[0\]: not a finite number"),
+        (
+            ("reference.q=['1/(t-1)', '0']", "reference.check_limits=false"),
+            r"reference: not a finite number at t = 1 s",
+        ),
     ],
 )
 def test_robot_dependent_errors_name_the_key(overrides, pattern):

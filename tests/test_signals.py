@@ -81,6 +81,12 @@ def test_error_names_the_column():
         Signal("1 + sin(t ! 2)")
 
 
-def test_huge_power_is_not_computed_with_integers():
-    # 9**9**9 as an integer would take forever; here it is a float overflow: inf, instantly
-    assert math.isinf(float(Signal("9**9**9")(0.0)))
+@pytest.mark.parametrize("text", ["9**9**9", "log(0)", "1/0", "sqrt(-1)", "(2*3)**999"])
+def test_non_finite_constants_are_rejected_at_parse_time(text):
+    # 9**9**9 as an integer would take forever; as a float it overflows, and is refused at once
+    with pytest.raises(SignalError, match="not a finite number"):
+        Signal(text)
+
+
+def test_signals_that_blow_up_in_time_are_left_to_the_config_check():
+    assert math.isinf(float(Signal("exp(1000*t)")(1.0)))

@@ -192,11 +192,16 @@ class Call(Node):
 
 
 # -- constructors that fold constants, so derivatives stay small ---------------------------------
+class _NonFinite(Exception):
+    """A constant sub-expression that overflows or is undefined (e.g. 9**9**9, log(0))."""
+
+
 def _fold(node: Node) -> Node:
     if not node.depends_on_t() and not isinstance(node, Const):
         value = float(node.evaluate(np.zeros(())))
-        if math.isfinite(value):
-            return Const(value)
+        if not math.isfinite(value):
+            raise _NonFinite(str(node))
+        return Const(value)
     return node
 
 
@@ -382,7 +387,12 @@ def parse(text: str) -> Node:
         raise SignalError(
             f"signal expression is {len(text)} characters long (at most {MAX_LENGTH})"
         )
-    return _Parser(text).parse()
+    try:
+        return _Parser(text).parse()
+    except _NonFinite as exc:
+        raise SignalError(
+            f"signal {text!r}: the constant {exc} is not a finite number (overflow or undefined)"
+        ) from None
 
 
 class Signal:
