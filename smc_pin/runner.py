@@ -190,6 +190,13 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         raise ConfigError(f"{key}: {exc}") from None
     except RobotLoadError as exc:
         raise ConfigError(f"robot.urdf: {exc}") from None
+    missing = robot.missing_meshes()
+    if missing:
+        raise ConfigError(
+            f"robot.urdf: the URDF of {robot.name!r} names {len(missing)} mesh file(s) that do not "
+            f"exist, first {missing[0]!r} (package dirs searched: {robot.package_dirs or 'none'}; "
+            "add the folder holding the package to robot.package_dirs)"
+        )
     n = robot.nv
 
     def closed_form(key: str) -> TwoLinkClosedForm:

@@ -93,8 +93,10 @@ class RobotModel:
         locked_joints: Sequence[str] = (),
         continuous_joints: Sequence[str] = (),
         prepared_xml: str | None = None,
+        source_dir: Path | None = None,
     ) -> None:
         self.model = model
+        self.source_dir = source_dir
         self._prepared_xml = prepared_xml if prepared_xml is not None else urdf_xml
         self.data = model.createData()
         self.name = name
@@ -276,6 +278,30 @@ class RobotModel:
                 return named[-1]
         return frames[-1] if frames else self.model.names[deepest]
 
+    def missing_meshes(self) -> list[str]:
+        """Visual mesh files the URDF names that cannot be found (``package://`` URIs resolve
+        against ``package_dirs``, relative paths against the URDF's folder)."""
+        root = ET.fromstring(self.urdf_xml)
+        missing = []
+        for visual in root.iter("visual"):
+            for mesh in visual.iter("mesh"):
+                name = mesh.get("filename", "")
+                if not self._resolve_mesh(name):
+                    missing.append(name)
+        return missing
+
+    def _resolve_mesh(self, name: str) -> Path | None:
+        if name.startswith("file://"):
+            name = name[len("file://") :]
+        if name.startswith("package://"):
+            rel = name[len("package://") :]
+            candidates = [Path(d) / rel for d in self.package_dirs]
+        else:
+            p = Path(name)
+            base = [self.source_dir] if self.source_dir is not None else []
+            candidates = [p] if p.is_absolute() else [b / p for b in base]
+        return next((c for c in candidates if c.is_file()), None)
+
     def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
         """A kinematic model and the URDF's visual geometry, with the same joints as ``model``.
 
@@ -340,6 +366,7 @@ def load_robot(
         from smc_pin.dynamics.two_link import two_link_urdf
 
         name, xml_text = "two_link", two_link_urdf()
+        source_dir = None
     elif path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
         if not path.is_file():
             raise RobotLoadError(f"URDF file not found: {path}")
@@ -348,10 +375,12 @@ def load_robot(
         except (OSError, UnicodeDecodeError) as exc:
             raise RobotLoadError(f"cannot read URDF file {path}: {exc}") from exc
         name = path.stem
+        source_dir: Path | None = path.resolve().parent
         dirs.append(path.resolve().parent)
     else:
         shipped = find_shipped_robot(text)
         name, xml_text = shipped.name, shipped.urdf.read_text(encoding="utf-8")
+        source_dir = shipped.urdf.parent
         dirs.append(shipped.package_dir)
 
     prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}")
@@ -400,6 +429,7 @@ def load_robot(
             locked_joints=locked,
             continuous_joints=continuous,
             prepared_xml=prepared,
+            source_dir=source_dir,
         )
     except ValueError as exc:
         raise RobotLoadError(f"robot {name!r}: {exc}") from exc

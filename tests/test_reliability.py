@@ -1,0 +1,124 @@
+"""Hostile input and bad luck: clear errors, nothing lost, nothing written, same numbers twice."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from smc_pin import ConfigError, load_robot
+from smc_pin.dynamics.catalog import find_shipped_robot, package_dir
+
+from .conftest import REPO
+from .test_config import build_with
+
+CONFIG = REPO / "configs" / "two_link.yaml"
+
+
+def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "smc_pin.cli", *args], capture_output=True,
+                          text=True, check=False, cwd=cwd)  # fmt: skip
+
+
+def test_urdf_copied_elsewhere_needs_its_package_dir(tmp_path):
+    urdf = tmp_path / "ur5.urdf"
+    shutil.copy(find_shipped_robot("ur5").urdf, urdf)
+    robot = load_robot(urdf, payload_frame="tool0")
+    assert robot.missing_meshes()  # package://example-robot-data/... is not next to the copy
+    with pytest.raises(ConfigError, match=r"robot\.urdf: .*mesh file\(s\) that do not exist"):
+        build_with(f"robot.urdf={urdf}", "robot.payload_frame=tool0",
+                   "reference={sinusoid: {offset: [0, -1.2, 1.3, -1.6, -1.57, 0], "
+                   "amplitude: 0.1, frequency: 0.2, phase: -1.5708}}")  # fmt: skip
+    found = load_robot(urdf, payload_frame="tool0", package_dirs=[package_dir()])
+    assert found.missing_meshes() == []
+    model, geom = found.visual_model()
+    assert model.nq == 6 and len(geom.geometryObjects) > 0
+
+
+def test_missing_relative_mesh_is_named(tmp_path):
+    text = (
+        (REPO / "urdf" / "two_link.urdf")
+        .read_text()
+        .replace('<sphere radius="0.03"/>', '<mesh filename="meshes/tip.stl"/>')
+    )
+    (tmp_path / "arm.urdf").write_text(text)
+    robot = load_robot(tmp_path / "arm.urdf", payload_frame="tip")
+    assert robot.missing_meshes() == ["meshes/tip.stl"]
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "tip.stl").write_bytes(b"solid x\nendsolid x\n")
+    assert robot.missing_meshes() == []
+
+
+@pytest.mark.parametrize(
+    ("args", "pattern"),
+    [
+        (["run", "nope.yaml"], "config file not found"),
+        (["run", str(CONFIG), "--set", "controller.foo=1"], "unknown key"),
+        (["run", str(CONFIG), "--set", "reference.q=['__import__(1)', '0']"], "cannot parse"),
+        (["run", str(CONFIG), "--set", "robot.urdf=/etc/hostname"], "well-formed"),
+        (["view", "/nonexistent"], "not a results folder"),
+    ],
+)
+def test_bad_input_gives_one_paragraph_and_writes_nothing(tmp_path, args, pattern):
+    proc = _cli(*args, "--out", str(tmp_path / "out")) if args[0] == "run" else _cli(*args)
+    assert proc.returncode == 2
+    assert pattern in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_debug_flag_shows_the_traceback(tmp_path):
+    proc = _cli("--debug", "run", "nope.yaml")
+    assert proc.returncode != 0 and "Traceback" in proc.stderr
+
+
+def test_divergence_writes_results_and_exits_nonzero(tmp_path):
+    out = tmp_path / "out"
+    proc = _cli("run", str(CONFIG), "--out", str(out), "-q", "--no-html",
+                "--set", "controller.psi=300", "--set", "robot.torque_limit=.inf",
+                "--set", "identifier.enabled=false", "--set", "sim.duration=1")  # fmt: skip
+    assert proc.returncode == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["diverged"] is True and "t =" in summary["divergence_reason"]
+    log = np.load(out / "log.npz")
+    assert log["t"].shape[0] == summary["steps"] < 1000
+    assert "DIVERGED" in proc.stdout
+
+
+def test_same_config_twice_gives_identical_log_arrays(tmp_path):
+    for name in ("a", "b"):
+        proc = _cli("run", str(CONFIG), "--out", str(tmp_path / name), "-q", "--no-html",
+                    "--set", "sim.duration=2", "--set", "model.seed=7")  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    a, b = np.load(tmp_path / "a" / "log.npz"), np.load(tmp_path / "b" / "log.npz")
+    assert sorted(a.files) == sorted(b.files)
+    for key in a.files:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_seed_covers_the_perturbed_model():
+    a = build_with("model.seed=1").controller_model
+    b = build_with("model.seed=1").controller_model
+    c = build_with("model.seed=2").controller_model
+    q = np.array([0.3, -0.4])
+    assert np.array_equal(a.mass_matrix(q), b.mass_matrix(q))
+    assert not np.array_equal(a.mass_matrix(q), c.mass_matrix(q))
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path):
+    from smc_pin.output.files import write_atomic
+
+    target = tmp_path / "f.bin"
+    target.write_bytes(b"old")
+
+    def boom(fh):
+        fh.write(b"half")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        write_atomic(target, boom)
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["f.bin"]
