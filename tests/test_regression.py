@@ -14,8 +14,10 @@ REFERENCE = np.load(REPO / "tests" / "data" / "reference_runs.npz")
 CASES = {
     "two_link": ("two_link", ["sim.duration=1"]),
     "panda": ("panda", ["sim.duration=0.5"]),
-    "two_link_error": ("two_link", ["sim.duration=1", "model.error=0.1",
-                                    "identifier.pairing=current"]),  # fmt: skip
+    "two_link_error": (
+        "two_link",
+        ["sim.duration=1", "model.error=0.1", "identifier.pairing=current"],
+    ),  # fmt: skip
 }
 
 

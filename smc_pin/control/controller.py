@@ -56,13 +56,10 @@ class AdaptiveSmoothSMC:
         self, q: Array, dq_hat: Array, y_r: Array, dy_r: Array, ddy_r: Array
     ) -> Array:
         """The bracket of eq. (18); also stores Ŝ_c (eq. 12) in ``s_c``."""
-        self.s_c = dq_hat - dy_r + self.psi * (q - y_r)
-        return (
-            -self.psi * self.s_c
-            + self.eta * np.tanh(self.k * self.s_c)
-            + ddy_r
-            - self.psi * (dq_hat - dy_r)
-        )
+        de = dq_hat - dy_r
+        self.s_c = de + self.psi * (q - y_r)
+        # −ψ Ŝ_c + η tanh(k_c Ŝ_c) + ÿ_r − ψ (x̂2 − ẏ_r), with the two ψ terms gathered
+        return self.eta * np.tanh(self.k * self.s_c) + ddy_r - self.psi * (self.s_c + de)
 
     def step(
         self,
@@ -83,10 +80,10 @@ class AdaptiveSmoothSMC:
         u = self.model.inverse_dynamics(q, dq_hat, a_des, m_p) + self.model.friction * dq_hat
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input @ d
-        self.eta = self.eta + dt * (-self.lambda_c * self.eta - self.rho_c * np.abs(self.s_c))
+        self.eta = self.eta - dt * (self.lambda_c * self.eta + self.rho_c * np.abs(self.s_c))
         return u
 
 
 def saturate(u: Array, limit: Array) -> Array:
-    """``|u_i| ≤ u_max,i``."""
-    return np.clip(u, -limit, limit)
+    """``|u_i| ≤ u_max,i`` (two ufuncs: np.clip's wrapper costs more than the clipping)."""
+    return np.minimum(np.maximum(u, -limit), limit)

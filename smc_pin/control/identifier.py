@@ -35,6 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from smc_pin.control.small_linalg import cholesky_solve, equilibrated_rcond
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
@@ -80,23 +81,27 @@ class ProjectedIdentifier:
 
     def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
         """Φ and ω of the linear regression Φ p = ω at one sample."""
-        tau0 = self.model.inverse_dynamics(q, dq_hat, a, 0.0)
-        tau1 = self.model.inverse_dynamics(q, dq_hat, a, 1.0)
-        phi = self._phi.copy()
-        phi[:, 0] = tau1 - tau0
-        omega = u - tau0 - self.model.friction * dq_hat
+        # RNEA is affine in m_p: τ(m) = τ(0) + m φ. Evaluating at the model's current payload m
+        # and at m + 1 gives φ and τ(0) with one payload change instead of two.
+        m = getattr(self.model, "current_payload", 0.0)
+        tau_m = self.model.inverse_dynamics(q, dq_hat, a, m)
+        phi = self._phi  # reused buffer: the disturbance columns never change
+        np.subtract(self.model.inverse_dynamics(q, dq_hat, a, m + 1.0), tau_m, out=phi[:, 0])
+        omega = u - (tau_m - m * phi[:, 0]) - self.model.friction * dq_hat
         return phi, omega
 
     def solve(self, phi: Array, omega: Array) -> Array | None:
-        """The least-squares solution of Φ p = ω, or None when Φ is ill-conditioned."""
-        norms = np.sqrt(np.einsum("ij,ij->j", phi, phi))
-        if not np.all(np.isfinite(norms)) or norms.min() < self.min_column_norm:
+        """The least-squares solution (ΦᵀΦ)⁻¹Φᵀω, or None when Φ is ill-conditioned."""
+        A = (phi.T @ phi).tolist()
+        diag = [A[i][i] for i in range(len(A))]
+        if not all(math.isfinite(x) for x in diag) or min(diag) < self.min_column_norm**2:
             return None
-        sv = np.linalg.svd(phi / norms, compute_uv=False)
-        if sv[-1] < self.min_rcond * sv[0]:
+        if equilibrated_rcond(A) < self.min_rcond:
             return None
-        p = np.linalg.solve(phi.T @ phi, phi.T @ omega)
-        return p if np.all(np.isfinite(p)) else None
+        p = cholesky_solve(A, (phi.T @ omega).tolist())
+        if p is None or not all(math.isfinite(x) for x in p):
+            return None
+        return np.array(p)
 
     def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
@@ -106,7 +111,7 @@ class ProjectedIdentifier:
             self.ill_conditioned_steps += 1
             self.last_well_conditioned = False
         else:
-            self.p_hat = np.clip(p, self.p_min, self.p_max)
+            self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
             self.last_well_conditioned = True
         return self.p_hat
 

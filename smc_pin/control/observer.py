@@ -86,17 +86,17 @@ class SlidingObserver:
         self, q: Array, u: Array, m_p: float, d: Array
     ) -> tuple[Array, Array, Array, Array]:
         """Right-hand sides of eqs. (11), (3), (4) at the current state."""
-        s_o = self.q_hat - q
-        switch = np.tanh(self.k * s_o)
+        s_o = q - self.q_hat  # = −S_o: the gains below enter with their signs folded in
+        switch = np.tanh(self.k * s_o)  # = −tanh(k_o S_o)
         tau = u - self.model.friction * self.dq_hat
         if self.use_disturbance:
             tau = tau + self.disturbance_input @ d
         model_acc = self.model.forward_dynamics(q, self.dq_hat, tau, m_p)
-        dq_hat_dot = -self.gamma2 * s_o + self.theta2 * switch + model_acc
-        q_hat_dot = -self.gamma1 * s_o + self.theta1 * switch + self.dq_hat
+        dq_hat_dot = self.gamma2 * s_o - self.theta2 * switch + model_acc
+        q_hat_dot = self.gamma1 * s_o - self.theta1 * switch + self.dq_hat
         abs_s = np.abs(s_o)
-        theta1_dot = -self.lambda1 * self.theta1 - self.rho1 * abs_s
-        theta2_dot = -self.lambda2 * self.theta2 - self.rho2 * abs_s
+        theta1_dot = -(self.lambda1 * self.theta1 + self.rho1 * abs_s)
+        theta2_dot = -(self.lambda2 * self.theta2 + self.rho2 * abs_s)
         return q_hat_dot, dq_hat_dot, theta1_dot, theta2_dot
 
     def step(self, q: Array, u: Array, dt: float, m_p: float = 0.0, d: Array | None = None) -> None:
@@ -104,7 +104,7 @@ class SlidingObserver:
         and the model's payload/disturbance estimates ``m_p``, ``d``."""
         d = np.zeros(self.disturbance_input.shape[1]) if d is None else d
         q_hat_dot, dq_hat_dot, theta1_dot, theta2_dot = self.derivatives(q, u, m_p, d)
-        if self.integrator == "semi_implicit" and np.any(self.model.friction):
+        if self.integrator == "semi_implicit" and self.model.friction.any():
             # (H + T F) x̂2⁺ = H (x̂2 + T (x̂2' + H⁻¹ F x̂2)): the friction term at the new velocity
             H = self.model.mass_matrix(q, m_p)
             F = self.model.friction

@@ -165,15 +165,20 @@ class RobotModel:
         self._unit_params = np.array(unit.toDynamicParameters())
 
     @property
+    def current_payload(self) -> float:
+        """The payload mass the Pinocchio model holds right now (changing it costs ~2 µs)."""
+        return self._m_p
+
+    @property
     def has_payload(self) -> bool:
         """True when a payload frame was given."""
         return self._payload_joint != 0
 
     def _set_payload(self, m_p: float) -> None:
-        m_p = float(m_p)
-        if m_p == self._m_p:
+        if m_p == self._m_p:  # the hot path: called before every RNEA/ABA/CRBA
             return
-        if not self.has_payload and m_p != 0.0:
+        m_p = float(m_p)
+        if not self._payload_joint and m_p != 0.0:
             raise ValueError(
                 f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
             )

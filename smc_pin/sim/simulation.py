@@ -16,6 +16,7 @@ The loop stops at the first non-finite value or a state beyond ``state_bound`` a
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -80,19 +81,175 @@ def _rk4_step(
     m_p: tuple[float, float, float],
     ext: tuple[Array, Array, Array],
 ) -> tuple[Array, Array]:
-    """One RK4 step of q̈ = H⁻¹(τ + B_d d − F q̇ − C q̇ − G); m_p/ext at t, t + h/2, t + h."""
+    """One RK4 step of q̈ = H⁻¹(τ + B_d d − F q̇ − C q̇ − G); m_p/ext at t, t + h/2, t + h.
+
+    The increments are taken on the velocity alone (k_q of a stage is the v of the stage before),
+    which is the same RK4, with half the array arithmetic.
+    """
     F = model.friction
 
     def acc(qq: Array, vv: Array, i: int) -> Array:
         return model.forward_dynamics(qq, vv, tau + ext[i] - F * vv, m_p[i])
 
-    k1q, k1v = v, acc(q, v, 0)
-    k2q, k2v = v + 0.5 * h * k1v, acc(q + 0.5 * h * k1q, v + 0.5 * h * k1v, 1)
-    k3q, k3v = v + 0.5 * h * k2v, acc(q + 0.5 * h * k2q, v + 0.5 * h * k2v, 1)
-    k4q, k4v = v + h * k3v, acc(q + h * k3q, v + h * k3v, 2)
-    q_next = q + (h / 6.0) * (k1q + 2 * k2q + 2 * k3q + k4q)
-    v_next = v + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+    half = 0.5 * h
+    a1 = acc(q, v, 0)
+    v2 = v + half * a1
+    a2 = acc(q + half * v, v2, 1)
+    v3 = v + half * a2
+    a3 = acc(q + half * v2, v3, 1)
+    v4 = v + h * a3
+    a4 = acc(q + h * v3, v4, 2)
+    q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
+    v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
     return q_next, v_next
+
+
+class ClosedLoop:
+    """One closed-loop run: time-only signals precomputed, the log preallocated.
+
+    :meth:`control` is one control sample (controller, saturation, observer, identifier and the
+    feedback filters), :meth:`advance_plant` integrates the plant over one period, :meth:`run`
+    loops over both. The benchmark times the first two separately.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        controller: AdaptiveSmoothSMC,
+        observer: SlidingObserver,
+        identifier: ProjectedIdentifier | None,
+        feedback: EstimateFilter,
+        observer_feedback: EstimateFilter,
+        reference: Reference,
+        settings: LoopSettings,
+    ) -> None:
+        if settings.pairing not in ("consistent", "current"):
+            raise ValueError(f"pairing {settings.pairing!r}: allowed consistent, current")
+        self.plant, self.controller, self.observer = plant, controller, observer
+        self.identifier, self.feedback, self.observer_feedback = (
+            identifier, feedback, observer_feedback,
+        )  # fmt: skip
+        self.settings = settings
+        self.consistent = settings.pairing == "consistent"
+        T = self.T = settings.control_dt
+        N = self.N = int(round(settings.duration / T))
+        n = plant.model.nv
+        sub = self.substeps = settings.substeps
+        self.h = T / sub
+        tk = np.arange(N) * T
+        # Everything that depends on time alone is evaluated once, vectorised.
+        self.y_r, self.dy_r, self.ddy_r = reference.sample(tk)
+        t_half = np.arange(2 * sub * N + 1) * (self.h / 2)  # every RK4 stage time
+        self.m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
+        d_true = _signals_on(plant.disturbance, t_half)
+        self.ext_true = d_true @ plant.disturbance_input.T  # B_d d(t), (len(t_half), n)
+        n_p = 1 + plant.disturbance_input.shape[1]
+        self.log: dict[str, Array] = {
+            "t": tk,
+            "q_ref": self.y_r,
+            "dq_ref": self.dy_r,
+            "ddq_ref": self.ddy_r,
+            "p_true": np.column_stack([self.m_true[:: 2 * sub][:N], d_true[:: 2 * sub][:N]]),
+            "well_conditioned": np.ones(N, dtype=bool),
+        }
+        for name in ("q", "dq", "q_hat", "dq_hat", "u", "u_cmd", "theta1", "theta2", "eta", "s_c"):
+            self.log[name] = np.full((N, n), np.nan)
+        for name in ("p_hat", "p_fb"):
+            self.log[name] = np.full((N, n_p), np.nan)
+        self.p0 = feedback.value.copy()
+        self.q = plant.q0.astype(np.float64).copy()
+        self.v = plant.dq0.astype(np.float64).copy()
+        self._dq_hat_prev = observer.dq_hat
+
+    @property
+    def bytes_per_step(self) -> int:
+        """Memory of the preallocated log per control sample."""
+        return sum(a.nbytes for a in self.log.values()) // max(self.N, 1)
+
+    def control(self, k: int) -> Array:
+        """Control sample k from the measured q(t_k): returns the applied (saturated) torque."""
+        log, q, T = self.log, self.q, self.T
+        observer, controller, identifier = self.observer, self.controller, self.identifier
+        p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
+        u_cmd = controller.step(
+            q, observer.dq_hat, self.y_r[k], self.dy_r[k], self.ddy_r[k], T, p_ctrl[0], p_ctrl[1:]
+        )
+        u = saturate(u_cmd, self.plant.torque_limit)
+        log["q"][k], log["dq"][k] = q, self.v
+        log["q_hat"][k], log["dq_hat"][k] = observer.q_hat, observer.dq_hat
+        log["theta1"][k], log["theta2"][k] = observer.theta1, observer.theta2
+        log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
+        log["u"][k], log["u_cmd"][k] = u, u_cmd
+        log["p_fb"][k] = p_ctrl
+        log["p_hat"][k] = identifier.p_hat if identifier is not None else self.p0
+
+        dq_hat_k = observer.dq_hat
+        observer.step(q, u, T, p_obs[0], p_obs[1:])
+        if identifier is not None and (self.consistent or k > 0):
+            if self.consistent:
+                a = (observer.dq_hat - dq_hat_k) / T
+            else:
+                a = (dq_hat_k - self._dq_hat_prev) / T
+            p_hat = identifier.step(q, dq_hat_k, a, u)
+            log["well_conditioned"][k] = identifier.last_well_conditioned
+            self.feedback.step(p_hat, T)
+            self.observer_feedback.step(p_hat, T)
+        self._dq_hat_prev = dq_hat_k
+        return u
+
+    def advance_plant(self, k: int, u: Array) -> None:
+        """Integrate the plant over [t_k, t_k + T] with the torque held (RK4, ``substeps``)."""
+        m, ext, h = self.m_true, self.ext_true, self.h
+        base = 2 * self.substeps * k
+        q, v = self.q, self.v
+        for j in range(self.substeps):
+            i = base + 2 * j
+            q, v = _rk4_step(
+                self.plant.model, q, v, u, h, (m[i], m[i + 1], m[i + 2]),
+                (ext[i], ext[i + 1], ext[i + 2]),
+            )  # fmt: skip
+        self.q, self.v = q, v
+
+    def check(self, k: int, u_cmd: Array) -> str:
+        """Why the state after sample k is unacceptable, or ``""``."""
+        bound, obs = self.settings.state_bound, self.observer
+        # Fast path: a sum of squares within bound² puts every entry within the bound, and is
+        # NaN or inf when any entry is; only a failing state pays for the detailed check.
+        q, v, q_hat, dq_hat = self.q, self.v, obs.q_hat, obs.dq_hat
+        energy = float(q @ q) + float(v @ v) + float(q_hat @ q_hat) + float(dq_hat @ dq_hat)
+        if energy <= bound * bound and math.isfinite(float(u_cmd @ u_cmd)):
+            return ""
+        return _check(self.settings.state_bound, float(self.log["t"][k]) + self.T,
+                      self.plant.model.joint_names, {
+            "q": self.q, "dq": self.v, "q_hat": self.observer.q_hat,
+            "dq_hat": self.observer.dq_hat, "u": u_cmd,
+        })  # fmt: skip
+
+    def run(
+        self, callbacks: Sequence[Callable[[int, dict[str, Array]], None]] = ()
+    ) -> SimulationResult:
+        result = SimulationResult(log=self.log, steps=0)
+        start = time.perf_counter()
+        k = 0
+        try:
+            for k in range(self.N):
+                u = self.control(k)
+                self.advance_plant(k, u)
+                result.steps = k + 1
+                reason = self.check(k, self.log["u_cmd"][k])
+                if reason:
+                    result.diverged, result.reason = True, reason
+                    break
+                for callback in callbacks:
+                    callback(k, self.log)
+        except KeyboardInterrupt:
+            result.interrupted = True
+            result.reason = f"interrupted at t = {self.log['t'][k]:.4f} s"
+        result.loop_wall_time_s = time.perf_counter() - start
+        if result.steps < self.N:
+            for key, arr in self.log.items():
+                self.log[key] = arr[: result.steps]
+        return result
 
 
 def simulate(
@@ -111,95 +268,10 @@ def simulate(
     Each callback is called as ``callback(k, log)`` after sample k is logged and integrated
     (progress bars, live viewers).
     """
-    T = settings.control_dt
-    N = int(round(settings.duration / T))
-    n = plant.model.nv
-    sub = settings.substeps
-    h = T / sub
-    tk = np.arange(N) * T
-    # Everything that depends on time alone is evaluated once, vectorised.
-    y_r, dy_r, ddy_r = reference.sample(tk)
-    t_half = np.arange(2 * sub * N + 1) * (h / 2)  # every RK4 stage time
-    m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
-    d_true = _signals_on(plant.disturbance, t_half)
-    ext_true = d_true @ plant.disturbance_input.T  # B_d d(t), (len(t_half), n)
-
-    n_p = 1 + plant.disturbance_input.shape[1]
-    log = {
-        "t": tk.copy(),
-        "q_ref": y_r,
-        "dq_ref": dy_r,
-        "ddq_ref": ddy_r,
-        "p_true": np.column_stack([m_true[:: 2 * sub][:N], d_true[:: 2 * sub][:N]]),
-        "well_conditioned": np.ones(N, dtype=bool),
-    }
-    for name in ("q", "dq", "q_hat", "dq_hat", "u", "u_cmd", "theta1", "theta2", "eta", "s_c"):
-        log[name] = np.full((N, n), np.nan)
-    for name in ("p_hat", "p_fb"):
-        log[name] = np.full((N, n_p), np.nan)
-
-    if settings.pairing not in ("consistent", "current"):
-        raise ValueError(f"pairing {settings.pairing!r}: allowed consistent, current")
-    consistent = settings.pairing == "consistent"
-    p0 = feedback.value.copy()
-    q, v = plant.q0.astype(np.float64).copy(), plant.dq0.astype(np.float64).copy()
-    result = SimulationResult(log=log, steps=0)
-    dq_hat_prev = observer.dq_hat
-    start = time.perf_counter()
-    k = 0
-    try:
-        for k in range(N):
-            p_ctrl, p_obs = feedback.value, observer_feedback.value
-            u_cmd = controller.step(
-                q, observer.dq_hat, y_r[k], dy_r[k], ddy_r[k], T, p_ctrl[0], p_ctrl[1:]
-            )
-            u = saturate(u_cmd, plant.torque_limit)
-            log["q"][k], log["dq"][k] = q, v
-            log["q_hat"][k], log["dq_hat"][k] = observer.q_hat, observer.dq_hat
-            log["theta1"][k], log["theta2"][k] = observer.theta1, observer.theta2
-            log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
-            log["u"][k], log["u_cmd"][k] = u, u_cmd
-            log["p_fb"][k] = p_ctrl
-            log["p_hat"][k] = identifier.p_hat if identifier is not None else p0
-
-            dq_hat_k = observer.dq_hat
-            observer.step(q, u, T, p_obs[0], p_obs[1:])
-            if identifier is not None and (consistent or k > 0):
-                if consistent:
-                    a = (observer.dq_hat - dq_hat_k) / T
-                else:
-                    a = (dq_hat_k - dq_hat_prev) / T
-                p_hat = identifier.step(q, dq_hat_k, a, u)
-                log["well_conditioned"][k] = identifier.last_well_conditioned
-                feedback.step(p_hat, T)
-                observer_feedback.step(p_hat, T)
-            dq_hat_prev = dq_hat_k
-
-            base = 2 * sub * k
-            for j in range(sub):
-                i = base + 2 * j
-                q, v = _rk4_step(
-                    plant.model, q, v, u, h,
-                    (m_true[i], m_true[i + 1], m_true[i + 2]),
-                    (ext_true[i], ext_true[i + 1], ext_true[i + 2]),
-                )  # fmt: skip
-            result.steps = k + 1
-            reason = _check(settings.state_bound, tk[k] + T, plant.model.joint_names, {
-                "q": q, "dq": v, "q_hat": observer.q_hat, "dq_hat": observer.dq_hat, "u": u_cmd,
-            })  # fmt: skip
-            if reason:
-                result.diverged, result.reason = True, reason
-                break
-            for callback in callbacks:
-                callback(k, log)
-    except KeyboardInterrupt:
-        result.interrupted = True
-        result.reason = f"interrupted at t = {tk[k]:.4f} s"
-    result.loop_wall_time_s = time.perf_counter() - start
-    if result.steps < N:
-        for key, arr in log.items():
-            log[key] = arr[: result.steps]
-    return result
+    loop = ClosedLoop(
+        plant, controller, observer, identifier, feedback, observer_feedback, reference, settings
+    )
+    return loop.run(callbacks)
 
 
 def _check(bound: float, t: float, joints: list[str], values: dict[str, Array]) -> str:
