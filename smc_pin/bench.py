@@ -9,6 +9,7 @@ measurement, not a test: it asserts nothing.
 
 from __future__ import annotations
 
+import gc
 import json
 import platform
 import tempfile
@@ -78,6 +79,7 @@ def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str,
     for k in range(warmup):
         loop.advance_plant(k, loop.control(k))
     control, step = np.empty(steps), np.empty(steps)
+    gc.disable()  # as in ClosedLoop.run
     for i, k in enumerate(range(warmup, warmup + steps)):
         t0 = time.perf_counter_ns()
         u = loop.control(k)
@@ -85,6 +87,7 @@ def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str,
         loop.advance_plant(k, u)
         t2 = time.perf_counter_ns()
         control[i], step[i] = t1 - t0, t2 - t0
+    gc.enable()
     floor_control, floor_plant = _floor_ns(
         setup, loop, range(warmup, warmup + steps), loop.substeps
     )
@@ -146,7 +149,9 @@ def _chain_setup(n: int, folder: Path) -> Setup:
     return build(parse_config(data, f"chain{n}"), folder)
 
 
-def run_benchmark(steps: int = 3000, chains: tuple[int, ...] = (2, 6, 12, 24)) -> dict[str, Any]:
+def run_benchmark(
+    steps: int = 3000, chains: tuple[int, ...] = (2, 6, 12, 24, 40)
+) -> dict[str, Any]:
     results: dict[str, Any] = {}
     for name in ("two_link", "ur5", "panda"):
         results[name] = bench_setup(_config_setup(name, ["model.error=0"]), steps=steps)

@@ -70,6 +70,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from smc_pin.bench import main as bench_main
+
+    bench_main(as_json=args.json, steps=args.steps)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="smc-pin",
@@ -117,6 +124,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--all", action="store_true", help="list every shipped URDF, not only short names"
     )
     robots.set_defaults(func=_cmd_robots)
+
+    bench = sub.add_parser("bench", help="step-cost benchmark against the Pinocchio floor")
+    bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    bench.add_argument("--steps", type=int, default=3000, help="timed steps per robot")
+    bench.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -136,12 +136,14 @@ class EstimateFilter:
         self.mode = mode
         self.tau = float(tau)
         self.value = np.asarray(p0, dtype=np.float64).copy()
+        self._dt, self._alpha = 0.0, 0.0
 
     def step(self, p_hat: Array, dt: float) -> Array:
         """Update with the newest estimate; returns the value to feed back."""
         if self.mode == "raw":
             self.value = p_hat.copy()
         elif self.mode == "lowpass":
-            alpha = 1.0 - math.exp(-dt / self.tau)
-            self.value = self.value + alpha * (p_hat - self.value)
+            if dt != self._dt:  # the gain of the exact discretisation, computed once per period
+                self._dt, self._alpha = dt, 1.0 - math.exp(-dt / self.tau)
+            self.value = self.value + self._alpha * (p_hat - self.value)
         return self.value

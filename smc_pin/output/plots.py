@@ -11,10 +11,36 @@ from matplotlib.figure import Figure
 from smc_pin.dynamics.interface import Array
 from smc_pin.output.files import write_atomic
 
+MAX_POINTS = 1500
+
+
+def _envelope(t: Array, y: Array, max_points: int = MAX_POINTS) -> tuple[Array, Array]:
+    """At most ``max_points`` points per curve, keeping each bucket's min and max: a chattering
+    signal keeps its envelope (plain subsampling would hide it), a smooth one looks the same."""
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    buckets = max_points // 2
+    size = n // buckets
+    m = buckets * size
+    tb = t[:m].reshape(buckets, size)
+    yb = y[:m].reshape(buckets, size)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first = np.minimum(lo, hi)
+    second = np.maximum(lo, hi)
+    rows = np.arange(buckets)
+    tt = np.stack([tb[rows, first], tb[rows, second]], axis=1).ravel()
+    yy = np.stack([yb[rows, first], yb[rows, second]], axis=1).ravel()
+    return np.append(tt, t[m:]), np.append(yy, y[m:])
+
+
+def _plot(ax, t: Array, y: Array, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    ax.plot(*_envelope(t, y), *args, **kwargs)
+
 
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
-    return write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    return write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
 
 
 def tracking_figure(
@@ -22,26 +48,27 @@ def tracking_figure(
 ) -> Figure:
     """Fig. 1: q vs y_r, tracking errors, torques with their limits, observer errors."""
     t = log["t"]
-    fig = Figure(figsize=(12, 8), layout="constrained")
+    fig = Figure(figsize=(12, 8))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.92, wspace=0.22, hspace=0.25)
     axes = fig.subplots(2, 2, sharex=True)
     colors = [f"C{i % 10}" for i in range(len(joint_names))]
     ax = axes[0, 0]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
-        ax.plot(t, log["q"][:, i], color=c, label=f"q {name}")
-        ax.plot(t, log["q_ref"][:, i], color=c, ls="--", lw=1, label=f"y_r {name}")
+        _plot(ax, t, log["q"][:, i], color=c, label=f"q {name}")
+        _plot(ax, t, log["q_ref"][:, i], color=c, ls="--", lw=1, label=f"y_r {name}")
     ax.set_ylabel("position (rad)")
     ax.set_title("joint positions and references")
     ax.legend(fontsize=7, ncol=2)
     ax = axes[0, 1]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
-        ax.plot(t, log["q"][:, i] - log["q_ref"][:, i], color=c, label=name)
+        _plot(ax, t, log["q"][:, i] - log["q_ref"][:, i], color=c, label=name)
     ax.set_ylabel("q − y_r (rad)")
     ax.set_title("tracking error")
     ax.set_yscale("symlog", linthresh=1e-4)
     ax.legend(fontsize=7)
     ax = axes[1, 0]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
-        ax.plot(t, log["u"][:, i], color=c, lw=1, label=name)
+        _plot(ax, t, log["u"][:, i], color=c, lw=1, label=name)
         if np.isfinite(torque_limit[i]):
             ax.axhline(torque_limit[i], color=c, ls=":", lw=0.8)
             ax.axhline(-torque_limit[i], color=c, ls=":", lw=0.8)
@@ -51,7 +78,7 @@ def tracking_figure(
     ax.legend(fontsize=7)
     ax = axes[1, 1]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
-        ax.plot(t, log["dq_hat"][:, i] - log["dq"][:, i], color=c, label=f"x̂2 − q̇ {name}")
+        _plot(ax, t, log["dq_hat"][:, i] - log["dq"][:, i], color=c, label=f"x̂2 − q̇ {name}")
         ax.plot(
             t, log["q_hat"][:, i] - log["q"][:, i], color=c, ls="--", lw=1, label=f"x̂1 − q {name}"
         )
@@ -69,13 +96,16 @@ def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
     """Fig. 2: m̂_p vs m_p(t) and d̂ vs d(t) (raw estimate and the fed-back, filtered one)."""
     t = log["t"]
     k = log["p_true"].shape[1] - 1
-    fig = Figure(figsize=(10, 3.2 * (1 + k)), layout="constrained")
+    fig = Figure(figsize=(10, 3.2 * (1 + k)))
+    fig.subplots_adjust(
+        left=0.09, right=0.98, bottom=0.12 / (1 + k), top=1 - 0.1 / (1 + k), hspace=0.15
+    )
     axes = np.atleast_1d(fig.subplots(1 + k, 1, sharex=True))
     labels = ["payload m_p (kg)"] + [f"disturbance d{j + 1} (N·m)" for j in range(k)]
     for j, ax in enumerate(axes):
-        ax.plot(t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate (eq. 32)")
-        ax.plot(t, log["p_fb"][:, j], color="C1", lw=1.2, label="fed back to the controller")
-        ax.plot(t, log["p_true"][:, j], color="k", ls="--", lw=1.2, label="true")
+        _plot(ax, t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate (eq. 32)")
+        _plot(ax, t, log["p_fb"][:, j], color="C1", lw=1.2, label="fed back to the controller")
+        _plot(ax, t, log["p_true"][:, j], color="k", ls="--", lw=1.2, label="true")
         ax.set_ylabel(labels[j])
         ax.legend(fontsize=8)
     axes[-1].set_xlabel("t (s)")

@@ -16,6 +16,7 @@ The loop stops at the first non-finite value or a state beyond ``state_bound`` a
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -231,6 +232,10 @@ class ClosedLoop:
         result = SimulationResult(log=self.log, steps=0)
         start = time.perf_counter()
         k = 0
+        # The loop allocates only short-lived arrays and lists, and holds no cycles: a pause of the
+        # cyclic garbage collector would only add latency spikes (the p99 of the step).
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
         try:
             for k in range(self.N):
                 u = self.control(k)
@@ -245,6 +250,9 @@ class ClosedLoop:
         except KeyboardInterrupt:
             result.interrupted = True
             result.reason = f"interrupted at t = {self.log['t'][k]:.4f} s"
+        finally:
+            if gc_was_enabled:
+                gc.enable()
         result.loop_wall_time_s = time.perf_counter() - start
         if result.steps < self.N:
             for key, arr in self.log.items():

@@ -58,6 +58,11 @@ class RobotScene:
         self.model, self.geom = robot.visual_model()
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
+        self._scales = [
+            np.asarray(obj.meshScale, dtype=float).ravel() for obj in self.geom.geometryObjects
+        ]
+        self._scaled = [not np.allclose(s, 1.0) for s in self._scales]
+        self._names = [obj.name for obj in self.geom.geometryObjects]
         self.ghost = ghost
         loader = MeshcatVisualizer(self.model, None, self.geom)
         loader.initViewer(viewer=vis)
@@ -121,16 +126,18 @@ class RobotScene:
     def _place(self, target: Any, root: str, q: Array, animated: bool) -> None:
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateGeometryPlacements(self.model, self.data, self.geom, self.geom_data)
-        for i, obj in enumerate(self.geom.geometryObjects):
-            T = self.geom_data.oMg[i].homogeneous
-            scale = np.asarray(obj.meshScale, dtype=float).ravel()
-            node = target[f"{root}/visuals/{obj.name}"]
-            if animated:  # animation tracks carry position and rotation; scale is its own track
-                node.set_transform(T)
-                if not np.allclose(scale, 1.0):
-                    node.set_property("scale", "vector3", scale.tolist())
+        for i, name in enumerate(self._names):
+            M = self.geom_data.oMg[i]
+            node = target[f"{root}/visuals/{name}"]
+            if animated:  # animation tracks: position, rotation (x, y, z, w), and scale apart
+                node.set_property("position", "vector3", M.translation.tolist())
+                node.set_property(
+                    "quaternion", "quaternion", pin.Quaternion(M.rotation).coeffs().tolist()
+                )
+                if self._scaled[i]:
+                    node.set_property("scale", "vector3", self._scales[i].tolist())
             else:
-                node.set_transform(T @ np.diag(np.append(scale, 1.0)))
+                node.set_transform(M.homogeneous @ np.diag(np.append(self._scales[i], 1.0)))
 
     def _place_payload(self, target: Any, q: Array, m_p: float, animated: bool) -> None:
         if self.payload_frame_id is None:
@@ -141,7 +148,7 @@ class RobotScene:
         T[:3, 3] = oMf.act(self.robot.payload_com)
         s = max(self.payload_scale(m_p), 1e-6)
         if animated:
-            target["payload"].set_transform(T)
+            target["payload"].set_property("position", "vector3", T[:3, 3].tolist())
             target["payload"].set_property("scale", "vector3", [s, s, s])
         else:
             target["payload"].set_transform(T @ np.diag([s, s, s, 1.0]))
