@@ -70,6 +70,13 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from smc_pin.compare import run_compare
+
+    run_compare(Path(args.config), args.controllers, args.velocity, args.set or [], args.out)
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from smc_pin.bench import main as bench_main
 
@@ -112,6 +119,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to keep the viewer open after the replay (default: until Ctrl-C)",
     )
     view.set_defaults(func=_cmd_view)
+
+    cmp_ = sub.add_parser("compare", help="run several controllers on one scenario")
+    cmp_.add_argument("config", help="YAML config file")
+    cmp_.add_argument(
+        "--controllers",
+        help="comma-separated: adaptive_smc, computed_torque, sign_smc, tanh_smc, slotine_li "
+        "(default: all)",
+    )
+    cmp_.add_argument(
+        "--velocity", help="comma-separated velocity sources: observer, finite_difference, oracle"
+    )
+    cmp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
+    cmp_.add_argument("--out", help="results folder (default runs/<config>-compare-<UTC time>)")
+    cmp_.set_defaults(func=_cmd_compare)
 
     urdf = sub.add_parser("urdf", help="generate a URDF")
     urdf.add_argument("which", choices=["two-link"], help="which robot")

@@ -158,14 +158,40 @@ class ObserverConfig(_Section):
     integrator: Literal["euler", "semi_implicit"] = "euler"
 
 
+CONTROLLER_TYPES = ("adaptive_smc", "computed_torque", "sign_smc", "tanh_smc", "slotine_li")
+
+
 class ControllerConfig(_Section):
-    type: Literal["adaptive_smc"] = "adaptive_smc"
+    type: Literal["adaptive_smc", "computed_torque", "sign_smc", "tanh_smc", "slotine_li"] = (
+        "adaptive_smc"
+    )
     psi: PositiveGain = 20.0
     k: float = Field(1.0, gt=0)
     eta0: NonPositiveGain = -5.0
     lambda_: NonNegativeGain = Field(1.0, alias="lambda")
     rho: NonNegativeGain = 1.0
     disturbance_feedforward: bool = True
+    #: sign_smc / tanh_smc: the constant switching gain K (η ≡ −K), in rad/s²
+    gain: NonNegativeGain = 5.0
+    #: slotine_li: K_D in N·m·s/rad ("auto": ψ_i H_ii(q0)), and the adaptation gains Γ of [m_p, d]
+    kd: NonNegativeGain | Literal["auto"] = "auto"
+    adapt_gamma: NonNegativeGain = 20.0
+
+
+class VelocityConfig(_Section):
+    """Where the controller's velocity comes from."""
+
+    source: Literal["observer", "finite_difference", "oracle"] = "observer"
+    cutoff_hz: float = Field(50.0, gt=0)
+
+
+class SensorConfig(_Section):
+    """Measurement realism; each off by default."""
+
+    noise_std: NonNegativeGain = 0.0  # rad, Gaussian, seeded
+    quantization: NonNegativeGain = 0.0  # rad per encoder count
+    delay: int = Field(0, ge=0, le=1000)  # whole control periods
+    seed: int = 0
 
 
 def _yaml_off(value: Any) -> Any:
@@ -227,6 +253,8 @@ class Config(_Section):
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     identifier: IdentifierConfig = Field(default_factory=IdentifierConfig)
+    velocity: VelocityConfig = Field(default_factory=VelocityConfig)
+    sensor: SensorConfig = Field(default_factory=SensorConfig)
     sim: SimConfig = Field(default_factory=SimConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     viz: VizConfig = Field(default_factory=VizConfig)

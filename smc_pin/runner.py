@@ -20,7 +20,13 @@ import numpy as np
 import yaml
 
 from smc_pin.config import Config, load_config
-from smc_pin.control import AdaptiveSmoothSMC, EstimateFilter, ProjectedIdentifier, SlidingObserver
+from smc_pin.control import (
+    EstimateFilter,
+    ProjectedIdentifier,
+    SlidingModeController,
+    SlidingObserver,
+    SlotineLi,
+)
 from smc_pin.control.gains import diag_gain, disturbance_map
 from smc_pin.dynamics import TwoLinkClosedForm, load_robot
 from smc_pin.dynamics.interface import Array, DynamicsModel
@@ -47,7 +53,7 @@ class Setup:
     robot: RobotModel
     plant: Plant
     controller_model: DynamicsModel
-    controller: AdaptiveSmoothSMC
+    controller: SlidingModeController | SlotineLi
     observer: SlidingObserver
     identifier: ProjectedIdentifier | None
     feedback: EstimateFilter
@@ -169,6 +175,46 @@ def _check_signals(cfg: Config, plant: Plant, reference: Reference) -> None:
         raise ConfigError(f"plant.payload_mass: negative ({m[k]:.4g} kg) at t = {t[k]:.4g} s")
 
 
+def build_controller(
+    cfg: Config, model: DynamicsModel, b_d: Array, q0: Array
+) -> SlidingModeController | SlotineLi:
+    """The controller of ``controller.type`` (every one has ``step``, ``eta`` and ``s_c``)."""
+    cc, n = cfg.controller, model.nv
+    common = dict(
+        psi=cc.psi, disturbance_input=b_d, disturbance_feedforward=cc.disturbance_feedforward
+    )
+    if cc.type == "slotine_li":
+        ic = cfg.identifier
+        k = b_d.shape[1]
+        p0 = ic.p0 if ic.p0 is not None else [0.0] * (1 + k)
+        p_min = ic.p_min if ic.p_min is not None else [0.0] + [-math.inf] * k
+        p_max = ic.p_max if ic.p_max is not None else [math.inf] * (1 + k)
+        if cc.kd == "auto":
+            H = model.mass_matrix(q0, float(p0[0]))
+            kd = diag_gain(cc.psi, n, "psi") * np.diag(H)
+        else:
+            kd = cc.kd
+        return SlotineLi(
+            model, psi=cc.psi, kd=kd, gamma=cc.adapt_gamma, disturbance_input=b_d,
+            p0=p0, p_min=p_min, p_max=p_max,
+        )  # fmt: skip
+    if cc.type == "adaptive_smc":
+        c = SlidingModeController(
+            model, k=cc.k, switching="tanh", adaptive=True, lambda_c=cc.lambda_, rho_c=cc.rho,
+            **common,
+        )  # fmt: skip
+        c.reset(cc.eta0)
+        return c
+    if cc.type == "computed_torque":
+        c = SlidingModeController(model, adaptive=False, **common)
+        c.reset(0.0)
+        return c
+    switching = "sign" if cc.type == "sign_smc" else "tanh"
+    c = SlidingModeController(model, k=cc.k, switching=switching, adaptive=False, **common)
+    c.reset(-np.asarray(cc.gain, dtype=float))
+    return c
+
+
 def build(cfg: Config, base_dir: Path) -> Setup:
     """Load the robot and build plant, controller, observer and identifier from ``cfg``."""
     rc = cfg.robot
@@ -272,20 +318,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         raise ConfigError(fast)
     q_hat0 = q0 if oc.q_hat0 is None else oc.q_hat0
     _guard("observer", lambda: observer.reset(q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0))
-    cc = cfg.controller
-    controller = _guard(
-        "controller",
-        lambda: AdaptiveSmoothSMC(
-            controller_model,
-            psi=cc.psi,
-            k=cc.k,
-            lambda_c=cc.lambda_,
-            rho_c=cc.rho,
-            disturbance_input=b_d,
-            disturbance_feedforward=cc.disturbance_feedforward,
-        ),
-    )
-    _guard("controller", lambda: controller.reset(cc.eta0))
+    controller = _guard("controller", lambda: build_controller(cfg, controller_model, b_d, q0))
 
     # -- identifier ----------------------------------------------------------------------------
     ic = cfg.identifier
@@ -337,6 +370,12 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         substeps=sc.substeps,
         state_bound=sc.state_bound,
         pairing=ic.pairing,
+        velocity_source=cfg.velocity.source,
+        velocity_cutoff_hz=cfg.velocity.cutoff_hz,
+        noise_std=_vector(cfg.sensor.noise_std, n, "sensor.noise_std"),
+        quantization=_vector(cfg.sensor.quantization, n, "sensor.quantization"),
+        delay=cfg.sensor.delay,
+        seed=cfg.sensor.seed,
     )
     resolved = cfg.to_dict()
     resolved["robot"]["urdf"] = urdf

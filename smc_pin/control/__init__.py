@@ -1,13 +1,22 @@
 """Control layer: the paper's observer, controller and identifier (they know nothing of files)."""
 
-from smc_pin.control.controller import AdaptiveSmoothSMC, saturate
+from smc_pin.control.controller import (
+    AdaptiveSmoothSMC,
+    SlidingModeController,
+    computed_torque,
+    saturate,
+)
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
 from smc_pin.control.observer import SlidingObserver
+from smc_pin.control.slotine_li import SlotineLi
 
 __all__ = [
     "AdaptiveSmoothSMC",
     "EstimateFilter",
     "ProjectedIdentifier",
+    "SlidingModeController",
     "SlidingObserver",
+    "SlotineLi",
+    "computed_torque",
     "saturate",
 ]

@@ -1,4 +1,6 @@
-"""Adaptive-gain smooth sliding-mode controller: eqs. (12), (15) and (18) of the paper.
+"""Sliding-mode controllers of the eq. (12), (15), (18) family.
+
+The paper's adaptive-gain smooth sliding-mode controller:
 
     Ŝ_c = x̂2 − ẏ_r + ψ (x1 − y_r)
     η'  = −λ_c η − ρ_c |Ŝ_c|
@@ -8,6 +10,9 @@ The printed eq. (18) closes Ĥ's bracket before ``+ ÿ_r − ψ(x̂2 − ẏ_r)`
 say the whole desired acceleration is multiplied by Ĥ, as above. ``Ĉ x̂2 + Ĝ + Ĥ a`` is one RNEA
 call. With η ≡ 0 the law is computed torque with PD gains ψ², 2ψ. The ``− B_d d̂`` feed-forward
 is an extension of the paper and can be switched off.
+
+The baselines of the same family differ only in the switching term η f(k Ŝ_c): computed torque
+(η ≡ 0), classical SMC (f = sign, constant η) and smooth SMC (f = tanh, constant η).
 """
 
 from __future__ import annotations
@@ -18,20 +23,31 @@ from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
-class AdaptiveSmoothSMC:
-    """State ``eta`` (the diagonal of η, negative); ``s_c`` holds the last sliding surface."""
+class SlidingModeController:
+    """The eq. (18) family: û = model torque + Ĥ [−ψ Ŝ_c + η f(k Ŝ_c) + ÿ_r − ψ (x̂2 − ẏ_r)].
+
+    - ``switching``: f = tanh (the paper's k-tanh) or sign (the classical relay);
+    - ``adaptive``: η follows eq. (15) (the paper's λ-modification) or stays at η(0) (a constant
+      gain; η(0) = 0 gives computed torque with PD gains ψ², 2ψ).
+
+    State ``eta`` (the diagonal of η, ≤ 0); ``s_c`` holds the last sliding surface.
+    """
 
     def __init__(
         self,
         model: DynamicsModel,
         *,
         psi: GainLike,
-        k: float,
+        k: float = 1.0,
+        switching: str = "tanh",
+        adaptive: bool = True,
         lambda_c: GainLike = 1.0,
         rho_c: GainLike = 1.0,
         disturbance_input: Array | None = None,
         disturbance_feedforward: bool = True,
     ) -> None:
+        if switching not in ("tanh", "sign"):
+            raise ValueError(f"switching {switching!r}: allowed tanh, sign")
         n = model.nv
         self.model = model
         self.n = n
@@ -39,6 +55,9 @@ class AdaptiveSmoothSMC:
         if not (k > 0 and np.all(self.psi > 0)):
             raise ValueError("controller gains psi and k must be positive")
         self.k = float(k)
+        self.switching = switching
+        self._switch = np.tanh if switching == "tanh" else np.sign
+        self.adaptive = adaptive
         self.lambda_c = diag_gain(lambda_c, n, "lambda")
         self.rho_c = diag_gain(rho_c, n, "rho")
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
@@ -58,8 +77,8 @@ class AdaptiveSmoothSMC:
         """The bracket of eq. (18); also stores Ŝ_c (eq. 12) in ``s_c``."""
         de = dq_hat - dy_r
         self.s_c = de + self.psi * (q - y_r)
-        # −ψ Ŝ_c + η tanh(k_c Ŝ_c) + ÿ_r − ψ (x̂2 − ẏ_r), with the two ψ terms gathered
-        return self.eta * np.tanh(self.k * self.s_c) + ddy_r - self.psi * (self.s_c + de)
+        # −ψ Ŝ_c + η f(k_c Ŝ_c) + ÿ_r − ψ (x̂2 − ẏ_r), with the two ψ terms gathered
+        return self.eta * self._switch(self.k * self.s_c) + ddy_r - self.psi * (self.s_c + de)
 
     def step(
         self,
@@ -80,8 +99,39 @@ class AdaptiveSmoothSMC:
         u = self.model.inverse_dynamics(q, dq_hat, a_des, m_p) + self.model.friction * dq_hat
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input @ d
-        self.eta = self.eta - dt * (self.lambda_c * self.eta + self.rho_c * np.abs(self.s_c))
+        if self.adaptive:
+            self.eta = self.eta - dt * (self.lambda_c * self.eta + self.rho_c * np.abs(self.s_c))
         return u
+
+
+class AdaptiveSmoothSMC(SlidingModeController):
+    """The paper's controller: k-tanh switching with the adaptive gain of eq. (15)."""
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        psi: GainLike,
+        k: float,
+        lambda_c: GainLike = 1.0,
+        rho_c: GainLike = 1.0,
+        disturbance_input: Array | None = None,
+        disturbance_feedforward: bool = True,
+    ) -> None:
+        super().__init__(
+            model, psi=psi, k=k, switching="tanh", adaptive=True, lambda_c=lambda_c,
+            rho_c=rho_c, disturbance_input=disturbance_input,
+            disturbance_feedforward=disturbance_feedforward,
+        )  # fmt: skip
+
+
+def computed_torque(
+    model: DynamicsModel, *, psi: GainLike, **kwargs: object
+) -> SlidingModeController:
+    """Feedback linearisation with PD gains ψ², 2ψ: the paper's law with η ≡ 0."""
+    c = SlidingModeController(model, psi=psi, adaptive=False, **kwargs)  # type: ignore[arg-type]
+    c.reset(0.0)
+    return c
 
 
 def saturate(u: Array, limit: Array) -> Array:

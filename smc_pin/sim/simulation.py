@@ -28,6 +28,7 @@ from smc_pin.control import AdaptiveSmoothSMC, EstimateFilter, ProjectedIdentifi
 from smc_pin.control.controller import saturate
 from smc_pin.dynamics.interface import Array, DynamicsModel
 from smc_pin.sim.references import Reference
+from smc_pin.sim.sensors import DelayLine, FilteredDifference, PositionSensor
 from smc_pin.sim.signals import Signal
 
 LOG_FIELDS = (
@@ -56,6 +57,12 @@ class LoopSettings:
     substeps: int = 1
     state_bound: float = 1e3
     pairing: str = "consistent"
+    velocity_source: str = "observer"  # observer | finite_difference | oracle
+    velocity_cutoff_hz: float = 50.0
+    noise_std: Array | float = 0.0  # rad, per joint
+    quantization: Array | float = 0.0  # rad per encoder count, per joint
+    delay: int = 0  # whole control periods
+    seed: int = 0
 
 
 @dataclass
@@ -126,6 +133,11 @@ class ClosedLoop:
     ) -> None:
         if settings.pairing not in ("consistent", "current"):
             raise ValueError(f"pairing {settings.pairing!r}: allowed consistent, current")
+        if settings.velocity_source not in ("observer", "finite_difference", "oracle"):
+            raise ValueError(
+                f"velocity source {settings.velocity_source!r}: allowed observer, "
+                "finite_difference, oracle"
+            )
         self.plant, self.controller, self.observer = plant, controller, observer
         self.identifier, self.feedback, self.observer_feedback = (
             identifier, feedback, observer_feedback,
@@ -161,6 +173,29 @@ class ClosedLoop:
         self.q = plant.q0.astype(np.float64).copy()
         self.v = plant.dq0.astype(np.float64).copy()
         self._dq_hat_prev = observer.dq_hat
+        noisy = np.any(np.asarray(settings.noise_std) > 0) or np.any(
+            np.asarray(settings.quantization) > 0
+        )
+        self.sensor = (
+            PositionSensor(
+                np.broadcast_to(settings.noise_std, (n,)),
+                np.broadcast_to(settings.quantization, (n,)),
+                seed=settings.seed,
+            )
+            if noisy
+            else None
+        )
+        self.source = settings.velocity_source
+        self.velocity_filter = (
+            FilteredDifference(settings.velocity_cutoff_hz, self.q)
+            if self.source == "finite_difference"
+            else None
+        )
+        self.delay = DelayLine(settings.delay, n) if settings.delay else None
+        self._previous: tuple[Array, Array, Array] | None = None  # (q_m, v_c, u) of sample k−1
+        if self.sensor is not None or self.source != "observer":
+            self.log["q_meas"] = np.full((N, n), np.nan)
+            self.log["dq_used"] = np.full((N, n), np.nan)
 
     @property
     def bytes_per_step(self) -> int:
@@ -169,14 +204,25 @@ class ClosedLoop:
 
     def control(self, k: int) -> Array:
         """Control sample k from the measured q(t_k): returns the applied (saturated) torque."""
-        log, q, T = self.log, self.q, self.T
+        log, T = self.log, self.T
         observer, controller, identifier = self.observer, self.controller, self.identifier
+        q = self.q if self.sensor is None else self.sensor.measure(self.q)
+        if self.source == "observer":
+            v_c = observer.dq_hat
+        elif self.velocity_filter is not None:
+            v_c = self.velocity_filter.step(q, T)
+        else:  # the true velocity: an oracle, for reference only
+            v_c = self.v
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         u_cmd = controller.step(
-            q, observer.dq_hat, self.y_r[k], self.dy_r[k], self.ddy_r[k], T, p_ctrl[0], p_ctrl[1:]
+            q, v_c, self.y_r[k], self.dy_r[k], self.ddy_r[k], T, p_ctrl[0], p_ctrl[1:]
         )
         u = saturate(u_cmd, self.plant.torque_limit)
-        log["q"][k], log["dq"][k] = q, self.v
+        if self.delay is not None:
+            u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
+        if "q_meas" in log:
+            log["q_meas"][k], log["dq_used"][k] = q, v_c
+        log["q"][k], log["dq"][k] = self.q, self.v
         log["q_hat"][k], log["dq_hat"][k] = observer.q_hat, observer.dq_hat
         log["theta1"][k], log["theta2"][k] = observer.theta1, observer.theta2
         log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
@@ -186,7 +232,17 @@ class ClosedLoop:
 
         dq_hat_k = observer.dq_hat
         observer.step(q, u, T, p_obs[0], p_obs[1:])
-        if identifier is not None and (self.consistent or k > 0):
+        if self.source != "observer":
+            # identification on the velocity the controller uses: the backward difference at k
+            # paired with the sample it was taken from, k − 1 (the "consistent" pairing)
+            if identifier is not None and self._previous is not None:
+                q_prev, v_prev, u_prev = self._previous
+                p_hat = identifier.step(q_prev, v_prev, (v_c - v_prev) / T, u_prev)
+                log["well_conditioned"][k] = identifier.last_well_conditioned
+                self.feedback.step(p_hat, T)
+                self.observer_feedback.step(p_hat, T)
+            self._previous = (q, v_c.copy(), u)
+        elif identifier is not None and (self.consistent or k > 0):
             if self.consistent:
                 a = (observer.dq_hat - dq_hat_k) / T
             else:
