@@ -147,10 +147,17 @@ def _overlay_plots(out: Path, records: list[dict[str, Any]], title: str) -> list
 
     cols = min(n, 3)
     rows_ = math.ceil(n / cols)
+
+    def error(log: dict[str, Any], j: int) -> Any:
+        return np.abs(log["q"][:, j] - log["q_ref"][:, j])
+
+    def torque(log: dict[str, Any], j: int) -> Any:
+        return log["u"][:, j]
+
     for quantity, ylabel, fn in (
-        ("tracking_error", "|q − y_r| (rad)", lambda lg, j: np.abs(lg["q"][:, j] - lg["q_ref"][:, j])),
-        ("torque", "u (N·m)", lambda log, j: log["u"][:, j]),
-    ):  # fmt: skip
+        ("tracking_error", "|q − y_r| (rad)", error),
+        ("torque", "u (N·m)", torque),
+    ):
         fig = Figure(figsize=(5 * cols, 3.2 * rows_))
         fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.88, hspace=0.4, wspace=0.25)
         axes = np.atleast_1d(fig.subplots(rows_, cols, squeeze=False)).ravel()
