@@ -77,6 +77,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from smc_pin.sweep import run_sweep
+
+    return run_sweep(
+        Path(args.config), args.grid or [], args.random or [], args.seeds, args.workers,
+        args.scheduler, args.out, args.keep_runs, args.set or [], args.metric,
+    )  # fmt: skip
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from smc_pin.bench import main as bench_main
 
@@ -133,6 +142,23 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
     cmp_.add_argument("--out", help="results folder (default runs/<config>-compare-<UTC time>)")
     cmp_.set_defaults(func=_cmd_compare)
+
+    sw = sub.add_parser("sweep", help="grids and Monte Carlo draws of runs on Dask")
+    sw.add_argument("config", help="YAML config file")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="a swept key")
+    sw.add_argument(
+        "--random", action="append", metavar="KEY=DIST",
+        help="a random key: uniform(a,b), loguniform(a,b), normal(mu,s), randint(a,b), choice(...)",
+    )  # fmt: skip
+    sw.add_argument("--seeds", type=int, default=0, help="N seeded random draws per grid point")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    where.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    sw.add_argument("--out", help="results folder (re-use it to resume)")
+    sw.add_argument("--keep-runs", action="store_true", help="keep every run's full results")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for all runs")
+    sw.add_argument("--metric", default="tracking_max_max", help="main metric (sweep.md, plots)")
+    sw.set_defaults(func=_cmd_sweep)
 
     urdf = sub.add_parser("urdf", help="generate a URDF")
     urdf.add_argument("which", choices=["two-link"], help="which robot")

@@ -29,7 +29,7 @@ def build_with(*overrides: str):
 @pytest.mark.parametrize(
     ("overrides", "pattern"),
     [
-        (("controller.gain=3",), r"controller\.gain: unknown key \(allowed: type, psi"),
+        (("controller.gains=3",), r"controller\.gains: unknown key \(allowed: type, psi"),
         (("robot.payload=1",), r"robot\.payload: unknown key"),
         (("observer.theta1_0=[-10, 5]",), r"observer\.theta1_0: every value must be negative"),
         (("observer.theta2_0=0",), r"observer\.theta2_0: every value must be negative"),

@@ -1,0 +1,397 @@
+"""``smc-pin sweep``: grids and Monte Carlo draws of runs, executed on Dask's distributed engine.
+
+Each run is a normal run (the config with a set of ``--set`` overrides). Runs are submitted to a
+Dask ``LocalCluster`` (N worker processes on this machine) or to an existing scheduler; the same
+code scales from a laptop to a cluster. Each finished run leaves ``runs/<id>/summary.json`` in
+the output folder (and its full results with ``keep_runs``), so re-running with the same output
+folder skips what is done (resume), and Ctrl-C keeps every finished row.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import json
+import logging
+import math
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from smc_pin.errors import ConfigError, SmcPinError
+from smc_pin.output.files import write_atomic, write_text_atomic
+
+
+# -- the runs --------------------------------------------------------------------------------------
+def split_values(text: str) -> list[str]:
+    """``"1,2,[3,4]"`` -> ``["1", "2", "[3,4]"]``: commas inside brackets or quotes do not split."""
+    items, depth, quote, start = [], 0, "", 0
+    for i, ch in enumerate(text):
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in ("'", '"'):
+            quote = ch
+        elif ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            items.append(text[start:i].strip())
+            start = i + 1
+    items.append(text[start:].strip())
+    return [x for x in items if x]
+
+
+def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:
+    """``["observer.k=5,10", "controller.psi=10,20"]`` -> ``{key: [values...]}`` (values YAML)."""
+    grid: dict[str, list[Any]] = {}
+    for spec in specs:
+        if "=" not in spec:
+            raise ConfigError(f"--grid {spec!r}: expected KEY=V1,V2,...")
+        key, values = spec.split("=", 1)
+        try:
+            parsed = [yaml.safe_load(v) for v in split_values(values)]
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--grid {spec!r}: a value is not valid YAML ({exc})") from None
+        if not parsed:
+            raise ConfigError(f"--grid {spec!r}: no values")
+        grid[key.strip()] = parsed
+    return grid
+
+
+_DIST = re.compile(r"^\s*(uniform|loguniform|normal|randint|choice)\s*\((.*)\)\s*$")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """A random draw for ``--random KEY=DIST``: uniform(a, b), loguniform(a, b), normal(mu, s),
+    randint(a, b) (inclusive), choice(v1, v2, ...). Parsed by a regular expression, never eval."""
+
+    kind: str
+    args: tuple[Any, ...]
+
+    @staticmethod
+    def parse(text: str) -> Distribution:
+        m = _DIST.match(text)
+        if m is None:
+            raise ConfigError(
+                f"--random distribution {text!r}: expected uniform(a, b), loguniform(a, b), "
+                "normal(mu, sigma), randint(a, b) or choice(v1, v2, ...)"
+            )
+        kind = m.group(1)
+        try:
+            args = tuple(yaml.safe_load(x) for x in split_values(m.group(2)))
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--random {text!r}: {exc}") from None
+        numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in args)
+        if kind != "choice" and (len(args) != 2 or not numeric):
+            raise ConfigError(f"--random {text!r}: {kind} takes two numbers")
+        if kind == "loguniform" and not (0 < args[0] < args[1]):
+            raise ConfigError(f"--random {text!r}: loguniform needs 0 < a < b")
+        if kind == "choice" and not args:
+            raise ConfigError(f"--random {text!r}: choice needs at least one value")
+        return Distribution(kind, args)
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        a = self.args
+        if self.kind == "uniform":
+            return float(rng.uniform(a[0], a[1]))
+        if self.kind == "loguniform":
+            return float(math.exp(rng.uniform(math.log(a[0]), math.log(a[1]))))
+        if self.kind == "normal":
+            return float(rng.normal(a[0], a[1]))
+        if self.kind == "randint":
+            return int(rng.integers(int(a[0]), int(a[1]) + 1))
+        return a[int(rng.integers(len(a)))]
+
+
+def parse_random(specs: Sequence[str]) -> dict[str, Distribution]:
+    out = {}
+    for spec in specs:
+        if "=" not in spec:
+            raise ConfigError(
+                f"--random {spec!r}: expected KEY=DIST, e.g. model.error=uniform(0,0.2)"
+            )
+        key, dist = spec.split("=", 1)
+        out[key.strip()] = Distribution.parse(dist)
+    return out
+
+
+def plan_runs(
+    grid: dict[str, list[Any]], random: dict[str, Distribution], seeds: int
+) -> list[dict[str, Any]]:
+    """Every run as {key: value}: the grid's Cartesian product, times ``seeds`` seeded draws.
+
+    Draw i uses ``numpy.random.default_rng(i)`` for the random keys and sets ``sensor.seed = i``,
+    so the same command gives the same runs.
+    """
+    keys = list(grid)
+    combos = [dict(zip(keys, values, strict=True)) for values in itertools.product(*grid.values())]
+    if seeds <= 0 and not random:
+        return combos
+    runs = []
+    for combo in combos:
+        for i in range(max(seeds, 1)):
+            rng = np.random.default_rng(i)
+            run = dict(combo)
+            for key, dist in random.items():
+                run[key] = dist.draw(rng)
+            if seeds > 0:
+                run.setdefault("sensor.seed", i)
+            runs.append(run)
+    return runs
+
+
+def run_id(values: dict[str, Any]) -> str:
+    """A stable name for a run: the hash of its overrides."""
+    text = json.dumps(values, sort_keys=True, default=str)
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()[:12]
+
+
+def overrides_of(values: dict[str, Any]) -> list[str]:
+    return [f"{k}={json.dumps(v)}" for k, v in values.items()]
+
+
+def execute_run(
+    config: str, base_overrides: list[str], values: dict[str, Any], out_dir: str, keep: bool
+) -> dict[str, Any]:
+    """One run (in a Dask worker): returns its row and writes runs/<id>/summary.json."""
+    from smc_pin.config import load_config
+    from smc_pin.runner import build, run, write_results
+
+    rid = run_id(values)
+    folder = Path(out_dir) / "runs" / rid
+    row: dict[str, Any] = {"run": rid, **{f"set:{k}": v for k, v in values.items()}}
+    start = time.perf_counter()
+    try:
+        cfg, base = load_config(Path(config), [*base_overrides, *overrides_of(values)])
+        setup = build(cfg, base)
+        result, summary = run(setup)
+        row["error"] = summary["divergence_reason"] if summary["diverged"] else ""
+        row.update(flatten(summary))
+        if keep:
+            write_results(folder, setup, result, summary)
+    except SmcPinError as exc:
+        row["error"] = str(exc).splitlines()[0]
+        row["diverged"] = None
+    except Exception as exc:  # a bug must not end the sweep: record it on the row
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["diverged"] = None
+    row["run_wall_time_s"] = time.perf_counter() - start
+    write_text_atomic(folder / "summary.json", json.dumps(row, default=_json_default) + "\n")
+    return row
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    return str(x)
+
+
+def flatten(summary: dict[str, Any]) -> dict[str, Any]:
+    """Per-joint lists become ``key[joint]`` columns and ``key_max``; scalars stay."""
+    names = summary.get("joint_names", [])
+    out: dict[str, Any] = {}
+    for key, value in summary.items():
+        if key in ("joint_names", "warnings"):
+            continue
+        if isinstance(value, list):
+            labels = names if len(value) == len(names) else [str(i) for i in range(len(value))]
+            for name, v in zip(labels, value, strict=True):
+                out[f"{key}[{name}]"] = v
+            if value and all(isinstance(v, (int, float)) for v in value):
+                out[f"{key}_max"] = max(value)
+        else:
+            out[key] = value
+    return out
+
+
+# -- execution -------------------------------------------------------------------------------------
+def sweep(
+    config: Path,
+    runs: list[dict[str, Any]],
+    out: Path,
+    *,
+    base_overrides: Sequence[str] = (),
+    workers: int = 2,
+    scheduler: str | None = None,
+    keep_runs: bool = False,
+    progress: bool = True,
+    echo: Callable[[str], None] = print,
+) -> tuple[list[dict[str, Any]], bool]:
+    """Run every planned run on Dask; returns (rows in plan order, interrupted)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows: dict[str, dict[str, Any]] = {}
+    todo = []
+    for values in runs:
+        rid = run_id(values)
+        done = out / "runs" / rid / "summary.json"
+        if done.is_file():
+            rows[rid] = json.loads(done.read_text())
+        else:
+            todo.append(values)
+    if rows:
+        echo(f"resuming: {len(rows)} of {len(runs)} runs already done in {out}")
+    interrupted = False
+    if todo:
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+            )  # fmt: skip
+        client = Client(cluster if cluster is not None else scheduler)
+        futures = []
+        try:
+            futures = [
+                client.submit(execute_run, str(config.resolve()), list(base_overrides), v,
+                              str(out.resolve()), keep_runs, key=f"run-{run_id(v)}", pure=False)
+                for v in todo
+            ]  # fmt: skip
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=len(runs), initial=len(rows), unit="run", desc="sweep")
+            for future in as_completed(futures):
+                row = future.result()
+                rows[row["run"]] = row
+                if bar is not None:
+                    bar.update(1)
+            if bar is not None:
+                bar.close()
+        except KeyboardInterrupt:
+            interrupted = True
+            for f in futures:
+                f.cancel()
+            echo(f"interrupted: {len(rows)} of {len(runs)} runs finished and kept")
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    ordered = [rows[run_id(v)] for v in runs if run_id(v) in rows]
+    return ordered, interrupted
+
+
+# -- reporting -------------------------------------------------------------------------------------
+def write_report(out: Path, rows: list[dict[str, Any]], keys: list[str], metric: str) -> list[Path]:
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    files = [write_text_atomic(out / "sweep.csv", buf.getvalue())]
+    ok = [r for r in rows if not r.get("error") and isinstance(r.get(metric), (int, float))
+          and math.isfinite(r[metric])]  # fmt: skip
+    failed = [r for r in rows if r.get("error")]
+    ok.sort(key=lambda r: r[metric])
+    cols = [f"set:{k}" for k in keys]
+    head = ["run", *cols, metric]
+    head += [h for h in ("tracking_max_max", "control_tv_per_s_max", "payload_error_rms")
+             if h != metric]  # fmt: skip
+    lines = [f"# Sweep: {len(rows)} runs, {len(failed)} failed; sorted by {metric}", ""]
+
+    def table(title: str, sel: list[dict[str, Any]]) -> None:
+        lines.extend([f"## {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)])
+        for r in sel:
+            lines.append("| " + " | ".join(_cell(r.get(h, "")) for h in head) + " |")
+        lines.append("")
+
+    table("Best", ok[:5])
+    table("Worst", ok[::-1][:5])
+    if failed:
+        lines += ["## Failed", "", "| run | " + " | ".join(cols) + " | error |",
+                  "|" + "---|" * (len(cols) + 2)]  # fmt: skip
+        for r in failed:
+            cells = " | ".join(_cell(r.get(c, "")) for c in cols)
+            lines.append(f"| {r['run']} | {cells} | {str(r['error'])[:120]} |")
+    files.append(write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n"))
+    files += _plots(out, ok, keys, metric)
+    return files
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _plots(out: Path, rows: list[dict[str, Any]], keys: list[str], metric: str) -> list[Path]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    paths = []
+    for key in keys:
+        xs, ys = [], []
+        for r in rows:
+            x = r.get(f"set:{key}")
+            if isinstance(x, (int, float)) and not isinstance(x, bool):
+                xs.append(x)
+                ys.append(r[metric])
+        if not xs:
+            continue
+        fig = Figure(figsize=(6, 4))
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        ax.scatter(xs, ys, s=18)
+        ax.set_xlabel(key)
+        ax.set_ylabel(metric)
+        if min(ys) > 0 and max(ys) / min(ys) > 100:
+            ax.set_yscale("log")
+        ax.set_title(f"{metric} against {key}")
+        fig.subplots_adjust(left=0.16, bottom=0.14, right=0.97, top=0.9)
+        name = f"sweep_{re.sub(r'[^A-Za-z0-9_.-]', '_', key)}.png"
+        paths.append(write_atomic(out / name, lambda fh, fig=fig: fig.savefig(fh, format="png")))
+    return paths
+
+
+def run_sweep(
+    config: Path,
+    grid: Sequence[str],
+    random: Sequence[str],
+    seeds: int,
+    workers: int,
+    scheduler: str | None,
+    out: str | Path | None,
+    keep_runs: bool,
+    overrides: Sequence[str],
+    metric: str,
+    echo: Callable[[str], None] = print,
+) -> int:
+    """``smc-pin sweep``: returns the exit code (0, or 130 when interrupted)."""
+    from smc_pin.config import load_config
+
+    grid_values = parse_grid(grid)
+    dists = parse_random(random)
+    if workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    runs = plan_runs(grid_values, dists, seeds)
+    if not runs:
+        raise ConfigError("the sweep has no runs: give --grid, --random or --seeds")
+    load_config(config, list(overrides))  # fail early on a bad base config
+    if out is None:
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        out = Path("runs") / f"{config.stem}-sweep-{stamp}"
+    out = Path(out)
+    echo(f"sweep: {len(runs)} runs -> {out}")
+    rows, interrupted = sweep(
+        config, runs, out, base_overrides=overrides, workers=workers, scheduler=scheduler,
+        keep_runs=keep_runs, echo=echo,
+    )  # fmt: skip
+    keys = list(grid_values) + list(dists)
+    write_report(out, rows, keys, metric)
+    echo((out / "sweep.md").read_text())
+    echo(f"results: {out}")
+    return 130 if interrupted else 0

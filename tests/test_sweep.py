@@ -1,0 +1,123 @@
+"""smc-pin sweep on a Dask LocalCluster: complete, equal to serial runs, failures, resume."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from smc_pin import ConfigError
+from smc_pin.config import load_config
+from smc_pin.runner import build, run
+from smc_pin.sweep import (
+    Distribution,
+    overrides_of,
+    parse_grid,
+    parse_random,
+    plan_runs,
+    run_id,
+    split_values,
+    sweep,
+    write_report,
+)
+
+from .conftest import REPO
+
+CONFIG = REPO / "configs" / "two_link.yaml"
+BASE = ["sim.duration=2.5", "model.error=0"]
+
+
+def test_grid_values_split_outside_brackets():
+    assert split_values("1, 2,[3, 4],'a,b'") == ["1", "2", "[3, 4]", "'a,b'"]
+    grid = parse_grid(["controller.psi=10,20", "plant.q0=[0,0],[0.1,0]"])
+    assert grid == {"controller.psi": [10, 20], "plant.q0": [[0, 0], [0.1, 0]]}
+    with pytest.raises(ConfigError, match="KEY=V1"):
+        parse_grid(["nokey"])
+
+
+def test_random_draws_are_seeded_and_parsed_without_eval():
+    dists = parse_random(["model.error=uniform(0, 0.2)", "observer.k=choice(5, 10)"])
+    a = plan_runs({"controller.psi": [10, 20]}, dists, seeds=3)
+    b = plan_runs({"controller.psi": [10, 20]}, dists, seeds=3)
+    assert a == b and len(a) == 6
+    assert all(0 <= r["model.error"] <= 0.2 and r["observer.k"] in (5, 10) for r in a)
+    assert [r["sensor.seed"] for r in a] == [0, 1, 2, 0, 1, 2]
+    for bad in ["uniform(1)", "__import__('os')", "gauss(0,1)", "loguniform(0, 1)"]:
+        with pytest.raises(ConfigError):
+            Distribution.parse(bad)
+
+
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    runs = plan_runs(parse_grid(["controller.psi=10,20", "observer.gamma2=5000,200000"]), {}, 0)
+    rows, interrupted = sweep(CONFIG, runs, out, base_overrides=BASE, workers=2,
+                              progress=False, echo=lambda s: None)  # fmt: skip
+    return out, runs, rows, interrupted
+
+
+def test_sweep_results_are_complete_and_equal_serial_runs(small_sweep):
+    out, runs, rows, interrupted = small_sweep
+    assert not interrupted and len(rows) == len(runs) == 4
+    good = [r for r in rows if not r["error"]]
+    assert len(good) == 2
+    for row in good:
+        values = {k[4:]: v for k, v in row.items() if k.startswith("set:")}
+        cfg, base = load_config(CONFIG, [*BASE, *overrides_of(values)])
+        _, serial = run(build(cfg, base))
+        assert row["tracking_max_max"] == max(serial["tracking_max"])
+        assert row["payload_error_rms"] == serial["payload_error_rms"]
+        assert (out / "runs" / row["run"] / "summary.json").is_file()
+
+
+def test_a_failing_run_is_a_row_with_its_error(small_sweep):
+    _, _, rows, _ = small_sweep
+    failed = [r for r in rows if r["error"]]
+    assert len(failed) == 2 and all("observer.gamma2" in r["error"] for r in failed)
+    assert all(r["set:observer.gamma2"] == 200000 for r in failed)
+
+
+def test_report_files(small_sweep, tmp_path):
+    out, _, rows, _ = small_sweep
+    files = {p.name for p in write_report(tmp_path, rows, ["controller.psi", "observer.gamma2"],
+                                          "tracking_max_max")}  # fmt: skip
+    assert {"sweep.csv", "sweep.md", "sweep_controller.psi.png"} <= files
+    md = (tmp_path / "sweep.md").read_text()
+    assert "## Best" in md and "## Failed" in md
+
+
+def test_resume_skips_finished_runs(small_sweep):
+    out, runs, rows, _ = small_sweep
+    victim = out / "runs" / rows[0]["run"] / "summary.json"
+    keep = out / "runs" / rows[1]["run"] / "summary.json"
+    victim.unlink()
+    before = keep.stat().st_mtime_ns
+    messages = []
+    again, _ = sweep(CONFIG, runs, out, base_overrides=BASE, workers=1, progress=False,
+                     echo=messages.append)  # fmt: skip
+    assert any("3 of 4 runs already done" in m for m in messages)
+    assert keep.stat().st_mtime_ns == before and victim.is_file()
+    assert [r["run"] for r in again] == [run_id(v) for v in runs]
+
+
+def test_ctrl_c_keeps_the_finished_rows(tmp_path):
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "smc_pin.cli", "sweep", str(CONFIG), "--grid",
+           "controller.psi=10,11,12,13,14,15,16,17,18,19,20,21", "--workers", "1",
+           "--out", str(out), "--set", "sim.duration=4"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(out.glob("runs/*/summary.json"))) < 2:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = (out / "sweep.csv").read_text().strip().splitlines()
+    assert 2 <= len(lines) - 1 < 12
+    finished = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
+    assert all(np.isfinite(r["tracking_max_max"]) for r in finished)
