@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -14,8 +12,9 @@ import numpy as np
 
 from smc_pin.config import CONTROLLER_TYPES, load_config
 from smc_pin.errors import ConfigError
-from smc_pin.output.files import write_atomic, write_text_atomic
+from smc_pin.output.files import write_atomic, write_rows_csv, write_text_atomic
 from smc_pin.runner import build, run
+from smc_pin.sim.metrics import flatten_summary
 
 VELOCITY_SOURCES = ("observer", "finite_difference", "oracle")
 #: The summary metrics that become columns (per-joint ones get one column per joint).
@@ -79,16 +78,8 @@ def _row(record: dict[str, Any]) -> dict[str, Any]:
     summary = record.get("summary")
     if summary is None:
         return row
-    names = record["joint_names"]
-    for key in COLUMNS:
-        value = summary[key]
-        if isinstance(value, list):
-            labels = names if len(value) == len(names) else [str(i) for i in range(len(value))]
-            for name, v in zip(labels, value, strict=True):
-                row[f"{key}[{name}]"] = v
-            row[f"{key}_max"] = max(value) if value else float("nan")
-        else:
-            row[key] = value
+    picked = {key: summary[key] for key in (*COLUMNS, "joint_names")}
+    row.update(flatten_summary(picked))
     return row
 
 
@@ -102,14 +93,7 @@ def write_comparison(out: Path, records: list[dict[str, Any]], title: str) -> li
     """comparison.csv (every column), comparison.md (the headline ones) and overlay plots."""
     out.mkdir(parents=True, exist_ok=True)
     rows = [_row(r) for r in records]
-    fields: list[str] = []
-    for row in rows:
-        fields += [k for k in row if k not in fields]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
-    writer.writeheader()
-    writer.writerows(rows)
-    files = [write_text_atomic(out / "comparison.csv", buf.getvalue())]
+    files = [write_rows_csv(out / "comparison.csv", rows)]
     head = ["run", "tracking_max_max", "tracking_rms_max", "control_tv_per_s_max",
             "max_abs_torque_max", "saturation_fraction_max", "payload_error_rms",
             "disturbance_error_rms_max", "diverged"]  # fmt: skip

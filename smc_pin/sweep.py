@@ -9,9 +9,7 @@ folder skips what is done (resume), and Ctrl-C keeps every finished row.
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import itertools
 import json
 import logging
@@ -27,7 +25,8 @@ import numpy as np
 import yaml
 
 from smc_pin.errors import ConfigError, SmcPinError
-from smc_pin.output.files import write_atomic, write_text_atomic
+from smc_pin.output.files import write_atomic, write_rows_csv, write_text_atomic
+from smc_pin.sim.metrics import flatten_summary
 
 
 # -- the runs --------------------------------------------------------------------------------------
@@ -176,7 +175,7 @@ def execute_run(
         setup = build(cfg, base)
         result, summary = run(setup)
         row["error"] = summary["divergence_reason"] if summary["diverged"] else ""
-        row.update(flatten(summary))
+        row.update(flatten_summary(summary))
         if keep:
             write_results(folder, setup, result, summary)
     except SmcPinError as exc:
@@ -194,24 +193,6 @@ def _json_default(x: Any) -> Any:
     if isinstance(x, np.generic):
         return x.item()
     return str(x)
-
-
-def flatten(summary: dict[str, Any]) -> dict[str, Any]:
-    """Per-joint lists become ``key[joint]`` columns and ``key_max``; scalars stay."""
-    names = summary.get("joint_names", [])
-    out: dict[str, Any] = {}
-    for key, value in summary.items():
-        if key in ("joint_names", "warnings"):
-            continue
-        if isinstance(value, list):
-            labels = names if len(value) == len(names) else [str(i) for i in range(len(value))]
-            for name, v in zip(labels, value, strict=True):
-                out[f"{key}[{name}]"] = v
-            if value and all(isinstance(v, (int, float)) for v in value):
-                out[f"{key}_max"] = max(value)
-        else:
-            out[key] = value
-    return out
 
 
 # -- execution -------------------------------------------------------------------------------------
@@ -285,14 +266,7 @@ def sweep(
 
 # -- reporting -------------------------------------------------------------------------------------
 def write_report(out: Path, rows: list[dict[str, Any]], keys: list[str], metric: str) -> list[Path]:
-    fields: list[str] = []
-    for row in rows:
-        fields += [k for k in row if k not in fields]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
-    writer.writeheader()
-    writer.writerows(rows)
-    files = [write_text_atomic(out / "sweep.csv", buf.getvalue())]
+    files = [write_rows_csv(out / "sweep.csv", rows)]
     ok = [r for r in rows if not r.get("error") and isinstance(r.get(metric), (int, float))
           and math.isfinite(r[metric])]  # fmt: skip
     failed = [r for r in rows if r.get("error")]

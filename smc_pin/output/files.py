@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 
 def write_atomic(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
@@ -36,3 +38,15 @@ def write_atomic(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
 def write_text_atomic(path: Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` whole or not at all."""
     return write_atomic(path, lambda fh: fh.write(text.encode("utf-8")))
+
+
+def write_rows_csv(path: Path, rows: list[dict[str, Any]]) -> Path:
+    """A CSV of dict rows; the columns are every key, in first-seen order (blank where missing)."""
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    return write_text_atomic(path, buf.getvalue())

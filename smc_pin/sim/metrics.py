@@ -64,6 +64,24 @@ def summarize(log: dict[str, Array], *, after: float, torque_limit: Array) -> di
     }
 
 
+def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """Per-joint lists become ``key[joint]`` columns plus ``key_max``; scalars stay as they are."""
+    names = summary.get("joint_names", [])
+    out: dict[str, Any] = {}
+    for key, value in summary.items():
+        if key in ("joint_names", "warnings"):
+            continue
+        if isinstance(value, list):
+            labels = names if len(value) == len(names) else [str(i) for i in range(len(value))]
+            for name, v in zip(labels, value, strict=True):
+                out[f"{key}[{name}]"] = v
+            if value and all(isinstance(v, (int, float)) for v in value):
+                out[f"{key}_max"] = max(value)
+        else:
+            out[key] = value
+    return out
+
+
 def predicted_identification_bias(
     plant: Any,
     log: dict[str, Array],
