@@ -76,14 +76,15 @@ class ProjectedIdentifier:
         self.min_column_norm = float(min_column_norm)
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
-        self._phi = np.empty((n, self.n_p))
+        # column-major, so that the payload column written each sample is contiguous
+        self._phi = np.empty((n, self.n_p), order="F")
         self._phi[:, 1:] = -self.disturbance_input
 
     def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
         """Φ and ω of the linear regression Φ p = ω at one sample."""
         # RNEA is affine in m_p: τ(m) = τ(0) + m φ. Evaluating at the model's current payload m
         # and at m + 1 gives φ and τ(0) with one payload change instead of two.
-        m = getattr(self.model, "current_payload", 0.0)
+        m = self.model.current_payload
         tau_m = self.model.inverse_dynamics(q, dq_hat, a, m)
         phi = self._phi  # reused buffer: the disturbance columns never change
         np.subtract(self.model.inverse_dynamics(q, dq_hat, a, m + 1.0), tau_m, out=phi[:, 0])

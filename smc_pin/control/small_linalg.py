@@ -12,8 +12,20 @@ import numpy as np
 
 
 def cholesky_solve(A: list[list[float]], b: list[float]) -> list[float] | None:
-    """Solve A x = b for a symmetric positive definite A; None if A is not (numerically) SPD."""
+    """Solve A x = b for a symmetric positive definite A; None if A is not (numerically) SPD.
+
+    Closed forms for n = 1 and 2 (one unknown disturbance channel: the paper's case), Cholesky
+    otherwise; the same criterion (positive pivots) everywhere.
+    """
     n = len(b)
+    if n == 1:
+        return [b[0] / A[0][0]] if A[0][0] > 0.0 else None
+    if n == 2:
+        a, c, d = A[0][0], A[0][1], A[1][1]
+        det = a * d - c * c
+        if not (a > 0.0 and det > 0.0):
+            return None
+        return [(d * b[0] - c * b[1]) / det, (a * b[1] - c * b[0]) / det]
     L = [[0.0] * n for _ in range(n)]
     for i in range(n):
         for j in range(i + 1):

@@ -141,6 +141,7 @@ class RobotModel:
         if payload_frame is not None:
             self._attach_payload(payload_frame)
         self._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
+        self._params_buffer = np.empty(10)
         self._m_p = 0.0
 
     # -- payload -----------------------------------------------------------------------------
@@ -182,9 +183,10 @@ class RobotModel:
             raise ValueError(
                 f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
             )
-        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(
-            self._base_params + m_p * self._unit_params
-        )
+        buf = self._params_buffer
+        np.multiply(self._unit_params, m_p, out=buf)
+        buf += self._base_params
+        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(buf)
         self._m_p = m_p
 
     # -- dynamics ----------------------------------------------------------------------------
@@ -260,6 +262,7 @@ class RobotModel:
         twin.friction = self.friction * scale(self.nv)
         twin.torque_limit = self.torque_limit.copy()
         twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
+        twin._params_buffer = np.empty(10)
         twin._m_p = 0.0
         return twin
 

@@ -94,19 +94,16 @@ def _rk4_step(
     The increments are taken on the velocity alone (k_q of a stage is the v of the stage before),
     which is the same RK4, with half the array arithmetic.
     """
-    F = model.friction
-
-    def acc(qq: Array, vv: Array, i: int) -> Array:
-        return model.forward_dynamics(qq, vv, tau + ext[i] - F * vv, m_p[i])
-
+    F, fd = model.friction, model.forward_dynamics
+    u0, u1, u2 = tau + ext[0], tau + ext[1], tau + ext[2]
     half = 0.5 * h
-    a1 = acc(q, v, 0)
+    a1 = fd(q, v, u0 - F * v, m_p[0])
     v2 = v + half * a1
-    a2 = acc(q + half * v, v2, 1)
+    a2 = fd(q + half * v, v2, u1 - F * v2, m_p[1])
     v3 = v + half * a2
-    a3 = acc(q + half * v2, v3, 1)
+    a3 = fd(q + half * v2, v3, u1 - F * v3, m_p[1])
     v4 = v + h * a3
-    a4 = acc(q + h * v3, v4, 2)
+    a4 = fd(q + h * v3, v4, u2 - F * v4, m_p[2])
     q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
     v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
     return q_next, v_next
