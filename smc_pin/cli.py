@@ -11,9 +11,10 @@ from smc_pin.errors import SmcPinError
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from smc_pin.dynamics.two_link import fit_table, format_fit_table, write_two_link_urdf
+    from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
+    from smc_pin.output.files import write_text_atomic
 
-    path = write_two_link_urdf(args.output)
+    path = write_text_atomic(Path(args.output), two_link_urdf())
     print(f"wrote {path}")
     print("Fit of the rigid two-link arm to the paper's eqs. (42)-(45):")
     print(format_fit_table(fit_table()))

@@ -19,7 +19,6 @@ dynamics); the links' COMs are put at their mid-points.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import yourdfpy
@@ -238,10 +237,3 @@ def two_link_urdf(params: TwoLinkParameters | None = None) -> str:
         "     of the paper (see smc_pin/dynamics/two_link.py). Do not edit; regenerate. -->\n"
     )
     return header + xml
-
-
-def write_two_link_urdf(path: str | Path, params: TwoLinkParameters | None = None) -> Path:
-    """Write :func:`two_link_urdf` to ``path`` whole (temporary file, then rename)."""
-    from smc_pin.output.files import write_text_atomic
-
-    return write_text_atomic(Path(path), two_link_urdf(params))
