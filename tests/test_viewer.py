@@ -171,3 +171,19 @@ def test_record_html_for_a_mesh_robot_includes_its_meshes():
     with_ghost = record_html(ur5, log, fps=10)
     without = record_html(ur5, log, fps=10, ghost=False)
     assert len(with_ghost) > 1.5 * len(without) > 3_000_000  # meshes are embedded, twice
+
+
+def test_view_replays_a_saved_run_and_closes(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "smc_pin.cli", "run", str(CONFIG), "--out", str(out), "-q",
+         "--no-html", "--set", "sim.duration=1"], capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run(
+        [sys.executable, "-m", "smc_pin.cli", "view", str(out), "--speed", "20", "--hold", "0"],
+        capture_output=True, text=True, check=False, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    line = next(x for x in proc.stdout.splitlines() if "MeshCat viewer" in x)
+    assert "127.0.0.1" in line and _listening(_port_from(line)) == []
