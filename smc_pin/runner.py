@@ -461,9 +461,13 @@ def default_out_dir(config_path: Path) -> Path:
 
 
 def write_results(
-    out_dir: Path, setup: Setup, result: SimulationResult, summary: dict[str, Any]
+    out_dir: Path,
+    setup: Setup,
+    result: SimulationResult,
+    summary: dict[str, Any],
+    figures: tuple[str, ...] = ("tracking", "identification"),
 ) -> list[Path]:
-    """Write config.yaml, summary.json, log.npz and the two figures, each whole or not at all."""
+    """Write config.yaml, summary.json, log.npz and the figures, each whole or not at all."""
     from smc_pin.output.plots import write_figures
 
     files = [
@@ -477,7 +481,7 @@ def write_results(
     if result.steps > 1:
         title = f"{setup.robot.name}: {out_dir.name}"
         files += write_figures(
-            out_dir, result.log, setup.robot.joint_names, setup.plant.torque_limit, title
+            out_dir, result.log, setup.robot.joint_names, setup.plant.torque_limit, title, figures
         )
     files.append(
         write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
@@ -606,14 +610,33 @@ def run_config_file(
     setup = build(cfg, base)
     setup.resolved["viz"] = cfg.viz.model_dump(mode="json")
     out_dir = prepare_out_dir(out, Path(path))
-    if cfg.viz.meshcat:
-        result, summary = _simulate_live(setup, progress, echo)
-    else:
-        result, summary = run(setup, progress=progress)
-    summary["wall_time_s"] = time.perf_counter() - start
-    files = write_results(out_dir, setup, result, summary)
-    if cfg.viz.html and result.steps > 0:
-        files.append(write_animation(out_dir, setup, result.log))
+    replay = None
+    if cfg.viz.html:
+        from smc_pin.output.background import ReplayWriter
+
+        replay = ReplayWriter(setup.resolved)  # warms up while the loop runs
+    try:
+        if cfg.viz.meshcat:
+            result, summary = _simulate_live(setup, progress, echo)
+        else:
+            result, summary = run(setup, progress=progress)
+        summary["wall_time_s"] = time.perf_counter() - start
+        if replay is not None and result.steps > 0:
+            from threading import Thread
+
+            problem: list[str] = []
+            helper = Thread(target=lambda: problem.append(replay.write(out_dir, result.log)))
+            helper.start()  # the helper process writes the replay while we draw the figures
+        files = write_results(out_dir, setup, result, summary)
+        if replay is not None and result.steps > 0:
+            helper.join()
+            if problem and problem[0]:  # do here what the helper could not
+                echo(f"note: writing the replay in this process ({problem[0]})")
+                write_animation(out_dir, setup, result.log)
+            files.append(out_dir / "animation.html")
+    finally:
+        if replay is not None:
+            replay.close()
     summary["wall_time_s"] = time.perf_counter() - start
     write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     echo(format_summary(summary))

@@ -122,3 +122,24 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
         write_atomic(target, boom)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["f.bin"]
+
+
+def test_replay_helper_reports_its_failure_instead_of_losing_the_replay(tmp_path):
+    from smc_pin.output.background import ReplayWriter
+
+    writer = ReplayWriter({"robot": None})  # a config the helper cannot build
+    try:
+        problem = writer.write(tmp_path, {"t": np.zeros(2)}, timeout=60)
+    finally:
+        writer.close()
+    assert problem and "robot" in problem
+    assert not writer.process.is_alive()
+
+
+def test_run_writes_the_replay_through_the_helper(tmp_path):
+    out = tmp_path / "out"
+    proc = _cli("run", str(CONFIG), "--out", str(out), "-q", "--set", "sim.duration=1")
+    assert proc.returncode == 0, proc.stderr
+    assert "note:" not in proc.stdout  # the helper did it
+    html = (out / "animation.html").read_text()
+    assert "new MeshCat.Viewer" in html and len(html) > 500_000

@@ -182,7 +182,10 @@ def test_view_replays_a_saved_run_and_closes(tmp_path):
     assert proc.returncode == 0, proc.stderr
     proc = subprocess.run(
         [sys.executable, "-m", "smc_pin.cli", "view", str(out), "--speed", "20", "--hold", "0"],
-        capture_output=True, text=True, check=False, timeout=120,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     line = next(x for x in proc.stdout.splitlines() if "MeshCat viewer" in x)

@@ -114,11 +114,22 @@ def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
     return fig
 
 
+FIGURES = ("tracking", "identification")
+
+
 def write_figures(
-    out_dir: Path, log: dict[str, Array], joint_names: list[str], torque_limit: Array, title: str
+    out_dir: Path,
+    log: dict[str, Array],
+    joint_names: list[str],
+    torque_limit: Array,
+    title: str,
+    which: tuple[str, ...] = FIGURES,
 ) -> list[Path]:
-    """Write ``tracking.png`` and ``identification.png`` into ``out_dir``."""
-    return [
-        _save(tracking_figure(log, joint_names, torque_limit, title), out_dir / "tracking.png"),
-        _save(identification_figure(log, title), out_dir / "identification.png"),
-    ]
+    """Write ``tracking.png`` and/or ``identification.png`` into ``out_dir``."""
+    files = []
+    if "tracking" in which:
+        fig = tracking_figure(log, joint_names, torque_limit, title)
+        files.append(_save(fig, out_dir / "tracking.png"))
+    if "identification" in which:
+        files.append(_save(identification_figure(log, title), out_dir / "identification.png"))
+    return files

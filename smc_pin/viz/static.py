@@ -91,7 +91,7 @@ class RecordingWindow:
         ).read_text(encoding="utf-8")
 
         def encode(c: bytes) -> str:
-            raw = gzip.compress(c, compresslevel=9, mtime=0) if compress else c
+            raw = gzip.compress(c, compresslevel=6, mtime=0) if compress else c
             return base64.b64encode(raw).decode("ascii")
 
         feed = ",\n".join(f'"{encode(c)}"' for c in self.commands())
