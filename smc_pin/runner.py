@@ -175,6 +175,15 @@ def _check_signals(cfg: Config, plant: Plant, reference: Reference) -> None:
         raise ConfigError(f"plant.payload_mass: negative ({m[k]:.4g} kg) at t = {t[k]:.4g} s")
 
 
+def parameter_bounds(cfg: Config, k: int) -> tuple[list[float], list[float], list[float]]:
+    """p̂(0), p_min, p_max of [m_p, d1..dk]: the config's, or 0, [0, −inf...], [inf...]."""
+    ic = cfg.identifier
+    p0 = ic.p0 if ic.p0 is not None else [0.0] * (1 + k)
+    p_min = ic.p_min if ic.p_min is not None else [0.0] + [-math.inf] * k
+    p_max = ic.p_max if ic.p_max is not None else [math.inf] * (1 + k)
+    return list(p0), list(p_min), list(p_max)
+
+
 def build_controller(
     cfg: Config, model: DynamicsModel, b_d: Array, q0: Array
 ) -> SlidingModeController | SlotineLi:
@@ -184,11 +193,7 @@ def build_controller(
         psi=cc.psi, disturbance_input=b_d, disturbance_feedforward=cc.disturbance_feedforward
     )
     if cc.type == "slotine_li":
-        ic = cfg.identifier
-        k = b_d.shape[1]
-        p0 = ic.p0 if ic.p0 is not None else [0.0] * (1 + k)
-        p_min = ic.p_min if ic.p_min is not None else [0.0] + [-math.inf] * k
-        p_max = ic.p_max if ic.p_max is not None else [math.inf] * (1 + k)
+        p0, p_min, p_max = parameter_bounds(cfg, b_d.shape[1])
         if cc.kd == "auto":
             H = model.mass_matrix(q0, float(p0[0]))
             kd = diag_gain(cc.psi, n, "psi") * np.diag(H)
@@ -323,9 +328,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     # -- identifier ----------------------------------------------------------------------------
     ic = cfg.identifier
     n_p = 1 + k
-    p0 = ic.p0 if ic.p0 is not None else [0.0] * n_p
-    p_min = ic.p_min if ic.p_min is not None else [0.0] + [-math.inf] * k
-    p_max = ic.p_max if ic.p_max is not None else [math.inf] * n_p
+    p0, p_min, p_max = parameter_bounds(cfg, k)
     for key, arr in (("p0", p0), ("p_min", p_min), ("p_max", p_max)):
         if len(arr) != n_p:
             raise ConfigError(
