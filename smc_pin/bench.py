@@ -61,7 +61,7 @@ def _floor_ns(setup: Setup, loop: ClosedLoop, ks: range, substeps: int) -> tuple
         pin.rnea(model, data, q, v, a)
         t1 = time.perf_counter_ns()
         for _ in range(substeps):
-            for m in (1.0, 1.1, 1.1, 1.2)[:4]:
+            for m in (1.0, 1.1, 1.1, 1.2):  # the four RK4 stages
                 model.inertias[j] = pin.Inertia.FromDynamicParameters(base + m * unit)
                 pin.aba(model, data, q, v, u)
         t2 = time.perf_counter_ns()

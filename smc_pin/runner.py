@@ -21,11 +21,13 @@ import yaml
 
 from smc_pin.config import Config, load_config
 from smc_pin.control import (
+    AdaptiveSmoothSMC,
     EstimateFilter,
     ProjectedIdentifier,
     SlidingModeController,
     SlidingObserver,
     SlotineLi,
+    computed_torque,
 )
 from smc_pin.control.gains import diag_gain, disturbance_map
 from smc_pin.dynamics import TwoLinkClosedForm, load_robot
@@ -204,16 +206,11 @@ def build_controller(
             p0=p0, p_min=p_min, p_max=p_max,
         )  # fmt: skip
     if cc.type == "adaptive_smc":
-        c = SlidingModeController(
-            model, k=cc.k, switching="tanh", adaptive=True, lambda_c=cc.lambda_, rho_c=cc.rho,
-            **common,
-        )  # fmt: skip
+        c = AdaptiveSmoothSMC(model, k=cc.k, lambda_c=cc.lambda_, rho_c=cc.rho, **common)
         c.reset(cc.eta0)
         return c
     if cc.type == "computed_torque":
-        c = SlidingModeController(model, adaptive=False, **common)
-        c.reset(0.0)
-        return c
+        return computed_torque(model, **common)
     switching = "sign" if cc.type == "sign_smc" else "tanh"
     c = SlidingModeController(model, k=cc.k, switching=switching, adaptive=False, **common)
     c.reset(-np.asarray(cc.gain, dtype=float))

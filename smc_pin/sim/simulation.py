@@ -31,11 +31,6 @@ from smc_pin.sim.references import Reference
 from smc_pin.sim.sensors import DelayLine, FilteredDifference, PositionSensor
 from smc_pin.sim.signals import Signal
 
-LOG_FIELDS = (
-    "t", "q", "dq", "q_ref", "dq_ref", "ddq_ref", "q_hat", "dq_hat", "u", "u_cmd", "p_hat",
-    "p_fb", "p_true", "theta1", "theta2", "eta", "s_c", "well_conditioned",
-)  # fmt: skip
-
 
 @dataclass
 class Plant:
