@@ -189,6 +189,17 @@ def execute_run(
     return row
 
 
+def _finished_rows(out: Path, runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """The rows of the planned runs whose ``runs/<id>/summary.json`` exists in ``out``."""
+    rows = {}
+    for values in runs:
+        rid = run_id(values)
+        done = out / "runs" / rid / "summary.json"
+        if done.is_file():
+            rows[rid] = json.loads(done.read_text())
+    return rows
+
+
 def _json_default(x: Any) -> Any:
     if isinstance(x, np.generic):
         return x.item()
@@ -212,15 +223,8 @@ def sweep(
     from dask.distributed import Client, LocalCluster, as_completed
 
     out.mkdir(parents=True, exist_ok=True)
-    rows: dict[str, dict[str, Any]] = {}
-    todo = []
-    for values in runs:
-        rid = run_id(values)
-        done = out / "runs" / rid / "summary.json"
-        if done.is_file():
-            rows[rid] = json.loads(done.read_text())
-        else:
-            todo.append(values)
+    rows = _finished_rows(out, runs)
+    todo = [v for v in runs if run_id(v) not in rows]
     if rows:
         echo(f"resuming: {len(rows)} of {len(runs)} runs already done in {out}")
     interrupted = False
@@ -255,11 +259,15 @@ def sweep(
             interrupted = True
             for f in futures:
                 f.cancel()
-            echo(f"interrupted: {len(rows)} of {len(runs)} runs finished and kept")
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+        if interrupted:
+            # A run can finish in its worker (its summary.json written whole) while its result is
+            # still on the way to this process; the file on disk is the record, so keep it too.
+            rows.update(_finished_rows(out, [v for v in todo if run_id(v) not in rows]))
+            echo(f"interrupted: {len(rows)} of {len(runs)} runs finished and kept")
     ordered = [rows[run_id(v)] for v in runs if run_id(v) in rows]
     return ordered, interrupted
 

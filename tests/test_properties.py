@@ -55,8 +55,11 @@ def mutated_config(draw):
     for _ in range(draw(st.integers(1, 3))):
         path = draw(st.sampled_from(paths))
         node = data
-        for key in path[:-1]:
-            node = node[key] if isinstance(node, (dict, list)) else None
+        for key in path[:-1]:  # an earlier mutation may have replaced part of this path
+            try:
+                node = node[key] if isinstance(node, (dict, list)) else None
+            except (IndexError, KeyError, TypeError):
+                node = None
             if node is None:
                 break
         if isinstance(node, (dict, list)):

@@ -118,6 +118,7 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     lines = (out / "sweep.csv").read_text().strip().splitlines()
-    assert 2 <= len(lines) - 1 < 12
     finished = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
+    # every run that finished on disk is a row, even one whose result was still in flight
+    assert 2 <= len(lines) - 1 == len(finished) < 12
     assert all(np.isfinite(r["tracking_max_max"]) for r in finished)
