@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from smc_pin.config import apply_overrides, load_config, parse_config, read_yaml
+from smc_pin.dynamics.interface import Array
 from smc_pin.runner import Setup, build
 from smc_pin.sim.simulation import ClosedLoop
 
@@ -34,51 +35,55 @@ def _loop(setup: Setup) -> ClosedLoop:
     )  # fmt: skip
 
 
-def _floor_ns(setup: Setup, loop: ClosedLoop, ks: range, substeps: int) -> tuple[float, float]:
-    """Median ns of the bare Pinocchio work of one control step and of one plant period.
+class _Floor:
+    """The bare Pinocchio work of one step, on a private copy of the model.
 
-    Control step: RNEA (controller), ABA (observer), 2 RNEA (identifier, m_p = 0 and 1 kg), and
-    the payload-inertia updates between them (4). Plant: 4 ABA and 3 inertia updates per RK4
-    substep.
+    Control step: RNEA (controller), ABA (observer), 2 RNEA (identifier, at the current payload
+    and 1 kg more), and a payload-inertia update before each (4). Plant: per RK4 substep 4 ABA,
+    each after an inertia update. The copy keeps the timed loop's own model untouched.
     """
-    robot = setup.robot
-    model, data = robot.model, robot.data
-    j = robot._payload_joint
-    base, unit = robot._base_params, robot._unit_params
-    log = loop.log
-    control, plant = [], []
-    for k in ks:
-        q, v, u = log["q"][k], log["dq_hat"][k], log["u"][k]
-        a = log["ddq_ref"][k]
+
+    def __init__(self, setup: Setup, substeps: int) -> None:
+        robot = setup.robot
+        self.model = pin.Model(robot.model)
+        self.data = self.model.createData()
+        self.joint = robot._payload_joint
+        self.base, self.unit = robot._base_params, robot._unit_params
+        self.substeps = substeps
+
+    def time_ns(self, q: Array, v: Array, a: Array, u: Array) -> tuple[int, int]:
+        """(control, plant) ns of the bare calls at one state."""
+        model, data, j = self.model, self.data, self.joint
+        base, unit, inertia = self.base, self.unit, pin.Inertia.FromDynamicParameters
         t0 = time.perf_counter_ns()
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(base + 1.1 * unit)
+        model.inertias[j] = inertia(base + 1.1 * unit)
         pin.rnea(model, data, q, v, a)
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(base + 1.2 * unit)
+        model.inertias[j] = inertia(base + 1.2 * unit)
         pin.aba(model, data, q, v, u)
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(base)
+        model.inertias[j] = inertia(base + 1.2 * unit)
         pin.rnea(model, data, q, v, a)
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(base + unit)
+        model.inertias[j] = inertia(base + 2.2 * unit)
         pin.rnea(model, data, q, v, a)
         t1 = time.perf_counter_ns()
-        for _ in range(substeps):
+        for _ in range(self.substeps):
             for m in (1.0, 1.1, 1.1, 1.2):  # the four RK4 stages
-                model.inertias[j] = pin.Inertia.FromDynamicParameters(base + m * unit)
+                model.inertias[j] = inertia(base + m * unit)
                 pin.aba(model, data, q, v, u)
         t2 = time.perf_counter_ns()
-        control.append(t1 - t0)
-        plant.append(t2 - t1)
-    robot._m_p = float("nan")  # the bare calls changed the payload behind the model's back
-    robot._set_payload(0.0)
-    return float(np.median(control)), float(np.median(plant))
+        return t1 - t0, t2 - t1
 
 
 def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str, float]:
-    """Time ``steps`` samples of a built setup after ``warmup`` samples."""
+    """Time ``steps`` samples of a built setup after ``warmup`` samples; the floor is timed at
+    each sample right after it, so that both see the same machine (these VMs are noisy)."""
     setup.settings.duration = (warmup + steps) * setup.settings.control_dt
     loop = _loop(setup)
     for k in range(warmup):
         loop.advance_plant(k, loop.control(k))
+    floor = _Floor(setup, loop.substeps)
+    log = loop.log
     control, step = np.empty(steps), np.empty(steps)
+    floor_control, floor_plant = np.empty(steps), np.empty(steps)
     gc.disable()  # as in ClosedLoop.run
     for i, k in enumerate(range(warmup, warmup + steps)):
         t0 = time.perf_counter_ns()
@@ -87,11 +92,12 @@ def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str,
         loop.advance_plant(k, u)
         t2 = time.perf_counter_ns()
         control[i], step[i] = t1 - t0, t2 - t0
+        floor_control[i], floor_plant[i] = floor.time_ns(
+            log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
+        )
     gc.enable()
-    floor_control, floor_plant = _floor_ns(
-        setup, loop, range(warmup, warmup + steps), loop.substeps
-    )
-    floor = floor_control + floor_plant
+    fc, fp = float(np.median(floor_control)), float(np.median(floor_plant))
+    floor_ns = fc + fp
     step_med = float(np.median(step))
     return {
         "n": setup.robot.nv,
@@ -99,10 +105,10 @@ def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str,
         "control_p99_us": float(np.percentile(control, 99)) / 1e3,
         "step_us": step_med / 1e3,
         "step_p99_us": float(np.percentile(step, 99)) / 1e3,
-        "floor_control_us": floor_control / 1e3,
-        "floor_us": floor / 1e3,
-        "ratio": step_med / floor,
-        "control_ratio": float(np.median(control)) / floor_control,
+        "floor_control_us": fc / 1e3,
+        "floor_us": floor_ns / 1e3,
+        "ratio": step_med / floor_ns,
+        "control_ratio": float(np.median(control)) / fc,
         "realtime_factor": setup.settings.control_dt * 1e9 / step_med,
         "log_bytes_per_step": float(loop.bytes_per_step),
     }

@@ -307,12 +307,13 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     )
     # Forward Euler of the observer's linear part is stable only if Γ2 T < Γ1 (its discrete poles
     # have |z|² = 1 − Γ1 T + Γ2 T²); the Θ terms help only while they are large.
-    unstable = observer.gamma2 * cfg.sim.control_dt >= observer.gamma1
+    gamma1, gamma2 = observer.gamma
+    unstable = gamma2 * cfg.sim.control_dt >= gamma1
     if np.any(unstable):
         j = int(np.argmax(unstable))
         raise ConfigError(
-            f"observer.gamma2: gamma2 * control_dt = {observer.gamma2[j] * cfg.sim.control_dt:g} "
-            f"is not below gamma1 = {observer.gamma1[j]:g} (joint {robot.joint_names[j]!r}): the "
+            f"observer.gamma2: gamma2 * control_dt = {gamma2[j] * cfg.sim.control_dt:g} "
+            f"is not below gamma1 = {gamma1[j]:g} (joint {robot.joint_names[j]!r}): the "
             "sampled observer is unstable. Raise gamma1, lower gamma2 or shorten sim.control_dt."
         )
     fast = controller_psi_bound(cfg, n)
@@ -348,11 +349,11 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     warnings: list[str] = []
     if ic.enabled and fbo.mode != "off":
         tau_o = 0.0 if fbo.mode == "raw" else fbo.tau
-        weak = tau_o * observer.gamma1 <= 1.0
+        weak = tau_o * gamma1 <= 1.0
         if np.any(weak):
             j = int(np.argmax(weak))
             warnings.append(
-                f"identifier.feedback.observer: tau * gamma1 = {tau_o * observer.gamma1[j]:g} <= 1 "
+                f"identifier.feedback.observer: tau * gamma1 = {tau_o * gamma1[j]:g} <= 1 "
                 f"on joint {robot.joint_names[j]!r}; the observer fed with its own estimate is a "
                 "third-order loop that is stable only for tau > 1/gamma1 (expect chattering)"
             )

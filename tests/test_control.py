@@ -171,3 +171,27 @@ def test_semi_implicit_observer_equals_euler_without_friction_and_is_stable_with
         stiff_si.step(np.zeros(2), np.zeros(2), 1e-3)
     assert not np.all(np.abs(stiff_euler.dq_hat) < 1e6)
     assert np.all(np.abs(stiff_si.dq_hat) < 1.0)
+
+
+def test_gain_adaptation_step_is_forward_euler_of_its_rate_for_any_period():
+    from smc_pin.control.gains import GainAdaptation
+
+    law = GainAdaptation(np.array([2.0, 0.5]), np.array([3.0, 4.0]))
+    theta, s = np.array([-1.0, -2.0]), np.array([0.1, -0.3])
+    for dt in (1e-3, 1e-2, 1e-3):  # the cached coefficients follow a change of period
+        np.testing.assert_allclose(
+            law.step(theta, np.abs(s), dt), theta + dt * law.rate(theta, np.abs(s)), rtol=1e-14
+        )
+    np.testing.assert_allclose(law.rate(theta, np.abs(s)), [2 * 1 - 3 * 0.1, 0.5 * 2 - 4 * 0.3])
+
+
+def test_observer_rows_read_before_a_step_keep_their_values():
+    """The identifier differences x̂2 across a step: a step must not write into the old state."""
+    obs = SlidingObserver(DoubleIntegrator(), gamma1=10, gamma2=100, k=10)
+    obs.reset([0.0, 0.0], [1.0, -1.0], -1.0, -2.0)
+    dq_before, theta_before = obs.dq_hat, obs.theta2
+    kept = dq_before.copy(), theta_before.copy()
+    obs.step(np.array([0.1, 0.2]), np.array([1.0, 2.0]), 1e-3)
+    np.testing.assert_array_equal(dq_before, kept[0])
+    np.testing.assert_array_equal(theta_before, kept[1])
+    assert not np.array_equal(obs.dq_hat, kept[0])

@@ -173,6 +173,19 @@ def test_forward_dynamics_inverts_inverse_dynamics(panda, rng):
     np.testing.assert_allclose(H @ a + panda.bias(q, v, 1.5), tau, atol=1e-9)
 
 
+def test_dynamics_results_survive_the_next_call(panda, rng):
+    """RNEA/ABA results are returned without a copy; they must not be views of pin.Data, which
+    the next call overwrites (the plant's RK4 keeps four ABA results at once)."""
+    q, v, a = _random_state(rng, panda)
+    tau1, acc1 = panda.inverse_dynamics(q, v, a, 0.5), panda.forward_dynamics(q, v, a, 0.5)
+    kept_tau, kept_acc = tau1.copy(), acc1.copy()
+    panda.inverse_dynamics(q, 2 * v, 3 * a, 1.0)
+    panda.forward_dynamics(q, 2 * v, 3 * a, 1.0)
+    np.testing.assert_array_equal(tau1, kept_tau)
+    np.testing.assert_array_equal(acc1, kept_acc)
+    assert tau1.dtype == acc1.dtype == np.float64
+
+
 def test_payload_on_a_joint_frame_equals_payload_on_its_link_frame(rng):
     a = load_robot("ur5", payload_frame="wrist_3_joint", payload_com=(0, 0, 0.1))
     b = load_robot("ur5", payload_frame="wrist_3_link", payload_com=(0, 0, 0.1))

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
@@ -58,8 +58,9 @@ class SlidingModeController:
         self.switching = switching
         self._switch = np.tanh if switching == "tanh" else np.sign
         self.adaptive = adaptive
-        self.lambda_c = diag_gain(lambda_c, n, "lambda")
-        self.rho_c = diag_gain(rho_c, n, "rho")
+        self.adaptation = GainAdaptation(
+            diag_gain(lambda_c, n, "lambda"), diag_gain(rho_c, n, "rho")
+        )
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.disturbance_feedforward = disturbance_feedforward
         self.eta = np.zeros(n)
@@ -99,8 +100,8 @@ class SlidingModeController:
         u = self.model.inverse_dynamics(q, dq_hat, a_des, m_p) + self.model.friction * dq_hat
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input @ d
-        if self.adaptive:
-            self.eta = self.eta - dt * (self.lambda_c * self.eta + self.rho_c * np.abs(self.s_c))
+        if self.adaptive:  # eq. (15)
+            self.eta = self.adaptation.step(self.eta, np.abs(self.s_c), dt)
         return u
 
 

@@ -43,3 +43,30 @@ def disturbance_map(b_d: Sequence[Sequence[float]] | Array | None, n: int, k: in
             f"disturbance_input: expected {n} x {k} (joints x channels), got shape {arr.shape}"
         )
     return arr
+
+
+class GainAdaptation:
+    """The λ-modification law of the paper's adaptive gains, ``θ' = −λ θ − ρ |s|`` (eqs. 3 and 4
+    for the observer's Θ1, Θ2; eq. 15 for the controller's η), sampled by forward Euler:
+
+        θ[k+1] = θ[k] − T (λ θ[k] + ρ |s[k]|) = (1 − T λ) θ[k] − T ρ |s[k]|
+
+    ``lam`` and ``rho`` are arrays of the gain's shape; the two coefficient arrays of the right
+    form are computed once per sampling period T.
+    """
+
+    def __init__(self, lam: Array, rho: Array) -> None:
+        self.lam = np.asarray(lam, dtype=np.float64)
+        self.rho = np.asarray(rho, dtype=np.float64)
+        self._dt = 0.0
+        self._decay = self._gain = self.lam
+
+    def rate(self, theta: Array, abs_s: Array) -> Array:
+        """``θ' = −λ θ − ρ |s|``."""
+        return -(self.lam * theta + self.rho * abs_s)
+
+    def step(self, theta: Array, abs_s: Array, dt: float) -> Array:
+        """θ after one forward-Euler step of length ``dt`` (a new array)."""
+        if dt != self._dt:
+            self._dt, self._decay, self._gain = dt, 1.0 - dt * self.lam, dt * self.rho
+        return self._decay * theta - self._gain * abs_s

@@ -76,38 +76,51 @@ class ProjectedIdentifier:
         self.min_column_norm = float(min_column_norm)
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
-        # column-major, so that the payload column written each sample is contiguous
-        self._phi = np.empty((n, self.n_p), order="F")
-        self._phi[:, 1:] = -self.disturbance_input
+        # [Φ | ω] in one column-major buffer: the columns written each sample are contiguous, the
+        # disturbance columns never change, and one product gives both ΦᵀΦ and Φᵀω
+        self._augmented = np.empty((n, self.n_p + 1), order="F")
+        self._augmented[:, 1 : self.n_p] = -self.disturbance_input
+        self._phi = self._augmented[:, : self.n_p]
+        self._omega = self._augmented[:, self.n_p]
 
     def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
-        """Φ and ω of the linear regression Φ p = ω at one sample."""
+        """Φ and ω of the linear regression Φ p = ω at one sample (views of a buffer that the
+        next call overwrites)."""
         # RNEA is affine in m_p: τ(m) = τ(0) + m φ. Evaluating at the model's current payload m
         # and at m + 1 gives φ and τ(0) with one payload change instead of two.
         m = self.model.current_payload
         tau_m = self.model.inverse_dynamics(q, dq_hat, a, m)
-        phi = self._phi  # reused buffer: the disturbance columns never change
+        phi, omega = self._phi, self._omega
         np.subtract(self.model.inverse_dynamics(q, dq_hat, a, m + 1.0), tau_m, out=phi[:, 0])
-        omega = u - (tau_m - m * phi[:, 0]) - self.model.friction * dq_hat
+        # ω = u − τ(0) − F x̂2, with τ(0) = τ(m) − m φ
+        np.subtract(u, tau_m, out=omega)
+        omega += m * phi[:, 0]
+        omega -= self.model.friction * dq_hat
         return phi, omega
 
     def solve(self, phi: Array, omega: Array) -> Array | None:
         """The least-squares solution (ΦᵀΦ)⁻¹Φᵀω, or None when Φ is ill-conditioned."""
-        A = (phi.T @ phi).tolist()
+        return self._solve_normal((phi.T @ phi).tolist(), (phi.T @ omega).tolist())
+
+    def _solve_normal(self, A: list[list[float]], b: list[float]) -> Array | None:
+        """(ΦᵀΦ) p = Φᵀω from A = ΦᵀΦ and b = Φᵀω, or None when Φ is ill-conditioned."""
         diag = [A[i][i] for i in range(len(A))]
         if not all(math.isfinite(x) for x in diag) or min(diag) < self.min_column_norm**2:
             return None
         if equilibrated_rcond(A) < self.min_rcond:
             return None
-        p = cholesky_solve(A, (phi.T @ omega).tolist())
+        p = cholesky_solve(A, b)
         if p is None or not all(math.isfinite(x) for x in p):
             return None
         return np.array(p)
 
     def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
-        phi, omega = self.regression(q, dq_hat, a, u)
-        p = self.solve(phi, omega)
+        self.regression(q, dq_hat, a, u)
+        # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
+        gram = (self._augmented.T @ self._augmented).tolist()
+        n_p = self.n_p
+        p = self._solve_normal([row[:n_p] for row in gram[:n_p]], [row[n_p] for row in gram[:n_p]])
         if p is None:
             self.ill_conditioned_steps += 1
             self.last_well_conditioned = False

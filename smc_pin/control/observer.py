@@ -23,12 +23,22 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
 class SlidingObserver:
-    """State ``q_hat`` (x̂1), ``dq_hat`` (x̂2), ``theta1``, ``theta2`` (diagonals of Θ1, Θ2)."""
+    """Observer state, each row pair stacked as one (2, n) array so that eqs. (3), (4) and (11) are
+    one array expression each:
+
+    - ``x_hat``: rows x̂1, x̂2 (also readable as ``q_hat``, ``dq_hat``);
+    - ``theta``: rows diag Θ1, diag Θ2 (also readable as ``theta1``, ``theta2``).
+
+    The gains are stacked the same way: ``gamma`` = [Γ1; Γ2], and ``adaptation`` holds
+    [λ1; λ2], [ρ1; ρ2] (eqs. 3, 4). A step replaces the state arrays rather than writing into
+    them, so a row read before a step (e.g. the x̂2[k] of the identifier's finite difference)
+    keeps its value.
+    """
 
     def __init__(
         self,
@@ -51,21 +61,39 @@ class SlidingObserver:
         n = model.nv
         self.model = model
         self.n = n
-        self.gamma1 = diag_gain(gamma1, n, "gamma1")
-        self.gamma2 = diag_gain(gamma2, n, "gamma2")
-        if not (k > 0 and np.all(self.gamma1 > 0) and np.all(self.gamma2 > 0)):
+        self.gamma = np.vstack([diag_gain(gamma1, n, "gamma1"), diag_gain(gamma2, n, "gamma2")])
+        if not (k > 0 and np.all(self.gamma > 0)):
             raise ValueError("observer gains gamma1, gamma2 and k must be positive")
         self.k = float(k)
-        self.lambda1 = diag_gain(lambda1, n, "lambda1")
-        self.lambda2 = diag_gain(lambda2, n, "lambda2")
-        self.rho1 = diag_gain(rho1, n, "rho1")
-        self.rho2 = diag_gain(rho2, n, "rho2")
+        self.adaptation = GainAdaptation(
+            np.vstack([diag_gain(lambda1, n, "lambda1"), diag_gain(lambda2, n, "lambda2")]),
+            np.vstack([diag_gain(rho1, n, "rho1"), diag_gain(rho2, n, "rho2")]),
+        )
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.use_disturbance = use_disturbance
-        self.q_hat = np.zeros(n)
-        self.dq_hat = np.zeros(n)
-        self.theta1 = np.zeros(n)
-        self.theta2 = np.zeros(n)
+        self.x_hat = np.zeros((2, n))
+        self.theta = np.zeros((2, n))
+
+    # the rows by name (views of the current state)
+    @property
+    def q_hat(self) -> Array:
+        """x̂1, the estimate of q."""
+        return self.x_hat[0]
+
+    @property
+    def dq_hat(self) -> Array:
+        """x̂2, the estimate of q̇."""
+        return self.x_hat[1]
+
+    @property
+    def theta1(self) -> Array:
+        """diag Θ1 (eq. 3)."""
+        return self.theta[0]
+
+    @property
+    def theta2(self) -> Array:
+        """diag Θ2 (eq. 4)."""
+        return self.theta[1]
 
     def reset(
         self,
@@ -75,45 +103,45 @@ class SlidingObserver:
         theta2: GainLike,
     ) -> None:
         """Set the initial state; Θ1(0), Θ2(0) must be negative (Remark 1)."""
-        self.q_hat = diag_gain(q_hat, self.n, "q_hat0")
-        self.dq_hat = diag_gain(dq_hat, self.n, "dq_hat0")
-        self.theta1 = diag_gain(theta1, self.n, "theta1_0")
-        self.theta2 = diag_gain(theta2, self.n, "theta2_0")
-        if np.any(self.theta1 >= 0) or np.any(self.theta2 >= 0):
+        self.x_hat = np.vstack([diag_gain(q_hat, self.n, "q_hat0"),
+                                diag_gain(dq_hat, self.n, "dq_hat0")])  # fmt: skip
+        self.theta = np.vstack([diag_gain(theta1, self.n, "theta1_0"),
+                                diag_gain(theta2, self.n, "theta2_0")])  # fmt: skip
+        if np.any(self.theta >= 0):
             raise ValueError("theta1_0 and theta2_0 must be negative (Remark 1 of the paper)")
 
-    def derivatives(
-        self, q: Array, u: Array, m_p: float, d: Array
-    ) -> tuple[Array, Array, Array, Array]:
-        """Right-hand sides of eqs. (11), (3), (4) at the current state."""
-        s_o = q - self.q_hat  # = −S_o: the gains below enter with their signs folded in
+    def derivatives(self, q: Array, u: Array, m_p: float, d: Array) -> tuple[Array, Array]:
+        """Right-hand sides at the current state: ``x_hat_dot`` (rows eq. 11) and ``theta_dot``
+        (rows eqs. 3 and 4), each (2, n)."""
+        x_hat_dot, abs_s = self._estimate_rate(q, u, m_p, d)
+        return x_hat_dot, self.adaptation.rate(self.theta, abs_s)
+
+    def _estimate_rate(self, q: Array, u: Array, m_p: float, d: Array) -> tuple[Array, Array]:
+        """The right-hand side of eq. (11), (2, n), and |S_o|, which drives eqs. (3), (4)."""
+        x_hat, dq_hat = self.x_hat, self.x_hat[1]
+        s_o = q - x_hat[0]  # = −S_o: the gains below enter with their signs folded in
         switch = np.tanh(self.k * s_o)  # = −tanh(k_o S_o)
-        tau = u - self.model.friction * self.dq_hat
+        tau = u - self.model.friction * dq_hat
         if self.use_disturbance:
             tau = tau + self.disturbance_input @ d
-        model_acc = self.model.forward_dynamics(q, self.dq_hat, tau, m_p)
-        dq_hat_dot = self.gamma2 * s_o - self.theta2 * switch + model_acc
-        q_hat_dot = self.gamma1 * s_o - self.theta1 * switch + self.dq_hat
-        abs_s = np.abs(s_o)
-        theta1_dot = -(self.lambda1 * self.theta1 + self.rho1 * abs_s)
-        theta2_dot = -(self.lambda2 * self.theta2 + self.rho2 * abs_s)
-        return q_hat_dot, dq_hat_dot, theta1_dot, theta2_dot
+        model_acc = self.model.forward_dynamics(q, dq_hat, tau, m_p)
+        # x̂1' = Γ1 (−S_o) − Θ1 (−tanh) + x̂2,   x̂2' = Γ2 (−S_o) − Θ2 (−tanh) + model_acc
+        x_hat_dot = self.gamma * s_o - self.theta * switch
+        x_hat_dot[0] += dq_hat
+        x_hat_dot[1] += model_acc
+        return x_hat_dot, np.abs(s_o)
 
     def step(self, q: Array, u: Array, dt: float, m_p: float = 0.0, d: Array | None = None) -> None:
         """Advance one sampling period ``dt`` with the measured ``q``, the applied torque ``u``
         and the model's payload/disturbance estimates ``m_p``, ``d``."""
         d = np.zeros(self.disturbance_input.shape[1]) if d is None else d
-        q_hat_dot, dq_hat_dot, theta1_dot, theta2_dot = self.derivatives(q, u, m_p, d)
+        x_hat_dot, abs_s = self._estimate_rate(q, u, m_p, d)
+        x_hat = self.x_hat + dt * x_hat_dot
         if self.integrator == "semi_implicit" and self.model.friction.any():
             # (H + T F) x̂2⁺ = H (x̂2 + T (x̂2' + H⁻¹ F x̂2)): the friction term at the new velocity
             H = self.model.mass_matrix(q, m_p)
             F = self.model.friction
-            explicit = self.dq_hat + dt * dq_hat_dot
-            rhs = H @ explicit + dt * F * self.dq_hat
-            new_dq_hat = np.linalg.solve(H + dt * np.diag(F), rhs)
-        else:
-            new_dq_hat = self.dq_hat + dt * dq_hat_dot
-        self.q_hat = self.q_hat + dt * q_hat_dot
-        self.dq_hat = new_dq_hat
-        self.theta1 = self.theta1 + dt * theta1_dot
-        self.theta2 = self.theta2 + dt * theta2_dot
+            rhs = H @ x_hat[1] + dt * F * self.x_hat[1]
+            x_hat[1] = np.linalg.solve(H + dt * np.diag(F), rhs)
+        self.x_hat = x_hat
+        self.theta = self.adaptation.step(self.theta, abs_s, dt)

@@ -141,7 +141,6 @@ class RobotModel:
         if payload_frame is not None:
             self._attach_payload(payload_frame)
         self._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
-        self._params_buffer = np.empty(10)
         self._m_p = 0.0
 
     # -- payload -----------------------------------------------------------------------------
@@ -176,17 +175,22 @@ class RobotModel:
         return self._payload_joint != 0
 
     def _set_payload(self, m_p: float) -> None:
-        if m_p == self._m_p:  # the hot path: called before every RNEA/ABA/CRBA
+        """Write the payload-augmented inertia of mass ``m_p`` into the Pinocchio model in place.
+
+        RNEA and ABA test ``m_p != self._m_p`` before calling this (the hot path: most calls
+        keep the payload). The ten dynamic parameters are affine in m_p; forming them with two
+        small temporaries measured faster than ``out=`` into a kept buffer (1.15 vs 1.5 µs).
+        """
+        if m_p == self._m_p:
             return
         m_p = float(m_p)
         if not self._payload_joint and m_p != 0.0:
             raise ValueError(
                 f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
             )
-        buf = self._params_buffer
-        np.multiply(self._unit_params, m_p, out=buf)
-        buf += self._base_params
-        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(buf)
+        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(
+            self._base_params + m_p * self._unit_params
+        )
         self._m_p = m_p
 
     # -- dynamics ----------------------------------------------------------------------------
@@ -213,13 +217,15 @@ class RobotModel:
 
     def inverse_dynamics(self, q: Array, v: Array, a: Array, m_p: float = 0.0) -> Array:
         """H a + C v + G by RNEA (friction excluded)."""
-        self._set_payload(m_p)
-        return np.array(pin.rnea(self.model, self.data, q, v, a))
+        if m_p != self._m_p:
+            self._set_payload(m_p)
+        return pin.rnea(self.model, self.data, q, v, a)  # a new array, not a view of data.tau
 
     def forward_dynamics(self, q: Array, v: Array, tau: Array, m_p: float = 0.0) -> Array:
         """H⁻¹ (tau − C v − G) by ABA (friction excluded: pass ``tau − F v``)."""
-        self._set_payload(m_p)
-        return np.array(pin.aba(self.model, self.data, q, v, tau))
+        if m_p != self._m_p:
+            self._set_payload(m_p)
+        return pin.aba(self.model, self.data, q, v, tau)  # a new array, not a view of data.ddq
 
     def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
         """``H2 a + C2 v + G2``: the torque of a 1 kg payload, the regressor column of m_p."""
@@ -262,7 +268,6 @@ class RobotModel:
         twin.friction = self.friction * scale(self.nv)
         twin.torque_limit = self.torque_limit.copy()
         twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
-        twin._params_buffer = np.empty(10)
         twin._m_p = 0.0
         return twin
 

@@ -87,20 +87,22 @@ def _rk4_step(
     """One RK4 step of q̈ = H⁻¹(τ + B_d d − F q̇ − C q̇ − G); m_p/ext at t, t + h/2, t + h.
 
     The increments are taken on the velocity alone (k_q of a stage is the v of the stage before),
-    which is the same RK4, with half the array arithmetic.
+    which is the same RK4 with half the array arithmetic; and since v2 + v3 = 2v + (h/2)(a1 + a2)
+    and v4 = v + h a3, the position increment v + 2(v2 + v3) + v4 is 6v + h (a1 + a2 + a3).
     """
     F, fd = model.friction, model.forward_dynamics
-    u0, u1, u2 = tau + ext[0], tau + ext[1], tau + ext[2]
+    u1 = tau + ext[1]
     half = 0.5 * h
-    a1 = fd(q, v, u0 - F * v, m_p[0])
+    a1 = fd(q, v, tau + ext[0] - F * v, m_p[0])
     v2 = v + half * a1
     a2 = fd(q + half * v, v2, u1 - F * v2, m_p[1])
     v3 = v + half * a2
     a3 = fd(q + half * v2, v3, u1 - F * v3, m_p[1])
     v4 = v + h * a3
-    a4 = fd(q + h * v3, v4, u2 - F * v4, m_p[2])
-    q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
-    v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+    a4 = fd(q + h * v3, v4, tau + ext[2] - F * v4, m_p[2])
+    a23 = a2 + a3
+    q_next = q + h * (v + (h / 6.0) * (a1 + a23))
+    v_next = v + (h / 6.0) * (a1 + 2.0 * a23 + a4)
     return q_next, v_next
 
 
@@ -148,6 +150,10 @@ class ClosedLoop:
         self.m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
         d_true = _signals_on(plant.disturbance, t_half)
         self.ext_true = d_true @ plant.disturbance_input.T  # B_d d(t), (len(t_half), n)
+        # the plant reads three stage values per RK4 substep: Python floats and a list of rows
+        # index faster than numpy scalars and 2-D slicing
+        self._m_stages: list[float] = self.m_true.tolist()
+        self._ext_stages: list[Array] = list(self.ext_true)
         n_p = 1 + plant.disturbance_input.shape[1]
         self.log: dict[str, Array] = {
             "t": tk,
@@ -248,7 +254,7 @@ class ClosedLoop:
 
     def advance_plant(self, k: int, u: Array) -> None:
         """Integrate the plant over [t_k, t_k + T] with the torque held (RK4, ``substeps``)."""
-        m, ext, h = self.m_true, self.ext_true, self.h
+        m, ext, h = self._m_stages, self._ext_stages, self.h
         base = 2 * self.substeps * k
         q, v = self.q, self.v
         for j in range(self.substeps):
@@ -264,8 +270,8 @@ class ClosedLoop:
         bound, obs = self.settings.state_bound, self.observer
         # Fast path: a sum of squares within bound² puts every entry within the bound, and is
         # NaN or inf when any entry is; only a failing state pays for the detailed check.
-        q, v, q_hat, dq_hat = self.q, self.v, obs.q_hat, obs.dq_hat
-        energy = float(q @ q) + float(v @ v) + float(q_hat @ q_hat) + float(dq_hat @ dq_hat)
+        q, v, x_hat = self.q, self.v, obs.x_hat.ravel()
+        energy = float(q @ q) + float(v @ v) + float(x_hat @ x_hat)
         if energy <= bound * bound and math.isfinite(float(u_cmd @ u_cmd)):
             return ""
         return _check(self.settings.state_bound, float(self.log["t"][k]) + self.T,
