@@ -3,17 +3,20 @@
 ``smc-pin bench`` (or ``python benchmarks/bench_step.py``) prints, per robot, the median and p99
 of the control step (observer + controller + identifier + feedback filters) and of the full
 simulated step (with the plant's RK4), the real-time factor at the control rate, and the floor:
-the Pinocchio calls the step makes, timed bare in the same process on the same states. It is a
-measurement, not a test: it asserts nothing.
+the Pinocchio calls the step makes (counted on the running loop: RNEA, ABA and payload-inertia
+updates), timed bare in the same process on the same states, with their inputs prepared outside
+the timed region. It is a measurement, not a test: it asserts nothing.
 """
 
 from __future__ import annotations
 
 import gc
 import json
+import os
 import platform
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,7 @@ import pinocchio as pin
 
 from smc_pin.config import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.robot import RobotModel
 from smc_pin.runner import Setup, build
 from smc_pin.sim.simulation import ClosedLoop
 
@@ -35,66 +39,142 @@ def _loop(setup: Setup) -> ClosedLoop:
     )  # fmt: skip
 
 
-class _Floor:
-    """The bare Pinocchio work of one step, on a private copy of the model.
+@dataclass
+class CallCounts:
+    """Pinocchio work per control sample: RNEA and ABA calls and payload-inertia updates."""
 
-    Control step: RNEA (controller), ABA (observer), 2 RNEA (identifier, at the current payload
-    and 1 kg more), and a payload-inertia update before each (4). Plant: per RK4 substep 4 ABA,
-    each after an inertia update. The copy keeps the timed loop's own model untouched.
+    rnea: float = 0.0
+    aba: float = 0.0
+    inertia: float = 0.0
+
+
+def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCounts, CallCounts]:
+    """What the control step and the plant period call, counted over ``samples`` samples.
+
+    Every :class:`RobotModel` of the loop (plant, controller, observer, identifier) is watched;
+    an inertia update is counted only when the payload really changes (the models skip the
+    rest). Returns (control, plant) averages per sample.
+    """
+    robots = {id(m): m for m in (loop.plant.model, loop.controller.model, loop.observer.model)
+              if isinstance(m, RobotModel)}  # fmt: skip
+    if loop.identifier is not None and isinstance(loop.identifier.model, RobotModel):
+        robots[id(loop.identifier.model)] = loop.identifier.model
+    current = CallCounts()
+
+    def watch(robot: RobotModel) -> None:
+        rnea, aba, set_payload = robot.inverse_dynamics, robot.forward_dynamics, robot._set_payload
+
+        def counted_rnea(*args: Any) -> Array:
+            current.rnea += 1
+            return rnea(*args)
+
+        def counted_aba(*args: Any) -> Array:
+            current.aba += 1
+            return aba(*args)
+
+        def counted_set(m_p: float) -> None:
+            if m_p != robot._m_p:
+                current.inertia += 1
+            set_payload(m_p)
+
+        robot.inverse_dynamics = counted_rnea  # type: ignore[method-assign]
+        robot.forward_dynamics = counted_aba  # type: ignore[method-assign]
+        robot._set_payload = counted_set  # type: ignore[method-assign]
+
+    for robot in robots.values():
+        watch(robot)
+    control, plant = CallCounts(), CallCounts()
+    try:
+        for k in range(start, start + samples):
+            current.rnea = current.aba = current.inertia = 0.0
+            u = loop.control(k)
+            control.rnea += current.rnea
+            control.aba += current.aba
+            control.inertia += current.inertia
+            current.rnea = current.aba = current.inertia = 0.0
+            loop.advance_plant(k, u)
+            plant.rnea += current.rnea
+            plant.aba += current.aba
+            plant.inertia += current.inertia
+    finally:
+        for robot in robots.values():  # back to the class's methods
+            for name in ("inverse_dynamics", "forward_dynamics", "_set_payload"):
+                vars(robot).pop(name, None)
+    for c in (control, plant):
+        c.rnea, c.aba, c.inertia = c.rnea / samples, c.aba / samples, c.inertia / samples
+    return control, plant
+
+
+class _Floor:
+    """The bare Pinocchio calls of one sample, on a private copy of the model.
+
+    The calls are those :func:`count_calls` found (rounded to whole calls): RNEA, ABA and
+    ``model.inertias[j] = Inertia.FromDynamicParameters(p)``, with their inputs prepared
+    outside the timed region. The copy keeps the timed loop's own model untouched.
     """
 
-    def __init__(self, setup: Setup, substeps: int) -> None:
+    def __init__(self, setup: Setup, control: CallCounts, plant: CallCounts) -> None:
         robot = setup.robot
         self.model = pin.Model(robot.model)
         self.data = self.model.createData()
         self.joint = robot._payload_joint
-        self.base, self.unit = robot._base_params, robot._unit_params
-        self.substeps = substeps
+        self.params = [robot._base_params + m * robot._unit_params for m in (0.5, 1.5)]
+        self.control = tuple(round(x) for x in (control.rnea, control.aba, control.inertia))
+        self.plant = tuple(round(x) for x in (plant.rnea, plant.aba, plant.inertia))
+
+    def _calls(self, counts: tuple[int, int, int], q: Array, v: Array, a: Array, u: Array) -> None:
+        model, data, j, params = self.model, self.data, self.joint, self.params
+        n_rnea, n_aba, n_inertia = counts
+        for i in range(n_inertia):
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(params[i & 1])
+        for _ in range(n_rnea):
+            pin.rnea(model, data, q, v, a)
+        for _ in range(n_aba):
+            pin.aba(model, data, q, v, u)
 
     def time_ns(self, q: Array, v: Array, a: Array, u: Array) -> tuple[int, int]:
         """(control, plant) ns of the bare calls at one state."""
-        model, data, j = self.model, self.data, self.joint
-        base, unit, inertia = self.base, self.unit, pin.Inertia.FromDynamicParameters
         t0 = time.perf_counter_ns()
-        model.inertias[j] = inertia(base + 1.1 * unit)
-        pin.rnea(model, data, q, v, a)
-        model.inertias[j] = inertia(base + 1.2 * unit)
-        pin.aba(model, data, q, v, u)
-        model.inertias[j] = inertia(base + 1.2 * unit)
-        pin.rnea(model, data, q, v, a)
-        model.inertias[j] = inertia(base + 2.2 * unit)
-        pin.rnea(model, data, q, v, a)
+        self._calls(self.control, q, v, a, u)
         t1 = time.perf_counter_ns()
-        for _ in range(self.substeps):
-            for m in (1.0, 1.1, 1.1, 1.2):  # the four RK4 stages
-                model.inertias[j] = inertia(base + m * unit)
-                pin.aba(model, data, q, v, u)
+        self._calls(self.plant, q, v, a, u)
         t2 = time.perf_counter_ns()
         return t1 - t0, t2 - t1
 
 
-def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str, float]:
-    """Time ``steps`` samples of a built setup after ``warmup`` samples; the floor is timed at
-    each sample right after it, so that both see the same machine (these VMs are noisy)."""
-    setup.settings.duration = (warmup + steps) * setup.settings.control_dt
+def bench_setup(
+    setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250
+) -> dict[str, float]:
+    """Time ``steps`` samples of a built setup after ``warmup`` samples.
+
+    The floor is timed in a tight loop over the same states, in blocks of ``block`` samples that
+    alternate with the loop's, so that both see the same machine (these VMs are noisy).
+    """
+    counting = 50
+    setup.settings.duration = (warmup + counting + steps) * setup.settings.control_dt
     loop = _loop(setup)
     for k in range(warmup):
         loop.advance_plant(k, loop.control(k))
-    floor = _Floor(setup, loop.substeps)
+    calls_control, calls_plant = count_calls(loop, warmup, counting)
+    floor = _Floor(setup, calls_control, calls_plant)
     log = loop.log
+    first = warmup + counting
     control, step = np.empty(steps), np.empty(steps)
     floor_control, floor_plant = np.empty(steps), np.empty(steps)
     gc.disable()  # as in ClosedLoop.run
-    for i, k in enumerate(range(warmup, warmup + steps)):
-        t0 = time.perf_counter_ns()
-        u = loop.control(k)
-        t1 = time.perf_counter_ns()
-        loop.advance_plant(k, u)
-        t2 = time.perf_counter_ns()
-        control[i], step[i] = t1 - t0, t2 - t0
-        floor_control[i], floor_plant[i] = floor.time_ns(
-            log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
-        )
+    for b0 in range(0, steps, block):
+        ks = range(first + b0, first + min(b0 + block, steps))
+        for i, k in enumerate(ks, start=b0):
+            t0 = time.perf_counter_ns()
+            u = loop.control(k)
+            t1 = time.perf_counter_ns()
+            loop.advance_plant(k, u)
+            t2 = time.perf_counter_ns()
+            control[i], step[i] = t1 - t0, t2 - t0
+        for i, k in enumerate(ks, start=b0):
+            floor_control[i], floor_plant[i] = floor.time_ns(
+                log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
+            )
     gc.enable()
     fc, fp = float(np.median(floor_control)), float(np.median(floor_plant))
     floor_ns = fc + fp
@@ -111,6 +191,9 @@ def bench_setup(setup: Setup, steps: int = 3000, warmup: int = 500) -> dict[str,
         "control_ratio": float(np.median(control)) / fc,
         "realtime_factor": setup.settings.control_dt * 1e9 / step_med,
         "log_bytes_per_step": float(loop.bytes_per_step),
+        "calls_control": f"{floor.control[0]} RNEA, {floor.control[1]} ABA, "
+        f"{floor.control[2]} inertia",
+        "calls_plant": f"{floor.plant[0]} RNEA, {floor.plant[1]} ABA, {floor.plant[2]} inertia",
     }
 
 
@@ -155,11 +238,16 @@ def _chain_setup(n: int, folder: Path) -> Setup:
     return build(parse_config(data, f"chain{n}"), folder)
 
 
+ROBOTS = ("two_link", "ur5", "panda")
+CHAINS = (2, 6, 12, 24, 40)
+
+
 def run_benchmark(
-    steps: int = 3000, chains: tuple[int, ...] = (2, 6, 12, 24, 40)
+    steps: int = 3000, robots: tuple[str, ...] = ROBOTS, chains: tuple[int, ...] = CHAINS
 ) -> dict[str, Any]:
+    """Benchmark the shipped configs named in ``robots`` (exact model) and generated chains."""
     results: dict[str, Any] = {}
-    for name in ("two_link", "ur5", "panda"):
+    for name in robots:
         results[name] = bench_setup(_config_setup(name, ["model.error=0"]), steps=steps)
     with tempfile.TemporaryDirectory() as tmp:
         for n in chains:
@@ -175,6 +263,9 @@ def format_table(results: dict[str, Any]) -> str:
     lines = [head]
     for name, r in results.items():
         lines.append(f"{name:10s}" + "".join(f"{fmt.format(r[c]):>20s}" for c, fmt in cols))
+    calls = {(r["calls_control"], r["calls_plant"]) for r in results.values()}
+    for control, plant in sorted(calls):
+        lines.append(f"floor calls per sample: control {control}; plant {plant}")
     lines.append(
         f"(medians over the timed steps; µs; realtime_factor = 1 ms / step_us; machine: "
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
@@ -183,9 +274,45 @@ def format_table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(as_json: bool = False, steps: int = 3000) -> None:
-    results = run_benchmark(steps=steps)
+def pin_to_cpu(cpu: int) -> None:
+    """Run this process on one CPU only (Linux), as a real-time control loop would be."""
+    if not hasattr(os, "sched_setaffinity"):
+        raise SystemExit("--cpu: this platform cannot pin a process to a CPU")
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise SystemExit(f"--cpu {cpu}: allowed CPUs are {allowed}")
+    os.sched_setaffinity(0, {cpu})
+
+
+def main(
+    as_json: bool = False,
+    steps: int = 3000,
+    robots: tuple[str, ...] = ROBOTS,
+    chains: tuple[int, ...] = CHAINS,
+    cpu: int | None = None,
+) -> None:
+    unknown = [r for r in robots if not (REPO_CONFIGS / f"{r}.yaml").is_file()]
+    if unknown:
+        shipped = sorted(p.stem for p in REPO_CONFIGS.glob("*.yaml"))
+        raise SystemExit(f"--robots: no shipped config {unknown}; allowed: {', '.join(shipped)}")
+    if cpu is not None:
+        pin_to_cpu(cpu)
+    results = run_benchmark(steps=steps, robots=robots, chains=chains)
     if as_json:
         print(json.dumps(results, indent=2))
     else:
         print(format_table(results))
+        if cpu is not None:
+            print(f"(pinned to CPU {cpu})")
+
+
+def parse_list(text: str) -> tuple[str, ...]:
+    """``"a,b"`` -> ("a", "b"); ``""`` -> ()."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def parse_chains(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in parse_list(text))
+    except ValueError:
+        raise SystemExit(f"--chains: expected comma-separated joint counts, got {text!r}") from None

@@ -89,8 +89,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from smc_pin.bench import main as bench_main
+    from smc_pin.bench import parse_chains, parse_list
 
-    bench_main(as_json=args.json, steps=args.steps)
+    bench_main(
+        as_json=args.json, steps=args.steps, robots=parse_list(args.robots),
+        chains=parse_chains(args.chains), cpu=args.cpu,
+    )  # fmt: skip
     return 0
 
 
@@ -176,6 +180,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="step-cost benchmark against the Pinocchio floor")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--steps", type=int, default=3000, help="timed steps per robot")
+    bench.add_argument("--robots", default="two_link,ur5,panda", help="shipped configs to time")
+    bench.add_argument("--chains", default="2,6,12,24,40", help="joint counts of generated chains")
+    bench.add_argument("--cpu", type=int, help="pin the process to this CPU (Linux)")
     bench.set_defaults(func=_cmd_bench)
     return parser
 

@@ -1,0 +1,64 @@
+"""The benchmark's floor makes the Pinocchio calls the loop makes (timings are not tested)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from smc_pin.bench import _config_setup, _loop, bench_setup, count_calls
+
+
+def test_count_calls_finds_the_steps_pinocchio_work():
+    setup = _config_setup("two_link", ["model.error=0", "sim.duration=0.2"])
+    loop = _loop(setup)
+    for k in range(20):
+        loop.advance_plant(k, loop.control(k))
+    control, plant = count_calls(loop, 20, samples=40)
+    # controller RNEA, observer ABA, identifier RNEA at m and m + 1 kg; three payload changes
+    assert (control.rnea, control.aba, control.inertia) == (3, 1, 3)
+    # RK4: four ABA; the payload changes at t + h/2 and t + h (t is the last substep's end)
+    assert (plant.rnea, plant.aba, plant.inertia) == (0, 4, 2)
+    # the counting wrappers are gone afterwards
+    assert "inverse_dynamics" not in vars(setup.plant.model)
+    assert "_set_payload" not in vars(setup.controller.model)
+
+
+def test_count_calls_follows_the_configuration():
+    setup = _config_setup(
+        "two_link",
+        ["model.error=0", "sim.duration=0.2", "sim.substeps=3", "identifier.enabled=false"],
+    )
+    loop = _loop(setup)
+    for k in range(5):
+        loop.advance_plant(k, loop.control(k))
+    control, plant = count_calls(loop, 5, samples=40)
+    assert (control.rnea, control.aba) == (1, 1)
+    assert (plant.aba, plant.inertia) == (12, 6)
+
+
+def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
+    result = bench_setup(_config_setup("two_link", ["model.error=0"]), steps=300, warmup=50)
+    for key in ("control_us", "control_p99_us", "step_us", "floor_us", "ratio", "realtime_factor"):
+        assert result[key] > 0, key
+    assert result["floor_us"] < result["step_us"]
+    assert result["calls_control"] == "3 RNEA, 1 ABA, 3 inertia"
+
+
+def test_bench_json_has_one_object_per_robot(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "smc_pin.cli", "bench", "--json", "--steps", "200", "--robots",
+         "two_link", "--chains", ""],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == {"two_link"}
+    assert {
+        "control_us",
+        "control_p99_us",
+        "step_us",
+        "floor_us",
+        "ratio",
+        "realtime_factor",
+    } <= set(data["two_link"])
