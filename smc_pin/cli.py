@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -205,5 +206,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+def console() -> int:
+    """The ``smc-pin`` console script: :func:`main`, then a quick exit.
+
+    The process ends right after, and the interpreter's last garbage collection would walk
+    every object the imports created (0.1–0.2 s measured); freezing them first skips that walk.
+    Objects are still released and files closed as usual.
+    """
+    code = main()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())

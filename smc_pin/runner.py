@@ -10,6 +10,7 @@ import datetime as _dt
 import io
 import json
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -469,8 +470,6 @@ def write_results(
     figures: tuple[str, ...] = ("tracking", "identification"),
 ) -> list[Path]:
     """Write config.yaml, summary.json, log.npz and the figures, each whole or not at all."""
-    from smc_pin.output.plots import write_figures
-
     files = [
         write_text_atomic(out_dir / "config.yaml", yaml.safe_dump(setup.resolved, sort_keys=False)),
     ]
@@ -479,7 +478,9 @@ def write_results(
         np.savez_compressed(fh, **result.log)
 
     files.append(write_atomic(out_dir / "log.npz", write_npz))
-    if result.steps > 1:
+    if result.steps > 1 and figures:
+        from smc_pin.output.plots import write_figures  # matplotlib: 0.5 s to import
+
         title = f"{setup.robot.name}: {out_dir.name}"
         files += write_figures(
             out_dir, result.log, setup.robot.joint_names, setup.plant.torque_limit, title, figures
@@ -537,7 +538,12 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines.append(f"{'ill_conditioned_steps':30s}{summary['ill_conditioned_steps']}")
     lines.append(
         f"{'steps':30s}{summary['steps']}  (simulated {summary['sim_time_s']:.3f} s, "
-        f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s)"
+        f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s"
+        + (
+            f", {summary['process_time_s']:.2f} s since the process started)"
+            if summary.get("process_time_s")
+            else ")"
+        )
     )
     for warning in summary.get("warnings", []):
         lines.append(f"WARNING: {warning}")
@@ -592,6 +598,19 @@ def _simulate_live(
     return result, summary
 
 
+def process_age_s() -> float | None:
+    """Seconds since this process started, start-up and imports included (Linux; else None)."""
+    try:
+        with open("/proc/self/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        with open("/proc/uptime") as fh:
+            uptime = float(fh.read().split()[0])
+        ticks = os.sysconf("SC_CLK_TCK")
+        return uptime - int(fields[19]) / ticks  # field 22 of stat: start time in clock ticks
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
 def run_config_file(
     path: Path,
     out: str | Path | None = None,
@@ -611,42 +630,87 @@ def run_config_file(
     setup = build(cfg, base)
     setup.resolved["viz"] = cfg.viz.model_dump(mode="json")
     out_dir = prepare_out_dir(out, Path(path))
-    replay = None
-    if cfg.viz.html:
-        from smc_pin.output.background import ReplayWriter
+    # Helpers warm up (imports, caches) on the other core while the loop runs, then write the
+    # figures and the replay while this process writes the log; each falls back to this process.
+    from smc_pin.output.background import BackgroundWriter
 
-        replay = ReplayWriter(setup.resolved)  # warms up while the loop runs
+    helpers = {name: BackgroundWriter("figures", setup.resolved)
+               for name in ("tracking", "identification")}  # fmt: skip
+    if cfg.viz.html:
+        helpers["replay"] = BackgroundWriter("replay", setup.resolved)
     try:
         if cfg.viz.meshcat:
             result, summary = _simulate_live(setup, progress, echo)
         else:
             result, summary = run(setup, progress=progress)
         summary["wall_time_s"] = time.perf_counter() - start
-        if replay is not None and result.steps > 0:
-            from threading import Thread
-
-            problem: list[str] = []
-            helper = Thread(target=lambda: problem.append(replay.write(out_dir, result.log)))
-            helper.start()  # the helper process writes the replay while we draw the figures
-        files = write_results(out_dir, setup, result, summary)
-        if replay is not None and result.steps > 0:
-            helper.join()
-            if problem and problem[0]:  # do here what the helper could not
-                echo(f"note: writing the replay in this process ({problem[0]})")
-                write_animation(out_dir, setup, result.log)
-            files.append(out_dir / "animation.html")
+        files = _write_with_helpers(out_dir, setup, result, summary, helpers, echo)
     finally:
-        if replay is not None:
-            replay.close()
+        for helper in helpers.values():
+            helper.close()
     summary["wall_time_s"] = time.perf_counter() - start
+    age = process_age_s()
+    if age is not None:
+        summary["process_time_s"] = age
     write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     echo(format_summary(summary))
     echo(f"results: {out_dir}")
-    if cfg.viz.html and result.steps > 0:
+    if (out_dir / "animation.html").is_file():
         echo(f"replay:  {out_dir / 'animation.html'} (open in any browser)")
     if result.interrupted:
         raise KeyboardInterrupt
     return RunResult(setup=setup, sim=result, summary=summary, out_dir=out_dir, files=files)
+
+
+def _write_with_helpers(
+    out_dir: Path,
+    setup: Setup,
+    result: SimulationResult,
+    summary: dict[str, Any],
+    helpers: dict[str, Any],
+    echo: Callable[[str], None],
+) -> list[Path]:
+    """The result files; each figure and the replay through its helper (a thread waits on
+    each), while this process writes the log; what a helper could not do is done here."""
+    from threading import Thread
+
+    if result.steps <= 1:
+        return write_results(out_dir, setup, result, summary)
+    figure_args = {
+        "log": result.log, "joint_names": setup.robot.joint_names,
+        "torque_limit": setup.plant.torque_limit, "title": f"{setup.robot.name}: {out_dir.name}",
+    }  # fmt: skip
+    jobs: dict[str, Any] = {
+        name: {**figure_args, "which": (name,)} for name in helpers if name != "replay"
+    }
+    if "replay" in helpers:
+        jobs["replay"] = result.log
+    problems: dict[str, str] = {}
+    threads = [
+        Thread(
+            target=lambda k=kind: problems.__setitem__(k, helpers[k].write(out_dir, jobs[k])),
+            daemon=True,  # never keeps the interpreter alive after Ctrl-C
+        )
+        for kind in jobs
+    ]
+    for thread in threads:
+        thread.start()
+    files = write_results(out_dir, setup, result, summary, figures=())
+    for thread in threads:
+        thread.join()
+    for kind, problem in problems.items():
+        if problem:  # do here what the helper could not
+            echo(f"note: writing the {kind} in this process ({problem})")
+            if kind == "replay":
+                write_animation(out_dir, setup, result.log)
+            else:
+                from smc_pin.output.plots import write_figures  # matplotlib: 0.5 s to import
+
+                write_figures(out_dir, **jobs[kind])
+    files += [out_dir / f"{name}.png" for name in jobs if name != "replay"]
+    if "replay" in jobs:
+        files.append(out_dir / "animation.html")
+    return files
 
 
 def view_run(

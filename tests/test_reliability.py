@@ -125,9 +125,9 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
 
 
 def test_replay_helper_reports_its_failure_instead_of_losing_the_replay(tmp_path):
-    from smc_pin.output.background import ReplayWriter
+    from smc_pin.output.background import BackgroundWriter
 
-    writer = ReplayWriter({"robot": None})  # a config the helper cannot build
+    writer = BackgroundWriter("replay", {"robot": None})  # a config the helper cannot build
     try:
         problem = writer.write(tmp_path, {"t": np.zeros(2)}, timeout=60)
     finally:
@@ -143,3 +143,59 @@ def test_run_writes_the_replay_through_the_helper(tmp_path):
     assert "note:" not in proc.stdout  # the helper did it
     html = (out / "animation.html").read_text()
     assert "new MeshCat.Viewer" in html and len(html) > 500_000
+
+
+def test_figure_helper_reports_bad_data_and_the_run_falls_back_to_drawing_here(
+    tmp_path, monkeypatch
+):
+    from smc_pin.output import background
+    from smc_pin.runner import run_config_file
+
+    writer = background.BackgroundWriter("figures", {})
+    try:
+        bad = {
+            "log": {},
+            "joint_names": [],
+            "torque_limit": [],
+            "title": "",
+            "which": ("tracking",),
+        }
+        problem = writer.write(tmp_path, bad, timeout=60)
+    finally:
+        writer.close()
+    assert "KeyError" in problem and not writer.process.is_alive()
+    assert not (tmp_path / "tracking.png").exists()
+
+    monkeypatch.setattr(background.BackgroundWriter, "write", lambda self, *a, **k: "simulated")
+    notes: list[str] = []
+    out = tmp_path / "run"
+    run_config_file(CONFIG, out=out, overrides=["sim.duration=0.2"], progress=False,
+                    echo=notes.append, html=False)  # fmt: skip
+    assert sum("note: writing the" in n and "simulated" in n for n in notes) == 2
+    for name in ("tracking.png", "identification.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_draws_the_figures_in_its_helpers_not_in_this_process(tmp_path):
+    out = tmp_path / "out"
+    code = (
+        "import sys; from smc_pin.cli import main; "
+        f"rc = main(['run', {str(CONFIG)!r}, '--out', {str(out)!r}, '-q', '--no-html', "
+        "'--set', 'sim.duration=0.5']); "
+        "print('matplotlib' in sys.modules); sys.exit(rc)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "False"
+    assert "note:" not in proc.stdout
+    assert (out / "tracking.png").stat().st_size > 10_000
+    assert (out / "identification.png").stat().st_size > 10_000
+
+
+def test_run_prints_the_loop_time_and_the_time_since_the_process_started(tmp_path):
+    proc = _cli("run", str(CONFIG), "--out", str(tmp_path / "o"), "--no-html",
+                "--set", "sim.duration=0.3")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert 0 < summary["loop_wall_time_s"] < summary["wall_time_s"] < summary["process_time_s"]
+    assert f"{summary['process_time_s']:.2f} s since the process started" in proc.stdout

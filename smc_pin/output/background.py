@@ -1,49 +1,77 @@
-"""The HTML replay written by a helper process that warms up while the simulation runs.
+"""Result files written by helper processes that warm up while the simulation runs.
 
-Importing the viewer stack (pinocchio.visualize, meshcat, trimesh) takes about 1.5 s, longer than
-a 10 s two-link run's loop. :class:`ReplayWriter` starts a process before the loop; it imports
-that stack and rebuilds the robot from the resolved config, then waits for the log. If anything
-goes wrong in it, the parent writes the replay itself (the same scene; meshcat gives its objects
-fresh UUIDs each time, so the bytes differ).
+Two jobs of ``smc-pin run`` import more than they compute: the HTML replay needs the viewer stack
+(pinocchio.visualize, meshcat, trimesh: about 1.5 s) and the figures need matplotlib and its
+font and mathtext caches (about 0.6 s). A :class:`BackgroundWriter` starts a process before the
+loop that does that warm-up on the other core, then waits for the log and writes its files while
+the parent writes the rest. If anything goes wrong in it, the parent does the job itself.
+
+- ``"replay"``: rebuilds the robot from the resolved config and writes ``animation.html``
+  (meshcat gives its objects fresh UUIDs each time, so the bytes differ from run to run);
+- ``"figures"``: writes ``tracking.png`` and ``identification.png`` from the log.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from smc_pin.dynamics.interface import Array
+KINDS = ("replay", "figures")
+# the replay's imports are the longest job; the figures' warm-up fits in any loop's time
+NICENESS = {"replay": 5, "figures": 10}
 
 
-def _worker(conn: Any, resolved: dict[str, Any]) -> None:  # pragma: no cover - child process
+def _replay_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover
+    import smc_pin.viz  # noqa: F401  (the slow imports, done while the parent simulates)
+    from smc_pin.config import parse_config
+    from smc_pin.runner import build, write_animation
+
+    setup = build(parse_config(resolved, "resolved config"), Path("."))
+    return lambda out_dir, log: write_animation(out_dir, setup, log)
+
+
+def _figures_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover
+    from smc_pin.output.plots import warm_up, write_figures
+
+    warm_up()
+    return lambda out_dir, kwargs: write_figures(out_dir, **kwargs)
+
+
+def _worker(conn: Any, kind: str, resolved: dict[str, Any]) -> None:  # pragma: no cover - child
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and ends us
     try:
-        import smc_pin.viz  # noqa: F401  (the slow imports, done while the parent simulates)
-        from smc_pin.config import parse_config
-        from smc_pin.runner import build, write_animation
-
-        setup = build(parse_config(resolved, "resolved config"), Path("."))
+        os.nice(NICENESS[kind])  # the simulation loop goes first when the cores are contended
+    except (AttributeError, OSError):
+        pass
+    try:
+        job = (_replay_job if kind == "replay" else _figures_job)(resolved)
         conn.send(("ready", ""))
         message = conn.recv()
         if message is None:
             return
-        out_dir, log = message
-        write_animation(Path(out_dir), setup, log)
+        out_dir, data = message
+        job(Path(out_dir), data)
         conn.send(("done", ""))
-    except BaseException as exc:  # report, and let the parent write the file itself
+    except BaseException as exc:  # report, and let the parent do the job itself
         try:
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
         except (BrokenPipeError, OSError):
             pass
 
 
-class ReplayWriter:
-    """Start with the resolved config; :meth:`write` hands over the log; :meth:`close` ends it."""
+class BackgroundWriter:
+    """Start with a job kind and the resolved config; :meth:`write` hands over the data;
+    :meth:`close` ends the process."""
 
-    def __init__(self, resolved: dict[str, Any]) -> None:
+    def __init__(self, kind: str, resolved: dict[str, Any]) -> None:
+        if kind not in KINDS:
+            raise ValueError(f"background job {kind!r}: allowed {', '.join(KINDS)}")
+        self.kind = kind
         # fork (Linux) starts in milliseconds with the parent's modules already imported; the
         # parent has started no thread or socket yet when this runs. Elsewhere: spawn.
         method = (
@@ -51,25 +79,25 @@ class ReplayWriter:
         )
         ctx = mp.get_context(method)
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker, args=(child, resolved), daemon=True)
+        self.process = ctx.Process(target=_worker, args=(child, kind, resolved), daemon=True)
         self.process.start()
         child.close()
 
-    def write(self, out_dir: Path, log: dict[str, Array], timeout: float = 120.0) -> str:
-        """Write ``animation.html`` through the helper; returns "" or why it could not."""
+    def write(self, out_dir: Path, data: Any, timeout: float = 120.0) -> str:
+        """Do the job for ``out_dir`` with ``data``; returns "" or why it could not."""
         try:
             if not self.conn.poll(timeout):
-                return "the replay helper did not start in time"
+                return f"the {self.kind} helper did not start in time"
             status, detail = self.conn.recv()
             if status != "ready":
                 return detail
-            self.conn.send((str(out_dir), log))
+            self.conn.send((str(out_dir), data))
             if not self.conn.poll(timeout):
-                return "the replay helper did not finish in time"
+                return f"the {self.kind} helper did not finish in time"
             status, detail = self.conn.recv()
             return "" if status == "done" else detail
         except (EOFError, BrokenPipeError, OSError) as exc:
-            return f"the replay helper stopped ({exc})"
+            return f"the {self.kind} helper stopped ({exc})"
 
     def close(self) -> None:
         try:

@@ -117,6 +117,22 @@ def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
 FIGURES = ("tracking", "identification")
 
 
+def warm_up() -> None:
+    """Load what the first figure of a process pays for (font cache, mathtext parser for the
+    symlog tick labels, the PNG writer) by drawing a small figure into memory."""
+    import io
+
+    fig = Figure(figsize=(2, 2))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [1e-5, 1.0], label="q − y_r")
+    ax.set_yscale("symlog", linthresh=1e-4)
+    ax.set_title("x̂2 (N·m)")
+    ax.legend(fontsize=7)
+    fig.suptitle("warm-up")
+    fig.savefig(io.BytesIO(), format="png", dpi=100)
+
+
 def write_figures(
     out_dir: Path,
     log: dict[str, Array],
