@@ -142,6 +142,13 @@ class _Floor:
         return t1 - t0, t2 - t1
 
 
+def _reference_workload(a: Array, b: Array) -> None:
+    """About 40 µs of small-array numpy operations: what the step's glue is made of, with no
+    Pinocchio and no branches; its p99/p50 shows how much of a p99 the machine adds."""
+    for _ in range(100):
+        a + b
+
+
 def bench_setup(
     setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250
 ) -> dict[str, float]:
@@ -161,6 +168,7 @@ def bench_setup(
     first = warmup + counting
     control, step = np.empty(steps), np.empty(steps)
     floor_control, floor_plant = np.empty(steps), np.empty(steps)
+    reference, x = np.empty(steps), np.ones(setup.robot.nv)
     gc.disable()  # as in ClosedLoop.run
     for b0 in range(0, steps, block):
         ks = range(first + b0, first + min(b0 + block, steps))
@@ -171,6 +179,10 @@ def bench_setup(
             loop.advance_plant(k, u)
             t2 = time.perf_counter_ns()
             control[i], step[i] = t1 - t0, t2 - t0
+        for i in range(b0, b0 + len(ks)):
+            t0 = time.perf_counter_ns()
+            _reference_workload(x, x)
+            reference[i] = time.perf_counter_ns() - t0
         for i, k in enumerate(ks, start=b0):
             floor_control[i], floor_plant[i] = floor.time_ns(
                 log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
@@ -183,6 +195,8 @@ def bench_setup(
         "n": setup.robot.nv,
         "control_us": float(np.median(control)) / 1e3,
         "control_p99_us": float(np.percentile(control, 99)) / 1e3,
+        "control_p99_over_p50": float(np.percentile(control, 99) / np.median(control)),
+        "reference_p99_over_p50": float(np.percentile(reference, 99) / np.median(reference)),
         "step_us": step_med / 1e3,
         "step_p99_us": float(np.percentile(step, 99)) / 1e3,
         "floor_control_us": fc / 1e3,
@@ -258,14 +272,21 @@ def run_benchmark(
 def format_table(results: dict[str, Any]) -> str:
     cols = [("n", "{:.0f}"), ("control_us", "{:.1f}"), ("control_p99_us", "{:.1f}"),
             ("step_us", "{:.1f}"), ("floor_us", "{:.1f}"), ("ratio", "{:.2f}"),
-            ("realtime_factor", "{:.1f}"), ("log_bytes_per_step", "{:.0f}")]  # fmt: skip
-    head = f"{'robot':10s}" + "".join(f"{c:>20s}" for c, _ in cols)
+            ("realtime_factor", "{:.1f}"), ("log_bytes_per_step", "{:.0f}"),
+            ("reference_p99_over_p50", "{:.2f}")]  # fmt: skip
+    head = f"{'robot':10s}" + "".join(f"{c:>{len(c) + 2}s}" for c, _ in cols)
     lines = [head]
     for name, r in results.items():
-        lines.append(f"{name:10s}" + "".join(f"{fmt.format(r[c]):>20s}" for c, fmt in cols))
+        lines.append(
+            f"{name:10s}" + "".join(f"{fmt.format(r[c]):>{len(c) + 2}s}" for c, fmt in cols)
+        )
     calls = {(r["calls_control"], r["calls_plant"]) for r in results.values()}
     for control, plant in sorted(calls):
         lines.append(f"floor calls per sample: control {control}; plant {plant}")
+    lines.append(
+        "(reference_p99_over_p50: p99/p50 of ~40 µs of plain numpy work timed in the same blocks, "
+        "the jitter the machine adds to any p99)"
+    )
     lines.append(
         f"(medians over the timed steps; µs; realtime_factor = 1 ms / step_us; machine: "
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
