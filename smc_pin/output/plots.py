@@ -79,9 +79,8 @@ def tracking_figure(
     ax = axes[1, 1]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
         _plot(ax, t, log["dq_hat"][:, i] - log["dq"][:, i], color=c, label=f"x̂2 − q̇ {name}")
-        ax.plot(
-            t, log["q_hat"][:, i] - log["q"][:, i], color=c, ls="--", lw=1, label=f"x̂1 − q {name}"
-        )
+        _plot(ax, t, log["q_hat"][:, i] - log["q"][:, i], color=c, ls="--", lw=1,
+              label=f"x̂1 − q {name}")  # fmt: skip
     ax.set_ylabel("observer error")
     ax.set_xlabel("t (s)")
     ax.set_yscale("symlog", linthresh=1e-3)
