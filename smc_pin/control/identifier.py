@@ -105,12 +105,14 @@ class ProjectedIdentifier:
     def _solve_normal(self, A: list[list[float]], b: list[float]) -> Array | None:
         """(ΦᵀΦ) p = Φᵀω from A = ΦᵀΦ and b = Φᵀω, or None when Φ is ill-conditioned."""
         diag = [A[i][i] for i in range(len(A))]
-        if not all(math.isfinite(x) for x in diag) or min(diag) < self.min_column_norm**2:
+        # the squared column norms are ≥ 0: their sum is finite exactly when each one is
+        if not math.isfinite(sum(diag)) or min(diag) < self.min_column_norm**2:
             return None
         if equilibrated_rcond(A) < self.min_rcond:
             return None
         p = cholesky_solve(A, b)
-        if p is None or not all(math.isfinite(x) for x in p):
+        # a sum of finite values is finite unless it overflows, which is as useless an estimate
+        if p is None or not math.isfinite(sum(p)):
             return None
         return np.array(p)
 
