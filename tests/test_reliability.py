@@ -199,3 +199,26 @@ def test_run_prints_the_loop_time_and_the_time_since_the_process_started(tmp_pat
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert 0 < summary["loop_wall_time_s"] < summary["wall_time_s"] < summary["process_time_s"]
     assert f"{summary['process_time_s']:.2f} s since the process started" in proc.stdout
+
+
+def test_helpers_are_spawned_not_forked_from_a_process_with_threads(tmp_path):
+    import threading
+
+    from smc_pin.output.background import BackgroundWriter
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        writer = BackgroundWriter("figures", {})
+        assert writer.start_method == "spawn"
+        t = np.linspace(0.0, 1.0, 50)
+        log = {"t": t, "p_hat": np.zeros((50, 2)), "p_fb": np.zeros((50, 2)),
+               "p_true": np.ones((50, 2))}  # fmt: skip
+        data = {"log": log, "joint_names": ["a"], "torque_limit": np.ones(1), "title": "spawned",
+                "which": ("identification",)}  # fmt: skip
+        assert writer.write(tmp_path, data, timeout=120) == ""
+        writer.close()
+    finally:
+        stop.set()
+    assert (tmp_path / "identification.png").stat().st_size > 5_000

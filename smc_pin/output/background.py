@@ -17,6 +17,7 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -72,11 +73,17 @@ class BackgroundWriter:
         if kind not in KINDS:
             raise ValueError(f"background job {kind!r}: allowed {', '.join(KINDS)}")
         self.kind = kind
-        # fork (Linux) starts in milliseconds with the parent's modules already imported; the
-        # parent has started no thread or socket yet when this runs. Elsewhere: spawn.
+        # fork (Linux) starts in milliseconds with the parent's modules already imported; it is
+        # safe only while this process has a single thread (smc-pin run starts its threads
+        # later; a notebook kernel has several). Otherwise, and off Linux: spawn.
         method = (
-            "fork" if "fork" in mp.get_all_start_methods() and sys.platform == "linux" else "spawn"
+            "fork"
+            if sys.platform == "linux"
+            and "fork" in mp.get_all_start_methods()
+            and threading.active_count() == 1
+            else "spawn"
         )
+        self.start_method = method
         ctx = mp.get_context(method)
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(target=_worker, args=(child, kind, resolved), daemon=True)
