@@ -26,6 +26,7 @@ import pinocchio as pin
 from smc_pin.config import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
+from smc_pin.errors import SmcPinError
 from smc_pin.runner import Setup, build
 from smc_pin.sim.simulation import ClosedLoop
 
@@ -298,10 +299,10 @@ def format_table(results: dict[str, Any]) -> str:
 def pin_to_cpu(cpu: int) -> None:
     """Run this process on one CPU only (Linux), as a real-time control loop would be."""
     if not hasattr(os, "sched_setaffinity"):
-        raise SystemExit("--cpu: this platform cannot pin a process to a CPU")
+        raise SmcPinError("--cpu: this platform cannot pin a process to a CPU")
     allowed = sorted(os.sched_getaffinity(0))
     if cpu not in allowed:
-        raise SystemExit(f"--cpu {cpu}: allowed CPUs are {allowed}")
+        raise SmcPinError(f"--cpu {cpu}: allowed CPUs are {allowed}")
     os.sched_setaffinity(0, {cpu})
 
 
@@ -312,10 +313,12 @@ def main(
     chains: tuple[int, ...] = CHAINS,
     cpu: int | None = None,
 ) -> None:
+    if steps < 1:
+        raise SmcPinError(f"--steps: at least 1 timed step per robot, got {steps}")
     unknown = [r for r in robots if not (REPO_CONFIGS / f"{r}.yaml").is_file()]
     if unknown:
         shipped = sorted(p.stem for p in REPO_CONFIGS.glob("*.yaml"))
-        raise SystemExit(f"--robots: no shipped config {unknown}; allowed: {', '.join(shipped)}")
+        raise SmcPinError(f"--robots: no shipped config {unknown}; allowed: {', '.join(shipped)}")
     if cpu is not None:
         pin_to_cpu(cpu)
     results = run_benchmark(steps=steps, robots=robots, chains=chains)
@@ -336,4 +339,6 @@ def parse_chains(text: str) -> tuple[int, ...]:
     try:
         return tuple(int(x) for x in parse_list(text))
     except ValueError:
-        raise SystemExit(f"--chains: expected comma-separated joint counts, got {text!r}") from None
+        raise SmcPinError(
+            f"--chains: expected comma-separated joint counts, got {text!r}"
+        ) from None

@@ -62,3 +62,13 @@ def test_bench_json_has_one_object_per_robot(tmp_path):
         "ratio",
         "realtime_factor",
     } <= set(data["two_link"])
+
+
+def test_bench_bad_options_name_the_option_and_allowed_values():
+    cases = [(["--steps", "0"], "--steps"), (["--robots", "nope"], "allowed: kinova"),
+             (["--chains", "x"], "--chains"), (["--cpu", "999"], "allowed CPUs")]  # fmt: skip
+    for args, expected in cases:
+        out = subprocess.run([sys.executable, "-m", "smc_pin.cli", "bench", *args],
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert out.returncode == 2, (args, out.stderr)
+        assert expected in out.stderr and "Traceback" not in out.stderr, out.stderr
