@@ -1,7 +1,11 @@
 """smc-pin: adaptive-gain smooth sliding-mode observer-controller with online payload and
 disturbance identification, on any URDF robot through Pinocchio."""
 
-from smc_pin.dynamics import (
+import time as _time
+
+STARTED_AT = _time.perf_counter()  # before the heavy imports: the CLI's start-up clock
+
+from smc_pin.dynamics import (  # noqa: E402
     PAPER_COEFFICIENTS,
     DynamicsModel,
     PayloadSplit,
@@ -11,7 +15,7 @@ from smc_pin.dynamics import (
     load_robot,
     shipped_robot_names,
 )
-from smc_pin.errors import (
+from smc_pin.errors import (  # noqa: E402
     ConfigError,
     FrameError,
     RobotLoadError,

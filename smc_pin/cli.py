@@ -52,6 +52,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    import smc_pin
     from smc_pin.runner import run_config_file
 
     result = run_config_file(
@@ -61,6 +62,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         viz=True if args.viz else None,
         html=False if args.no_html else None,
+        started=smc_pin.STARTED_AT,
     )
     return 0 if not result.summary.get("diverged") else 1
 

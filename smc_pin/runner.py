@@ -10,7 +10,6 @@ import datetime as _dt
 import io
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -540,7 +539,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"{'steps':30s}{summary['steps']}  (simulated {summary['sim_time_s']:.3f} s, "
         f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s"
         + (
-            f", {summary['process_time_s']:.2f} s since the process started)"
+            f", {summary['process_time_s']:.2f} s since smc-pin started)"
             if summary.get("process_time_s")
             else ")"
         )
@@ -598,19 +597,6 @@ def _simulate_live(
     return result, summary
 
 
-def process_age_s() -> float | None:
-    """Seconds since this process started, start-up and imports included (Linux; else None)."""
-    try:
-        with open("/proc/self/stat") as fh:
-            fields = fh.read().rsplit(")", 1)[1].split()
-        with open("/proc/uptime") as fh:
-            uptime = float(fh.read().split()[0])
-        ticks = os.sysconf("SC_CLK_TCK")
-        return uptime - int(fields[19]) / ticks  # field 22 of stat: start time in clock ticks
-    except (OSError, ValueError, IndexError, AttributeError):
-        return None
-
-
 def run_config_file(
     path: Path,
     out: str | Path | None = None,
@@ -619,8 +605,13 @@ def run_config_file(
     echo: Callable[[str], None] = print,
     viz: bool | None = None,
     html: bool | None = None,
+    started: float | None = None,
 ) -> RunResult:
-    """``smc-pin run``: load, build, simulate (optionally live in MeshCat), write, summarise."""
+    """``smc-pin run``: load, build, simulate (optionally live in MeshCat), write, summarise.
+
+    ``started``: a ``time.perf_counter()`` stamp of the program's start (the CLI passes the
+    moment smc_pin was first imported); the summary then gives ``process_time_s`` from it.
+    """
     start = time.perf_counter()
     cfg, base = load_config(path, overrides)
     if viz is not None:
@@ -649,9 +640,8 @@ def run_config_file(
         for helper in helpers.values():
             helper.close()
     summary["wall_time_s"] = time.perf_counter() - start
-    age = process_age_s()
-    if age is not None:
-        summary["process_time_s"] = age
+    if started is not None:
+        summary["process_time_s"] = time.perf_counter() - started
     write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     echo(format_summary(summary))
     echo(f"results: {out_dir}")

@@ -192,13 +192,13 @@ def test_run_draws_the_figures_in_its_helpers_not_in_this_process(tmp_path):
     assert (out / "identification.png").stat().st_size > 10_000
 
 
-def test_run_prints_the_loop_time_and_the_time_since_the_process_started(tmp_path):
+def test_run_prints_the_loop_time_and_the_time_since_smc_pin_started(tmp_path):
     proc = _cli("run", str(CONFIG), "--out", str(tmp_path / "o"), "--no-html",
                 "--set", "sim.duration=0.3")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert 0 < summary["loop_wall_time_s"] < summary["wall_time_s"] < summary["process_time_s"]
-    assert f"{summary['process_time_s']:.2f} s since the process started" in proc.stdout
+    assert f"{summary['process_time_s']:.2f} s since smc-pin started" in proc.stdout
 
 
 def test_helpers_are_spawned_not_forked_from_a_process_with_threads(tmp_path):
