@@ -60,22 +60,23 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
               if isinstance(m, RobotModel)}  # fmt: skip
     if loop.identifier is not None and isinstance(loop.identifier.model, RobotModel):
         robots[id(loop.identifier.model)] = loop.identifier.model
-    current = CallCounts()
+    control, plant = CallCounts(), CallCounts()
+    target = [control]  # where the wrappers count: the control step or the plant period
 
     def watch(robot: RobotModel) -> None:
         rnea, aba, set_payload = robot.inverse_dynamics, robot.forward_dynamics, robot._set_payload
 
         def counted_rnea(*args: Any) -> Array:
-            current.rnea += 1
+            target[0].rnea += 1
             return rnea(*args)
 
         def counted_aba(*args: Any) -> Array:
-            current.aba += 1
+            target[0].aba += 1
             return aba(*args)
 
         def counted_set(m_p: float) -> None:
             if m_p != robot._m_p:
-                current.inertia += 1
+                target[0].inertia += 1
             set_payload(m_p)
 
         robot.inverse_dynamics = counted_rnea  # type: ignore[method-assign]
@@ -84,19 +85,12 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
 
     for robot in robots.values():
         watch(robot)
-    control, plant = CallCounts(), CallCounts()
     try:
         for k in range(start, start + samples):
-            current.rnea = current.aba = current.inertia = 0.0
+            target[0] = control
             u = loop.control(k)
-            control.rnea += current.rnea
-            control.aba += current.aba
-            control.inertia += current.inertia
-            current.rnea = current.aba = current.inertia = 0.0
+            target[0] = plant
             loop.advance_plant(k, u)
-            plant.rnea += current.rnea
-            plant.aba += current.aba
-            plant.inertia += current.inertia
     finally:
         for robot in robots.values():  # back to the class's methods
             for name in ("inverse_dynamics", "forward_dynamics", "_set_payload"):

@@ -58,8 +58,8 @@ class GainAdaptation:
     def __init__(self, lam: Array, rho: Array) -> None:
         self.lam = np.asarray(lam, dtype=np.float64)
         self.rho = np.asarray(rho, dtype=np.float64)
-        self._dt = 0.0
-        self._decay = self._gain = self.lam
+        self._dt = 0.0  # the coefficients below are those of dt = 0
+        self._decay, self._gain = np.ones_like(self.lam), np.zeros_like(self.rho)
 
     def rate(self, theta: Array, abs_s: Array) -> Array:
         """``θ' = −λ θ − ρ |s|``."""

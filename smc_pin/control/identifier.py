@@ -98,10 +98,6 @@ class ProjectedIdentifier:
         omega -= self.model.friction * dq_hat
         return phi, omega
 
-    def solve(self, phi: Array, omega: Array) -> Array | None:
-        """The least-squares solution (ΦᵀΦ)⁻¹Φᵀω, or None when Φ is ill-conditioned."""
-        return self._solve_normal((phi.T @ phi).tolist(), (phi.T @ omega).tolist())
-
     def _solve_normal(self, A: list[list[float]], b: list[float]) -> Array | None:
         """(ΦᵀΦ) p = Φᵀω from A = ΦᵀΦ and b = Φᵀω, or None when Φ is ill-conditioned."""
         diag = [A[i][i] for i in range(len(A))]

@@ -110,12 +110,6 @@ class SlidingObserver:
         if np.any(self.theta >= 0):
             raise ValueError("theta1_0 and theta2_0 must be negative (Remark 1 of the paper)")
 
-    def derivatives(self, q: Array, u: Array, m_p: float, d: Array) -> tuple[Array, Array]:
-        """Right-hand sides at the current state: ``x_hat_dot`` (rows eq. 11) and ``theta_dot``
-        (rows eqs. 3 and 4), each (2, n)."""
-        x_hat_dot, abs_s = self._estimate_rate(q, u, m_p, d)
-        return x_hat_dot, self.adaptation.rate(self.theta, abs_s)
-
     def _estimate_rate(self, q: Array, u: Array, m_p: float, d: Array) -> tuple[Array, Array]:
         """The right-hand side of eq. (11), (2, n), and |S_o|, which drives eqs. (3), (4)."""
         x_hat, dq_hat = self.x_hat, self.x_hat[1]

@@ -147,20 +147,20 @@ class ClosedLoop:
         # Everything that depends on time alone is evaluated once, vectorised.
         self.y_r, self.dy_r, self.ddy_r = reference.sample(tk)
         t_half = np.arange(2 * sub * N + 1) * (self.h / 2)  # every RK4 stage time
-        self.m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
+        m_true = np.broadcast_to(plant.payload_mass(t_half), t_half.shape).astype(np.float64)
         d_true = _signals_on(plant.disturbance, t_half)
-        self.ext_true = d_true @ plant.disturbance_input.T  # B_d d(t), (len(t_half), n)
+        ext_true = d_true @ plant.disturbance_input.T  # B_d d(t), (len(t_half), n)
         # the plant reads three stage values per RK4 substep: Python floats and a list of rows
         # index faster than numpy scalars and 2-D slicing
-        self._m_stages: list[float] = self.m_true.tolist()
-        self._ext_stages: list[Array] = list(self.ext_true)
+        self._m_stages: list[float] = m_true.tolist()
+        self._ext_stages: list[Array] = list(ext_true)
         n_p = 1 + plant.disturbance_input.shape[1]
         self.log: dict[str, Array] = {
             "t": tk,
             "q_ref": self.y_r,
             "dq_ref": self.dy_r,
             "ddq_ref": self.ddy_r,
-            "p_true": np.column_stack([self.m_true[:: 2 * sub][:N], d_true[:: 2 * sub][:N]]),
+            "p_true": np.column_stack([m_true[:: 2 * sub][:N], d_true[:: 2 * sub][:N]]),
             "well_conditioned": np.ones(N, dtype=bool),
         }
         for name in ("q", "dq", "q_hat", "dq_hat", "u", "u_cmd", "theta1", "theta2", "eta", "s_c"):
