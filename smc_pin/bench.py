@@ -65,10 +65,15 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
 
     def watch(robot: RobotModel) -> None:
         rnea, aba, set_payload = robot.inverse_dynamics, robot.forward_dynamics, robot._set_payload
+        rnea_affine = robot.inverse_dynamics_affine
 
         def counted_rnea(*args: Any) -> Array:
             target[0].rnea += 1
             return rnea(*args)
+
+        def counted_rnea_affine(*args: Any) -> tuple[Array, Array]:
+            target[0].rnea += 2  # one RNEA on each of the 0 kg and 1 kg copies
+            return rnea_affine(*args)
 
         def counted_aba(*args: Any) -> Array:
             target[0].aba += 1
@@ -80,6 +85,7 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
             set_payload(m_p)
 
         robot.inverse_dynamics = counted_rnea  # type: ignore[method-assign]
+        robot.inverse_dynamics_affine = counted_rnea_affine  # type: ignore[method-assign]
         robot.forward_dynamics = counted_aba  # type: ignore[method-assign]
         robot._set_payload = counted_set  # type: ignore[method-assign]
 
@@ -93,7 +99,12 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
             loop.advance_plant(k, u)
     finally:
         for robot in robots.values():  # back to the class's methods
-            for name in ("inverse_dynamics", "forward_dynamics", "_set_payload"):
+            for name in (
+                "inverse_dynamics",
+                "inverse_dynamics_affine",
+                "forward_dynamics",
+                "_set_payload",
+            ):
                 vars(robot).pop(name, None)
     for c in (control, plant):
         c.rnea, c.aba, c.inertia = c.rnea / samples, c.aba / samples, c.inertia / samples

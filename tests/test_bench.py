@@ -15,8 +15,9 @@ def test_count_calls_finds_the_steps_pinocchio_work():
     for k in range(20):
         loop.advance_plant(k, loop.control(k))
     control, plant = count_calls(loop, 20, samples=40)
-    # controller RNEA, observer ABA, identifier RNEA at m and m + 1 kg; three payload changes
-    assert (control.rnea, control.aba, control.inertia) == (3, 1, 3)
+    # controller RNEA, observer ABA, identifier RNEA on its 0 kg and 1 kg copies; the payload
+    # changes only for the controller and the observer (their estimates differ)
+    assert (control.rnea, control.aba, control.inertia) == (3, 1, 2)
     # RK4: four ABA; the payload changes at t + h/2 and t + h (t is the last substep's end)
     assert (plant.rnea, plant.aba, plant.inertia) == (0, 4, 2)
     # the counting wrappers are gone afterwards
@@ -42,7 +43,7 @@ def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
     for key in ("control_us", "control_p99_us", "step_us", "floor_us", "ratio", "realtime_factor"):
         assert result[key] > 0, key
     assert result["floor_us"] < result["step_us"]
-    assert result["calls_control"] == "3 RNEA, 1 ABA, 3 inertia"
+    assert result["calls_control"] == "3 RNEA, 1 ABA, 2 inertia"
 
 
 def test_bench_json_has_one_object_per_robot(tmp_path):

@@ -86,15 +86,12 @@ class ProjectedIdentifier:
     def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
         """Φ and ω of the linear regression Φ p = ω at one sample (views of a buffer that the
         next call overwrites)."""
-        # RNEA is affine in m_p: τ(m) = τ(0) + m φ. Evaluating at the model's current payload m
-        # and at m + 1 gives φ and τ(0) with one payload change instead of two.
-        m = self.model.current_payload
-        tau_m = self.model.inverse_dynamics(q, dq_hat, a, m)
+        # RNEA is affine in m_p (eqs. 7–9): τ(m) = τ(0) + m φ, both parts from one call
+        tau0, phi_m = self.model.inverse_dynamics_affine(q, dq_hat, a)
         phi, omega = self._phi, self._omega
-        np.subtract(self.model.inverse_dynamics(q, dq_hat, a, m + 1.0), tau_m, out=phi[:, 0])
-        # ω = u − τ(0) − F x̂2, with τ(0) = τ(m) − m φ
-        np.subtract(u, tau_m, out=omega)
-        omega += m * phi[:, 0]
+        phi[:, 0] = phi_m
+        # ω = u − τ(0) − F x̂2
+        np.subtract(u, tau0, out=omega)
         omega -= self.model.friction * dq_hat
         return phi, omega
 

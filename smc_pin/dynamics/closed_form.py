@@ -106,9 +106,14 @@ class TwoLinkClosedForm:
     def forward_dynamics(self, q: Array, v: Array, tau: Array, m_p: float = 0.0) -> Array:
         return np.linalg.solve(self.mass_matrix(q, m_p), tau - self.bias(q, v, m_p))
 
+    def inverse_dynamics_affine(self, q: Array, v: Array, a: Array) -> tuple[Array, Array]:
+        """``(H1 a + C1 v + G1, H2 a + C2 v + G2)`` (eqs. 7–9)."""
+        tau0 = self.inverse_dynamics(q, v, a, 0.0)
+        return tau0, self.inverse_dynamics(q, v, a, 1.0) - tau0
+
     def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
         """``H2 a + C2 v + G2``."""
-        return self.inverse_dynamics(q, v, a, 1.0) - self.inverse_dynamics(q, v, a, 0.0)
+        return self.inverse_dynamics_affine(q, v, a)[1]
 
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         H1, C1, G1 = self.mass_matrix(q), self.coriolis(q, v), self.gravity(q)

@@ -142,6 +142,7 @@ class RobotModel:
             self._attach_payload(payload_frame)
         self._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
         self._m_p = 0.0
+        self._affine: tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]] | None = None
 
     # -- payload -----------------------------------------------------------------------------
     def _attach_payload(self, frame: str) -> None:
@@ -227,9 +228,29 @@ class RobotModel:
             self._set_payload(m_p)
         return pin.aba(self.model, self.data, q, v, tau)  # a new array, not a view of data.ddq
 
+    def inverse_dynamics_affine(self, q: Array, v: Array, a: Array) -> tuple[Array, Array]:
+        """RNEA split by eqs. (7)–(9): ``(H1 a + C1 v + G1, H2 a + C2 v + G2)``, so that
+        ``inverse_dynamics(q, v, a, m_p)`` is the first plus ``m_p`` times the second.
+
+        Two RNEA calls on private copies of the model that hold 0 kg and 1 kg of payload: the
+        model's own payload is not touched, so a caller that alternates payloads (the
+        controller, the observer) pays no inertia update for this. The copies are made at the
+        first call; edit ``model`` before it (``perturbed`` makes its own).
+        """
+        if self._affine is None:
+            pair = []
+            for m_p in (0.0, 1.0):
+                self._set_payload(m_p)
+                copy_ = pin.Model(self.model)
+                pair.append((copy_, copy_.createData()))
+            self._affine = (pair[0], pair[1])
+        (m0, d0), (m1, d1) = self._affine
+        tau0 = pin.rnea(m0, d0, q, v, a)
+        return tau0, pin.rnea(m1, d1, q, v, a) - tau0
+
     def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
         """``H2 a + C2 v + G2``: the torque of a 1 kg payload, the regressor column of m_p."""
-        return self.inverse_dynamics(q, v, a, 1.0) - self.inverse_dynamics(q, v, a, 0.0)
+        return self.inverse_dynamics_affine(q, v, a)[1]
 
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         """H1, H2, C1, C2, G1, G2 from the nominal model and the model with a 1 kg payload."""
@@ -269,6 +290,7 @@ class RobotModel:
         twin.torque_limit = self.torque_limit.copy()
         twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
         twin._m_p = 0.0
+        twin._affine = None
         return twin
 
     def neutral(self) -> Array:
