@@ -101,7 +101,7 @@ class SlidingModeController:
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input @ d
         if self.adaptive:  # eq. (15)
-            self.eta = self.adaptation.step(self.eta, np.abs(self.s_c), dt)
+            self.eta = self.adaptation.step(self.eta, abs(self.s_c), dt)
         return u
 
 
@@ -135,6 +135,9 @@ def computed_torque(
     return c
 
 
-def saturate(u: Array, limit: Array) -> Array:
-    """``|u_i| ≤ u_max,i`` (two ufuncs: np.clip's wrapper costs more than the clipping)."""
-    return np.minimum(np.maximum(u, -limit), limit)
+def saturate(u: Array, limit: Array, neg_limit: Array | None = None) -> Array:
+    """``|u_i| ≤ u_max,i``; a loop passes ``neg_limit = −limit`` computed once.
+
+    Two ufuncs: np.clip's wrapper costs more than the clipping.
+    """
+    return np.minimum(np.maximum(u, -limit if neg_limit is None else neg_limit), limit)

@@ -95,15 +95,18 @@ class ProjectedIdentifier:
         omega -= self.model.friction * dq_hat
         return phi, omega
 
-    def _solve_normal(self, A: list[list[float]], b: list[float]) -> Array | None:
-        """(ΦᵀΦ) p = Φᵀω from A = ΦᵀΦ and b = Φᵀω, or None when Φ is ill-conditioned."""
-        diag = [A[i][i] for i in range(len(A))]
+    def _solve_normal(self, gram: list[list[float]]) -> Array | None:
+        """(ΦᵀΦ) p = Φᵀω from the Gram matrix of [Φ | ω], or None when Φ is ill-conditioned."""
+        n_p = self.n_p
+        diag = [gram[i][i] for i in range(n_p)]
         # the squared column norms are ≥ 0: their sum is finite exactly when each one is
         if not math.isfinite(sum(diag)) or min(diag) < self.min_column_norm**2:
             return None
+        # rows of [[ΦᵀΦ, Φᵀω]]: the helpers read only the first n_p columns of A
+        A = gram[:n_p] if n_p <= 2 else [row[:n_p] for row in gram[:n_p]]
         if equilibrated_rcond(A) < self.min_rcond:
             return None
-        p = cholesky_solve(A, b)
+        p = cholesky_solve(A, [row[n_p] for row in gram[:n_p]])
         # a sum of finite values is finite unless it overflows, which is as useless an estimate
         if p is None or not math.isfinite(sum(p)):
             return None
@@ -113,9 +116,7 @@ class ProjectedIdentifier:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
         self.regression(q, dq_hat, a, u)
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
-        gram = (self._augmented.T @ self._augmented).tolist()
-        n_p = self.n_p
-        p = self._solve_normal([row[:n_p] for row in gram[:n_p]], [row[n_p] for row in gram[:n_p]])
+        p = self._solve_normal((self._augmented.T @ self._augmented).tolist())
         if p is None:
             self.ill_conditioned_steps += 1
             self.last_well_conditioned = False

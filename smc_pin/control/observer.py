@@ -123,7 +123,7 @@ class SlidingObserver:
         x_hat_dot = self.gamma * s_o - self.theta * switch
         x_hat_dot[0] += dq_hat
         x_hat_dot[1] += model_acc
-        return x_hat_dot, np.abs(s_o)
+        return x_hat_dot, abs(s_o)  # the operator: np.abs's lookup costs more than the work
 
     def step(self, q: Array, u: Array, dt: float, m_p: float = 0.0, d: Array | None = None) -> None:
         """Advance one sampling period ``dt`` with the measured ``q``, the applied torque ``u``

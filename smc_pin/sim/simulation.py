@@ -168,6 +168,7 @@ class ClosedLoop:
         for name in ("p_hat", "p_fb"):
             self.log[name] = np.full((N, n_p), np.nan)
         self.p0 = feedback.value.copy()
+        self._neg_limit = -plant.torque_limit
         self.q = plant.q0.astype(np.float64).copy()
         self.v = plant.dq0.astype(np.float64).copy()
         self._dq_hat_prev = observer.dq_hat
@@ -205,8 +206,9 @@ class ClosedLoop:
         log, T = self.log, self.T
         observer, controller, identifier = self.observer, self.controller, self.identifier
         q = self.q if self.sensor is None else self.sensor.measure(self.q)
+        dq_hat_k = observer.dq_hat  # x̂2[k]: the observer's step below replaces its state
         if self.source == "observer":
-            v_c = observer.dq_hat
+            v_c = dq_hat_k
         elif self.velocity_filter is not None:
             v_c = self.velocity_filter.step(q, T)
         else:  # the true velocity: an oracle, for reference only
@@ -215,20 +217,19 @@ class ClosedLoop:
         u_cmd = controller.step(
             q, v_c, self.y_r[k], self.dy_r[k], self.ddy_r[k], T, p_ctrl[0], p_ctrl[1:]
         )
-        u = saturate(u_cmd, self.plant.torque_limit)
+        u = saturate(u_cmd, self.plant.torque_limit, self._neg_limit)
         if self.delay is not None:
             u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
         if "q_meas" in log:
             log["q_meas"][k], log["dq_used"][k] = q, v_c
         log["q"][k], log["dq"][k] = self.q, self.v
-        log["q_hat"][k], log["dq_hat"][k] = observer.q_hat, observer.dq_hat
+        log["q_hat"][k], log["dq_hat"][k] = observer.q_hat, dq_hat_k
         log["theta1"][k], log["theta2"][k] = observer.theta1, observer.theta2
         log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
         log["u"][k], log["u_cmd"][k] = u, u_cmd
         log["p_fb"][k] = p_ctrl
         log["p_hat"][k] = identifier.p_hat if identifier is not None else self.p0
 
-        dq_hat_k = observer.dq_hat
         observer.step(q, u, T, p_obs[0], p_obs[1:])
         if self.source != "observer":
             # identification on the velocity the controller uses: the backward difference at k
