@@ -474,7 +474,9 @@ def write_results(
     ]
 
     def write_npz(fh: io.BufferedWriter) -> None:
-        np.savez_compressed(fh, **result.log)
+        # uncompressed: deflate shrinks a float log by about 10% at 20x the time (measured on the
+        # two-link's 2.6 MB: 0.084 s against 0.004 s), time the figure helpers need the CPU for
+        np.savez(fh, **result.log)
 
     files.append(write_atomic(out_dir / "log.npz", write_npz))
     if result.steps > 1 and figures:

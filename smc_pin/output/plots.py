@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.output.files import write_atomic
@@ -38,6 +39,26 @@ def _plot(ax, t: Array, y: Array, *args, **kwargs) -> None:  # type: ignore[no-u
     ax.plot(*_envelope(t, y), *args, **kwargs)
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _power_of_ten(value: float, _pos: object = None) -> str:
+    """A symlog tick label, ``±10ᵏ`` in plain text: the default mathtext labels are parsed
+    anew for every figure (about 50 ms of the tracking figure's 0.3 s)."""
+    if value == 0.0:
+        return "0"
+    exponent = np.log10(abs(value))
+    if abs(exponent - round(exponent)) > 1e-9:
+        return ""  # a minor tick
+    sign = "−" if value < 0 else ""
+    return f"{sign}10{str(int(round(exponent))).translate(_SUPERSCRIPT)}"
+
+
+def _symlog(ax, linthresh: float) -> None:  # type: ignore[no-untyped-def]
+    ax.set_yscale("symlog", linthresh=linthresh)
+    ax.yaxis.set_major_formatter(FuncFormatter(_power_of_ten))
+
+
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
     return write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=100))
@@ -64,7 +85,7 @@ def tracking_figure(
         _plot(ax, t, log["q"][:, i] - log["q_ref"][:, i], color=c, label=name)
     ax.set_ylabel("q − y_r (rad)")
     ax.set_title("tracking error")
-    ax.set_yscale("symlog", linthresh=1e-4)
+    _symlog(ax, 1e-4)
     ax.legend(fontsize=7)
     ax = axes[1, 0]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
@@ -83,7 +104,7 @@ def tracking_figure(
               label=f"x̂1 − q {name}")  # fmt: skip
     ax.set_ylabel("observer error")
     ax.set_xlabel("t (s)")
-    ax.set_yscale("symlog", linthresh=1e-3)
+    _symlog(ax, 1e-3)
     ax.set_title("observer errors")
     ax.legend(fontsize=7, ncol=2)
     if title:
@@ -117,15 +138,15 @@ FIGURES = ("tracking", "identification")
 
 
 def warm_up() -> None:
-    """Load what the first figure of a process pays for (font cache, mathtext parser for the
-    symlog tick labels, the PNG writer) by drawing a small figure into memory."""
+    """Load what the first figure of a process pays for (fonts, glyph caches, the PNG writer)
+    by drawing a small figure into memory."""
     import io
 
     fig = Figure(figsize=(2, 2))
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     ax.plot([0.0, 1.0], [1e-5, 1.0], label="q − y_r")
-    ax.set_yscale("symlog", linthresh=1e-4)
+    _symlog(ax, 1e-4)
     ax.set_title("x̂2 (N·m)")
     ax.legend(fontsize=7)
     fig.suptitle("warm-up")
