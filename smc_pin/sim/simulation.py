@@ -271,9 +271,10 @@ class ClosedLoop:
         bound, obs = self.settings.state_bound, self.observer
         # Fast path: a sum of squares within bound² puts every entry within the bound, and is
         # NaN or inf when any entry is; only a failing state pays for the detailed check.
+        # (ndarray.dot: half the call cost of the @ operator on these short vectors)
         q, v, x_hat = self.q, self.v, obs.x_hat.ravel()
-        energy = float(q @ q) + float(v @ v) + float(x_hat @ x_hat)
-        if energy <= bound * bound and math.isfinite(float(u_cmd @ u_cmd)):
+        energy = q.dot(q) + v.dot(v) + x_hat.dot(x_hat)
+        if energy <= bound * bound and math.isfinite(u_cmd.dot(u_cmd)):
             return ""
         return _check(self.settings.state_bound, float(self.log["t"][k]) + self.T,
                       self.plant.model.joint_names, {
