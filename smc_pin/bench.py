@@ -156,15 +156,20 @@ def _reference_workload(a: Array, b: Array) -> None:
 
 
 def bench_setup(
-    setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250
+    setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250, rewarm: int = 3
 ) -> dict[str, float]:
     """Time ``steps`` samples of a built setup after ``warmup`` samples.
 
     The floor is timed in a tight loop over the same states, in blocks of ``block`` samples that
-    alternate with the loop's, so that both see the same machine (these VMs are noisy).
+    alternate with the loop's, so that both see the same machine (these VMs are noisy). The
+    first ``rewarm`` samples of each block run untimed: a control loop runs without such
+    switches, and its first sample after one pays for the caches the other block evicted
+    (measured: 77 µs against a 47 µs median on the Panda).
     """
     counting = 50
-    setup.settings.duration = (warmup + counting + steps) * setup.settings.control_dt
+    blocks = -(-steps // max(block - rewarm, 1))
+    total = steps + blocks * rewarm
+    setup.settings.duration = (warmup + counting + total) * setup.settings.control_dt
     loop = _loop(setup)
     for k in range(warmup):
         loop.advance_plant(k, loop.control(k))
@@ -172,12 +177,16 @@ def bench_setup(
     floor = _Floor(setup, calls_control, calls_plant)
     log = loop.log
     first = warmup + counting
-    control, step = np.empty(steps), np.empty(steps)
-    floor_control, floor_plant = np.empty(steps), np.empty(steps)
-    reference, x = np.empty(steps), np.ones(setup.robot.nv)
+    control, step = np.full(total, np.nan), np.full(total, np.nan)
+    floor_control, floor_plant = np.full(total, np.nan), np.full(total, np.nan)
+    reference, x = np.full(total, np.nan), np.ones(setup.robot.nv)
+    timed = np.zeros(total, dtype=bool)
+    for b0 in range(0, total, block):
+        timed[b0 + rewarm : b0 + block] = True
+    timed[np.flatnonzero(timed)[steps:]] = False  # exactly ``steps`` timed samples
     gc.disable()  # as in ClosedLoop.run
-    for b0 in range(0, steps, block):
-        ks = range(first + b0, first + min(b0 + block, steps))
+    for b0 in range(0, total, block):
+        ks = range(first + b0, first + min(b0 + block, total))
         for i, k in enumerate(ks, start=b0):
             t0 = time.perf_counter_ns()
             u = loop.control(k)
@@ -194,11 +203,13 @@ def bench_setup(
                 log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
             )
     gc.enable()
-    fc, fp = float(np.median(floor_control)), float(np.median(floor_plant))
+    control, step, reference = control[timed], step[timed], reference[timed]
+    fc, fp = float(np.median(floor_control[timed])), float(np.median(floor_plant[timed]))
     floor_ns = fc + fp
     step_med = float(np.median(step))
     return {
         "n": setup.robot.nv,
+        "timed_steps": int(timed.sum()),
         "control_us": float(np.median(control)) / 1e3,
         "control_p99_us": float(np.percentile(control, 99)) / 1e3,
         "control_p99_over_p50": float(np.percentile(control, 99) / np.median(control)),

@@ -44,6 +44,9 @@ def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
         assert result[key] > 0, key
     assert result["floor_us"] < result["step_us"]
     assert result["calls_control"] == "3 RNEA, 1 ABA, 2 inertia"
+    # each block's first samples run untimed (re-warming after the floor's block); the number of
+    # timed samples is still the one asked for
+    assert result["timed_steps"] == 300
 
 
 def test_bench_json_has_one_object_per_robot(tmp_path):
