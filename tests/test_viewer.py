@@ -190,3 +190,29 @@ def test_view_replays_a_saved_run_and_closes(tmp_path):
     assert proc.returncode == 0, proc.stderr
     line = next(x for x in proc.stdout.splitlines() if "MeshCat viewer" in x)
     assert "127.0.0.1" in line and _listening(_port_from(line)) == []
+
+
+def test_replay_does_not_import_trimesh_when_viser_is_absent():
+    # pinocchio.visualize's viser backend imports trimesh (and scipy) before it finds viser
+    # missing; the viewer refuses that wasted import, and trimesh still imports afterwards
+    from importlib.util import find_spec
+
+    if find_spec("viser") is not None:
+        pytest.skip("viser is installed: its backend then needs trimesh")
+    code = (
+        "import sys\n"
+        "from smc_pin import load_robot\n"
+        "from smc_pin.viz import record_html\n"
+        "import numpy as np\n"
+        f"robot = load_robot({str(REPO / 'urdf' / 'two_link.urdf')!r}, payload_frame='tip')\n"
+        "q = np.zeros((2, 2))\n"
+        "html = record_html(robot, {'t': np.array([0.0, 0.1]), 'q': q, 'q_ref': q})\n"
+        "assert '<html' in html.lower()\n"
+        "print('trimesh' in sys.modules)\n"
+        "import trimesh\n"
+        "print('trimesh-after', trimesh.__name__)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout.split()
+    assert out == ["False", "trimesh-after", "trimesh"]

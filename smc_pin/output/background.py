@@ -1,8 +1,8 @@
 """Result files written by helper processes that warm up while the simulation runs.
 
 Two jobs of ``smc-pin run`` import more than they compute: the HTML replay needs the viewer stack
-(pinocchio.visualize, meshcat, trimesh: about 1.5 s) and the figures need matplotlib and its
-font and mathtext caches (about 0.6 s). A :class:`BackgroundWriter` starts a process before the
+(meshcat and pinocchio.visualize: about 0.9 s) and the figures need matplotlib and its
+font caches (about 0.6 s). A :class:`BackgroundWriter` starts a process before the
 loop that does that warm-up on the other core, then waits for the log and writes its files while
 the parent writes the rest. If anything goes wrong in it, the parent does the job itself.
 

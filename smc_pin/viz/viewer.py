@@ -15,8 +15,10 @@ whose volume follows m_p(t).
 from __future__ import annotations
 
 import io
+import sys
 import time
 from collections.abc import Mapping
+from importlib.util import find_spec
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -32,6 +34,28 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.output.files import write_text_atomic
 from smc_pin.viz.server import MeshcatServer
 from smc_pin.viz.static import RecordingWindow
+
+
+def _meshcat_visualize() -> Any:
+    """``pinocchio.visualize.meshcat_visualizer``, imported without its viser sibling's trimesh.
+
+    ``pinocchio.visualize`` imports every backend; its viser one imports trimesh (and through it
+    scipy: 0.8 s measured, half of the package's import) before it finds out that viser is not
+    installed. When viser is absent that import buys nothing, so it is refused for the duration
+    (a ``None`` entry in ``sys.modules`` makes ``import trimesh`` raise ImportError, which the
+    viser module catches); trimesh imports normally afterwards.
+    """
+    if "pinocchio.visualize" in sys.modules or "trimesh" in sys.modules or find_spec("viser"):
+        import pinocchio.visualize.meshcat_visualizer as module
+
+        return module
+    sys.modules["trimesh"] = None  # type: ignore[assignment]
+    try:
+        import pinocchio.visualize.meshcat_visualizer as module
+    finally:
+        del sys.modules["trimesh"]
+    return module
+
 
 ROBOT_ROOT = "robot"
 GHOST_ROOT = "ghost"
@@ -51,7 +75,7 @@ class RobotScene:
         payload_radius: float | None = None,
         payload_mass_ref: float = 1.0,
     ) -> None:
-        from pinocchio.visualize import MeshcatVisualizer
+        MeshcatVisualizer = _meshcat_visualize().MeshcatVisualizer  # noqa: N806
 
         self.vis = vis
         self.robot = robot
@@ -84,7 +108,7 @@ class RobotScene:
     def _load_ghost(self) -> None:
         """The same geometry, one translucent colour (mesh files as bare geometry, since a
         Collada object keeps its own materials in the viewer)."""
-        from pinocchio.visualize.meshcat_visualizer import loadPrimitive
+        loadPrimitive = _meshcat_visualize().loadPrimitive  # noqa: N806
 
         r, g, b, a = GHOST_COLOR
         color = int(r * 255) << 16 | int(g * 255) << 8 | int(b * 255)
