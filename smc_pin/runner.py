@@ -627,8 +627,7 @@ def run_config_file(
     # figures and the replay while this process writes the log; each falls back to this process.
     from smc_pin.output.background import BackgroundWriter
 
-    helpers = {name: BackgroundWriter("figures", setup.resolved)
-               for name in ("tracking", "identification")}  # fmt: skip
+    helpers = {"figures": BackgroundWriter("figures", setup.resolved)}
     if cfg.viz.html:
         helpers["replay"] = BackgroundWriter("replay", setup.resolved)
     try:
@@ -672,9 +671,7 @@ def _write_with_helpers(
         "log": result.log, "joint_names": setup.robot.joint_names,
         "torque_limit": setup.plant.torque_limit, "title": f"{setup.robot.name}: {out_dir.name}",
     }  # fmt: skip
-    jobs: dict[str, Any] = {
-        name: {**figure_args, "which": (name,)} for name in helpers if name != "replay"
-    }
+    jobs: dict[str, Any] = {"figures": {**figure_args, "which": ("tracking", "identification")}}
     if "replay" in helpers:
         jobs["replay"] = result.log
     problems: dict[str, str] = {}
@@ -699,7 +696,7 @@ def _write_with_helpers(
                 from smc_pin.output.plots import write_figures  # matplotlib: 0.5 s to import
 
                 write_figures(out_dir, **jobs[kind])
-    files += [out_dir / f"{name}.png" for name in jobs if name != "replay"]
+    files += [out_dir / f"{name}.png" for name in jobs["figures"]["which"]]
     if "replay" in jobs:
         files.append(out_dir / "animation.html")
     return files

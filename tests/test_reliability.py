@@ -171,7 +171,7 @@ def test_figure_helper_reports_bad_data_and_the_run_falls_back_to_drawing_here(
     out = tmp_path / "run"
     run_config_file(CONFIG, out=out, overrides=["sim.duration=0.2"], progress=False,
                     echo=notes.append, html=False)  # fmt: skip
-    assert sum("note: writing the" in n and "simulated" in n for n in notes) == 2
+    assert sum("note: writing the figures" in n and "simulated" in n for n in notes) == 1
     for name in ("tracking.png", "identification.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -222,3 +222,34 @@ def test_helpers_are_spawned_not_forked_from_a_process_with_threads(tmp_path):
     finally:
         stop.set()
     assert (tmp_path / "identification.png").stat().st_size > 5_000
+
+
+def _figure_job(which: tuple[str, ...], with_truth: bool = True) -> dict:
+    t = np.linspace(0.0, 1.0, 50)
+    log = {name: np.zeros((50, 1)) for name in ("q", "q_ref", "u", "dq", "dq_hat", "q_hat")}
+    log.update(t=t, p_hat=np.zeros((50, 2)), p_fb=np.zeros((50, 2)))
+    if with_truth:
+        log["p_true"] = np.ones((50, 2))
+    return {"log": log, "joint_names": ["a"], "torque_limit": np.ones(1), "title": "x",
+            "which": which}  # fmt: skip
+
+
+@pytest.mark.parametrize("with_truth", [True, False])
+def test_figure_helper_draws_each_figure_in_its_own_forked_process(tmp_path, with_truth):
+    from smc_pin.output.background import BackgroundWriter
+
+    writer = BackgroundWriter("figures", {})
+    try:
+        job = _figure_job(("tracking", "identification"), with_truth)
+        problem = writer.write(tmp_path, job, timeout=120)
+    finally:
+        writer.close()
+    # the tracking figure is drawn by the helper, the identification figure by its child; a
+    # child that fails (no p_true to draw) is reported once it has ended
+    assert (tmp_path / "tracking.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if with_truth:
+        assert problem == ""
+        assert (tmp_path / "identification.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    else:
+        assert "drawing the identification figure failed" in problem
+        assert not (tmp_path / "identification.png").exists()

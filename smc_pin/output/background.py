@@ -8,7 +8,8 @@ the parent writes the rest. If anything goes wrong in it, the parent does the jo
 
 - ``"replay"``: rebuilds the robot from the resolved config and writes ``animation.html``
   (meshcat gives its objects fresh UUIDs each time, so the bytes differ from run to run);
-- ``"figures"``: writes ``tracking.png`` and ``identification.png`` from the log.
+- ``"figures"``: writes ``tracking.png`` and ``identification.png`` from the log, each figure
+  in a process forked from the warmed-up helper (one matplotlib import, both figures at once).
 """
 
 from __future__ import annotations
@@ -40,7 +41,33 @@ def _figures_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pr
     from smc_pin.output.plots import warm_up, write_figures
 
     warm_up()
-    return lambda out_dir, kwargs: write_figures(out_dir, **kwargs)
+
+    def job(out_dir: Path, kwargs: dict[str, Any]) -> None:
+        """Each figure in its own process where fork is available: the figures are drawn in
+        parallel (the parent is idle by then) while matplotlib is imported and warmed once."""
+        which = tuple(kwargs.pop("which"))
+        if len(which) < 2 or sys.platform != "linux":
+            write_figures(out_dir, which=which, **kwargs)
+            return
+        children = []
+        for name in which[1:]:
+            pid = os.fork()  # this process is single-threaded: it never started a thread
+            if pid == 0:
+                code = 1
+                try:
+                    write_figures(out_dir, which=(name,), **kwargs)
+                    code = 0
+                finally:
+                    os._exit(code)  # no cleanup of the parent's objects in the child
+            children.append((name, pid))
+        try:
+            write_figures(out_dir, which=which[:1], **kwargs)
+        finally:  # never report back while a child may still be writing
+            failed = [name for name, pid in children if os.waitpid(pid, 0)[1] != 0]
+        if failed:
+            raise RuntimeError(f"drawing the {', '.join(failed)} figure failed")
+
+    return job
 
 
 def _worker(conn: Any, kind: str, resolved: dict[str, Any]) -> None:  # pragma: no cover - child
