@@ -34,10 +34,7 @@ REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
 def _loop(setup: Setup) -> ClosedLoop:
-    return ClosedLoop(
-        setup.plant, setup.controller, setup.observer, setup.identifier, setup.feedback,
-        setup.observer_feedback, setup.reference, setup.settings,
-    )  # fmt: skip
+    return setup.closed_loop()
 
 
 @dataclass

@@ -44,7 +44,7 @@ from smc_pin.sim.references import (
     check_limits,
 )
 from smc_pin.sim.signals import Signal
-from smc_pin.sim.simulation import LoopSettings, Plant, SimulationResult, simulate
+from smc_pin.sim.simulation import ClosedLoop, LoopSettings, Plant, SimulationResult
 
 
 @dataclass
@@ -64,6 +64,13 @@ class Setup:
     settings: LoopSettings
     resolved: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
+
+    def closed_loop(self) -> ClosedLoop:
+        """The run's closed loop (its log preallocated), ready to ``run`` or to step by hand."""
+        return ClosedLoop(
+            self.plant, self.controller, self.observer, self.identifier,  # type: ignore[arg-type]
+            self.feedback, self.observer_feedback, self.reference, self.settings,
+        )  # fmt: skip
 
 
 @dataclass
@@ -423,17 +430,7 @@ def run(
         callbacks.append(tick)
 
     try:
-        result = simulate(
-            setup.plant,
-            setup.controller,
-            setup.observer,
-            setup.identifier,
-            setup.feedback,
-            setup.observer_feedback,
-            setup.reference,
-            setup.settings,
-            callbacks=callbacks,
-        )
+        result = setup.closed_loop().run(callbacks)
     finally:
         if bar is not None:
             bar.close()

@@ -52,8 +52,6 @@ class TwoLinkClosedForm:
 
     nq = 2
     nv = 2
-    #: the closed form has no payload state to switch (see RobotModel.current_payload)
-    current_payload = 0.0
 
     def __init__(
         self,

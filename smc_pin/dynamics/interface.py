@@ -53,8 +53,6 @@ class DynamicsModel(Protocol):
     joint_names: list[str]
     friction: Array
     torque_limit: Array
-    #: the payload mass the model holds now (evaluating at it avoids a payload change)
-    current_payload: float
 
     def mass_matrix(self, q: Array, m_p: float = 0.0) -> Array: ...
 

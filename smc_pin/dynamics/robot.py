@@ -166,11 +166,6 @@ class RobotModel:
         self._unit_params = np.array(unit.toDynamicParameters())
 
     @property
-    def current_payload(self) -> float:
-        """The payload mass the Pinocchio model holds right now (changing it costs ~2 µs)."""
-        return self._m_p
-
-    @property
     def has_payload(self) -> bool:
         """True when a payload frame was given."""
         return self._payload_joint != 0
