@@ -25,7 +25,7 @@ def main(config: str = "configs/two_link.yaml") -> None:
     cfg, base = load_config(Path(config))
     setup = build(cfg, base)
     result, _ = run(setup)
-    b_d = setup.plant.disturbance_input
+    b_d = setup.scenario.disturbance_input
     bias = predicted_identification_bias(
         setup.plant.model, result.log, b_d, cfg.model.error, cfg.sim.control_dt, cfg.metrics.after
     )

@@ -5,6 +5,7 @@ import time as _time
 
 STARTED_AT = _time.perf_counter()  # before the heavy imports: the CLI's start-up clock
 
+from smc_pin.control import ObserverController, ObserverStart  # noqa: E402
 from smc_pin.dynamics import (  # noqa: E402
     PAPER_COEFFICIENTS,
     DynamicsModel,
@@ -32,6 +33,8 @@ __all__ = [
     "ConfigError",
     "DynamicsModel",
     "FrameError",
+    "ObserverController",
+    "ObserverStart",
     "PayloadSplit",
     "RobotLoadError",
     "RobotModel",

@@ -2,10 +2,11 @@
 
 ``smc-pin bench`` (or ``python benchmarks/bench_step.py``) prints, per robot, the median and p99
 of the control step (observer + controller + identifier + feedback filters) and of the full
-simulated step (with the plant's RK4), the real-time factor at the control rate, and the floor:
-the Pinocchio calls the step makes (counted on the running loop: RNEA, ABA and payload-inertia
+simulated step (with the plant), the real-time factor at the control rate, and the floor: the
+Pinocchio calls the step makes (counted on the running loop: RNEA, ABA and payload-inertia
 updates), timed bare in the same process on the same states, with their inputs prepared outside
-the timed region. It is a measurement, not a test: it asserts nothing.
+the timed region. With ``--plant mujoco`` the plant's part of the floor is its bare ``mj_step``
+calls, on a copy of its MuJoCo data. It is a measurement, not a test: it asserts nothing.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import os
 import platform
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,11 +25,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from smc_pin.builders import Setup, build
 from smc_pin.config import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import SmcPinError
-from smc_pin.runner import Setup, build
 from smc_pin.sim.simulation import ClosedLoop
 
 REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -53,10 +55,10 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
     an inertia update is counted only when the payload really changes (the models skip the
     rest). Returns (control, plant) averages per sample.
     """
-    robots = {id(m): m for m in (loop.plant.model, loop.controller.model, loop.observer.model)
-              if isinstance(m, RobotModel)}  # fmt: skip
-    if loop.identifier is not None and isinstance(loop.identifier.model, RobotModel):
-        robots[id(loop.identifier.model)] = loop.identifier.model
+    oc = loop.controller
+    models = [getattr(loop.plant, "model", None), oc.controller.model, oc.observer.model]
+    models.append(getattr(oc.identifier, "model", None))
+    robots = {id(m): m for m in models if isinstance(m, RobotModel)}
     control, plant = CallCounts(), CallCounts()
     target = [control]  # where the wrappers count: the control step or the plant period
 
@@ -124,6 +126,14 @@ class _Floor:
         self.params = [robot._base_params + m * robot._unit_params for m in (0.5, 1.5)]
         self.control = tuple(round(x) for x in (control.rnea, control.aba, control.inertia))
         self.plant = tuple(round(x) for x in (plant.rnea, plant.aba, plant.inertia))
+        # a MuJoCo plant: its bare mj_step calls on a copy of its data
+        self.mujoco = getattr(setup.plant, "mj_model", None)
+        if self.mujoco is not None:
+            import mujoco
+
+            self._mj_step = mujoco.mj_step
+            self.mj_data = mujoco.MjData(self.mujoco)
+            self.mj_steps = int(setup.plant.steps)  # type: ignore[attr-defined]
 
     def _calls(self, counts: tuple[int, int, int], q: Array, v: Array, a: Array, u: Array) -> None:
         model, data, j, params = self.model, self.data, self.joint, self.params
@@ -137,10 +147,18 @@ class _Floor:
 
     def time_ns(self, q: Array, v: Array, a: Array, u: Array) -> tuple[int, int]:
         """(control, plant) ns of the bare calls at one state."""
+        if self.mujoco is not None:
+            data = self.mj_data
+            data.qpos[:], data.qvel[:], data.qfrc_applied[:] = q, v, u
         t0 = time.perf_counter_ns()
         self._calls(self.control, q, v, a, u)
         t1 = time.perf_counter_ns()
-        self._calls(self.plant, q, v, a, u)
+        if self.mujoco is None:
+            self._calls(self.plant, q, v, a, u)
+        else:
+            model, step = self.mujoco, self._mj_step
+            for _ in range(self.mj_steps):
+                step(model, data)
         t2 = time.perf_counter_ns()
         return t1 - t0, t2 - t1
 
@@ -226,6 +244,7 @@ def bench_setup(
 
 
 def _config_setup(name: str, overrides: list[str]) -> Setup:
+    """A shipped config with ``overrides``."""
     cfg, base = load_config(REPO_CONFIGS / f"{name}.yaml", overrides)
     return build(cfg, base)
 
@@ -255,12 +274,12 @@ def chain_urdf(n: int) -> str:
     return f'<robot name="chain{n}">{"".join(links)}{"".join(joints)}</robot>'
 
 
-def _chain_setup(n: int, folder: Path) -> Setup:
+def _chain_setup(n: int, folder: Path, overrides: Sequence[str] = ()) -> Setup:
     path = folder / f"chain{n}.urdf"
     path.write_text(chain_urdf(n))
-    data = apply_overrides(read_yaml(REPO_CONFIGS / "ur5.yaml"), [])
+    data = apply_overrides(read_yaml(REPO_CONFIGS / "ur5.yaml"), list(overrides))
     data["robot"] = {"urdf": str(path), "payload_frame": "tool"}
-    data["plant"] = {"payload_mass": "0.2 + 0.05*exp(-t)", "disturbance": ["0.01*sin(3*t)"]}
+    data["plant"].update(payload_mass="0.2 + 0.05*exp(-t)", disturbance=["0.01*sin(3*t)"])
     data["reference"] = {"sinusoid": {"offset": 0.1, "amplitude": 0.1, "frequency": 0.3,
                                       "phase": -1.5707963267948966}}  # fmt: skip
     return build(parse_config(data, f"chain{n}"), folder)
@@ -270,16 +289,24 @@ ROBOTS = ("two_link", "ur5", "panda")
 CHAINS = (2, 6, 12, 24, 40)
 
 
+PLANT_ENGINES = ("pinocchio", "mujoco")
+
+
 def run_benchmark(
-    steps: int = 3000, robots: tuple[str, ...] = ROBOTS, chains: tuple[int, ...] = CHAINS
+    steps: int = 3000,
+    robots: tuple[str, ...] = ROBOTS,
+    chains: tuple[int, ...] = CHAINS,
+    plant: str = "pinocchio",
 ) -> dict[str, Any]:
-    """Benchmark the shipped configs named in ``robots`` (exact model) and generated chains."""
+    """Benchmark the shipped configs named in ``robots`` (exact model) and generated chains, on
+    the ``plant`` engine."""
     results: dict[str, Any] = {}
+    engine = [f"plant.engine={plant}"]
     for name in robots:
-        results[name] = bench_setup(_config_setup(name, ["model.error=0"]), steps=steps)
+        results[name] = bench_setup(_config_setup(name, ["model.error=0", *engine]), steps=steps)
     with tempfile.TemporaryDirectory() as tmp:
         for n in chains:
-            results[f"chain{n}"] = bench_setup(_chain_setup(n, Path(tmp)), steps=steps)
+            results[f"chain{n}"] = bench_setup(_chain_setup(n, Path(tmp), engine), steps=steps)
     return results
 
 
@@ -325,7 +352,10 @@ def main(
     robots: tuple[str, ...] = ROBOTS,
     chains: tuple[int, ...] = CHAINS,
     cpu: int | None = None,
+    plant: str = "pinocchio",
 ) -> None:
+    if plant not in PLANT_ENGINES:
+        raise SmcPinError(f"--plant {plant!r}: allowed {', '.join(PLANT_ENGINES)}")
     if steps < 1:
         raise SmcPinError(f"--steps: at least 1 timed step per robot, got {steps}")
     unknown = [r for r in robots if not (REPO_CONFIGS / f"{r}.yaml").is_file()]
@@ -334,11 +364,12 @@ def main(
         raise SmcPinError(f"--robots: no shipped config {unknown}; allowed: {', '.join(shipped)}")
     if cpu is not None:
         pin_to_cpu(cpu)
-    results = run_benchmark(steps=steps, robots=robots, chains=chains)
+    results = run_benchmark(steps=steps, robots=robots, chains=chains, plant=plant)
     if as_json:
         print(json.dumps(results, indent=2))
     else:
         print(format_table(results))
+        print(f"(plant: {plant})")
         if cpu is not None:
             print(f"(pinned to CPU {cpu})")
 

@@ -96,7 +96,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     bench_main(
         as_json=args.json, steps=args.steps, robots=parse_list(args.robots),
-        chains=parse_chains(args.chains), cpu=args.cpu,
+        chains=parse_chains(args.chains), cpu=args.cpu, plant=args.plant,
     )  # fmt: skip
     return 0
 
@@ -186,6 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--robots", default="two_link,ur5,panda", help="shipped configs to time")
     bench.add_argument("--chains", default="2,6,12,24,40", help="joint counts of generated chains")
     bench.add_argument("--cpu", type=int, help="pin the process to this CPU (Linux)")
+    bench.add_argument(
+        "--plant", default="pinocchio", choices=["pinocchio", "mujoco"],
+        help="the plant engine the full step integrates (default pinocchio)",
+    )  # fmt: skip
     bench.set_defaults(func=_cmd_bench)
     return parser
 

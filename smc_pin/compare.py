@@ -65,7 +65,7 @@ def compare(
             records.append({
                 "label": label, "controller": controller, "velocity": velocity, "error": "",
                 "summary": summary, "log": result.log, "joint_names": setup.robot.joint_names,
-                "torque_limit": setup.plant.torque_limit,
+                "torque_limit": setup.torque_limit,
             })  # fmt: skip
     return records
 

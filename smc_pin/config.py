@@ -99,8 +99,28 @@ class ModelConfig(_Section):
     seed: int | None = None
 
 
+def _yaml_off(value: Any) -> Any:
+    """YAML 1.1 reads an unquoted ``off`` as False."""
+    return "off" if value is False else value
+
+
+class MuJoCoConfig(_Section):
+    """The MuJoCo plant: what a real arm has and the controller's model does not."""
+
+    integrator: Literal["rk4", "implicitfast", "euler"] = "rk4"
+    timestep: float | None = Field(None, gt=0, description="s; default control_dt / substeps")
+    armature: NonNegativeGain = 0.0  # kg·m², rotor inertia reflected through the gearbox
+    frictionloss: NonNegativeGain | None = None  # N·m, dry friction; None: the URDF's friction
+    joint_limits: bool = True
+
+
 class PlantConfig(_Section):
+    engine: Literal["pinocchio", "mujoco"] = "pinocchio"
     dynamics: Literal["urdf", "paper_closed_form"] = "urdf"
+    #: the Pinocchio plant's dry friction from the URDF's <dynamics friction>: smooth or off
+    coulomb_friction: Annotated[Literal["smooth", "off"], BeforeValidator(_yaml_off)] = "smooth"
+    coulomb_velocity: float = Field(0.01, gt=0, description="rad/s, v_s of F_c tanh(v / v_s)")
+    mujoco: MuJoCoConfig = Field(default_factory=MuJoCoConfig)
     payload_mass: SignalText = 0.0
     disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)
     disturbance_input: list[list[float]] | None = None
@@ -194,11 +214,6 @@ class SensorConfig(_Section):
     seed: int = 0
 
 
-def _yaml_off(value: Any) -> Any:
-    """YAML 1.1 reads an unquoted ``off`` as False."""
-    return "off" if value is False else value
-
-
 class FeedbackConfig(_Section):
     mode: Annotated[Literal["lowpass", "raw", "off"], BeforeValidator(_yaml_off)] = "lowpass"
     tau: float = Field(0.01, gt=0)
@@ -213,6 +228,7 @@ class FeedbackSection(_Section):
 
 class IdentifierConfig(_Section):
     enabled: bool = True
+    method: Literal["paper"] = "paper"  # eq. (32)
     p0: list[float] | None = None
     p_min: list[float] | None = None
     p_max: list[float] | None = None

@@ -11,8 +11,9 @@ from smc_pin import load_robot
 from smc_pin.compare import compare, write_comparison
 from smc_pin.config import CONTROLLER_TYPES, load_config
 from smc_pin.control import SlidingModeController, computed_torque
+from smc_pin.control.velocity import FilteredDifference
 from smc_pin.runner import build, run
-from smc_pin.sim.sensors import DelayLine, FilteredDifference, PositionSensor
+from smc_pin.sim.sensors import DelayLine, PositionSensor
 
 from .conftest import REPO
 

@@ -22,7 +22,7 @@ def test_count_calls_finds_the_steps_pinocchio_work():
     assert (plant.rnea, plant.aba, plant.inertia) == (0, 4, 2)
     # the counting wrappers are gone afterwards
     assert "inverse_dynamics" not in vars(setup.plant.model)
-    assert "_set_payload" not in vars(setup.controller.model)
+    assert "_set_payload" not in vars(setup.controller_model)
 
 
 def test_count_calls_follows_the_configuration():

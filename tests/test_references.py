@@ -99,4 +99,4 @@ def test_config_reference_errors():
 def test_start_on_the_reference_by_default():
     setup = build_with("plant.q0=null", "reference={sinusoid: {offset: [0.2, -0.3], "
                        "amplitude: 0.1, frequency: 0.5, phase: -1.5707963}}")  # fmt: skip
-    np.testing.assert_allclose(setup.plant.q0, [0.1, -0.4], atol=1e-7)
+    np.testing.assert_allclose(setup.q0, [0.1, -0.4], atol=1e-7)

@@ -13,7 +13,8 @@ import pytest
 
 from smc_pin import load_robot
 from smc_pin.config import load_config
-from smc_pin.runner import build, run, write_animation
+from smc_pin.output.replay import write_animation
+from smc_pin.runner import build, run
 from smc_pin.viz import LiveViewer, record_html
 
 from .browser import changed_pixels, chromium_page, screenshot
@@ -34,7 +35,7 @@ def short_run(tmp_path_factory):
     setup = build(cfg, base)
     result, _ = run(setup)
     out = tmp_path_factory.mktemp("run")
-    path = write_animation(out, setup, result.log)
+    path = write_animation(out, setup.robot, setup.config.viz, result.log)
     return setup, result, path
 
 

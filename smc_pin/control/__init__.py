@@ -8,11 +8,16 @@ from smc_pin.control.controller import (
 )
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
 from smc_pin.control.observer import SlidingObserver
+from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.control.slotine_li import SlotineLi
+from smc_pin.control.velocity import FilteredDifference
 
 __all__ = [
     "AdaptiveSmoothSMC",
     "EstimateFilter",
+    "FilteredDifference",
+    "ObserverController",
+    "ObserverStart",
     "ProjectedIdentifier",
     "SlidingModeController",
     "SlidingObserver",

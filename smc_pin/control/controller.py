@@ -30,8 +30,11 @@ class SlidingModeController:
     - ``adaptive``: η follows eq. (15) (the paper's λ-modification) or stays at η(0) (a constant
       gain; η(0) = 0 gives computed torque with PD gains ψ², 2ψ).
 
-    State ``eta`` (the diagonal of η, ≤ 0); ``s_c`` holds the last sliding surface.
+    State ``eta`` (the diagonal of η, ≤ 0); ``s_c`` holds the last sliding surface. The estimate
+    [m̂_p, d̂] is the caller's (the identifier's, through ``step``): ``adapts_estimate`` is False.
     """
+
+    adapts_estimate = False
 
     def __init__(
         self,
@@ -63,14 +66,20 @@ class SlidingModeController:
         )
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.disturbance_feedforward = disturbance_feedforward
+        self.eta0 = np.zeros(n)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
 
-    def reset(self, eta0: GainLike) -> None:
-        """Set η(0); it must be ≤ 0 (η = 0 with ρ_c = 0 gives computed torque)."""
-        self.eta = diag_gain(eta0, self.n, "eta0")
-        if np.any(self.eta > 0):
-            raise ValueError("eta0 must not be positive")
+    def reset(self, eta0: GainLike | None = None) -> None:
+        """Set η(0), which must be ≤ 0 (η = 0 with ρ_c = 0 gives computed torque); without an
+        argument, back to the η(0) of the last call."""
+        if eta0 is not None:
+            eta0 = diag_gain(eta0, self.n, "eta0")
+            if np.any(eta0 > 0):
+                raise ValueError("eta0 must not be positive")
+            self.eta0 = eta0
+        self.eta = self.eta0.copy()
+        self.s_c = np.zeros(self.n)
 
     def desired_acceleration(
         self, q: Array, dq_hat: Array, y_r: Array, dy_r: Array, ddy_r: Array

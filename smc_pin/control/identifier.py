@@ -66,8 +66,9 @@ class ProjectedIdentifier:
         self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
         self.p_min = np.asarray(p_min, dtype=np.float64)
         self.p_max = np.asarray(p_max, dtype=np.float64)
-        self.p_hat = np.asarray(p0, dtype=np.float64).copy()
-        for name, arr in (("p0", self.p_hat), ("p_min", self.p_min), ("p_max", self.p_max)):
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.p_hat = self.p0.copy()
+        for name, arr in (("p0", self.p0), ("p_min", self.p_min), ("p_max", self.p_max)):
             if arr.shape != (self.n_p,):
                 raise ValueError(f"{name}: expected {self.n_p} values [m_p, d...], got {arr.size}")
         if np.any(self.p_min > self.p_max):
@@ -82,6 +83,12 @@ class ProjectedIdentifier:
         self._augmented[:, 1 : self.n_p] = -self.disturbance_input
         self._phi = self._augmented[:, : self.n_p]
         self._omega = self._augmented[:, self.n_p]
+
+    def reset(self) -> None:
+        """Back to p̂(0), with the ill-conditioning counter at zero."""
+        self.p_hat = self.p0.copy()
+        self.ill_conditioned_steps = 0
+        self.last_well_conditioned = True
 
     def regression(self, q: Array, dq_hat: Array, a: Array, u: Array) -> tuple[Array, Array]:
         """Φ and ω of the linear regression Φ p = ω at one sample (views of a buffer that the
@@ -145,8 +152,13 @@ class EstimateFilter:
             raise ValueError("feedback tau must be positive")
         self.mode = mode
         self.tau = float(tau)
-        self.value = np.asarray(p0, dtype=np.float64).copy()
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.value = self.p0.copy()
         self._dt, self._alpha = 0.0, 0.0
+
+    def reset(self) -> None:
+        """Back to the initial value ``p0``."""
+        self.value = self.p0.copy()
 
     def step(self, p_hat: Array, dt: float) -> Array:
         """Update with the newest estimate; returns the value to feed back."""

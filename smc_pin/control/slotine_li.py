@@ -21,7 +21,13 @@ from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
 class SlotineLi:
-    """State ``p_hat`` (the adapted [m̂_p, d̂...]); ``s_c`` holds the last s, ``eta`` is zero."""
+    """State ``p_hat`` (the adapted [m̂_p, d̂...]); ``s_c`` holds the last s, ``eta`` is zero.
+
+    ``adapts_estimate``: the estimate in the loop is this controller's ``p_hat``, not an
+    identifier's (a loop reports and feeds back this one).
+    """
+
+    adapts_estimate = True
 
     def __init__(
         self,
@@ -45,14 +51,17 @@ class SlotineLi:
         self.gamma = diag_gain(gamma, n_p, "adapt_gamma")
         if np.any(self.psi <= 0) or np.any(self.kd <= 0) or np.any(self.gamma < 0):
             raise ValueError("slotine_li gains psi, kd must be positive and adapt_gamma >= 0")
-        self.p_hat = np.asarray(p0, dtype=np.float64).copy()
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.p_hat = self.p0.copy()
         self.p_min = np.asarray(p_min, dtype=np.float64)
         self.p_max = np.asarray(p_max, dtype=np.float64)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
 
-    def reset(self, eta0: GainLike = 0.0) -> None:
-        """Nothing to reset but the interface's η (always zero here)."""
+    def reset(self, eta0: GainLike | None = None) -> None:
+        """Back to p̂(0); η is always zero here (``eta0`` is accepted for the interface)."""
+        self.p_hat = self.p0.copy()
+        self.s_c = np.zeros(self.n)
 
     def step(
         self,

@@ -113,6 +113,9 @@ class RobotModel:
             if friction is None
             else _as_vector(friction, self.nv, "friction")
         )
+        #: dry (Coulomb) friction per joint, N·m: the URDF's ``<dynamics friction>``. The
+        #: models' algorithms exclude it; a plant may apply it.
+        self.coulomb_friction: Array = np.array(model.friction, dtype=np.float64)
         if torque_limit is None:
             lim = np.array(model.effortLimit, dtype=np.float64)
             lim[~(lim > 0)] = np.inf  # an effort of 0 in a URDF means "not given"

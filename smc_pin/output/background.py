@@ -6,7 +6,7 @@ font caches (about 0.6 s). A :class:`BackgroundWriter` starts a process before t
 loop that does that warm-up on the other core, then waits for the log and writes its files while
 the parent writes the rest. If anything goes wrong in it, the parent does the job itself.
 
-- ``"replay"``: rebuilds the robot from the resolved config and writes ``animation.html``
+- ``"replay"``: loads the robot from the resolved config and writes ``animation.html``
   (meshcat gives its objects fresh UUIDs each time, so the bytes differ from run to run);
 - ``"figures"``: writes ``tracking.png`` and ``identification.png`` from the log, each figure
   in a process forked from the warmed-up helper (one matplotlib import, both figures at once).
@@ -30,11 +30,13 @@ NICENESS = {"replay": 5, "figures": 10}
 
 def _replay_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover
     import smc_pin.viz  # noqa: F401  (the slow imports, done while the parent simulates)
+    from smc_pin.builders import build_robot
     from smc_pin.config import parse_config
-    from smc_pin.runner import build, write_animation
+    from smc_pin.output.replay import write_animation
 
-    setup = build(parse_config(resolved, "resolved config"), Path("."))
-    return lambda out_dir, log: write_animation(out_dir, setup, log)
+    cfg = parse_config(resolved, "resolved config")
+    robot = build_robot(cfg, Path("."))  # the robot alone: the replay needs nothing else
+    return lambda out_dir, log: write_animation(out_dir, robot, cfg.viz, log)
 
 
 def _figures_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover

@@ -1,9 +1,9 @@
-"""Measurement realism, in the sensor path: noise, encoder quantisation, control delay, and the
-velocity sources a controller can be given. Each is off unless configured."""
+"""Measurement realism on the simulation side: noise, encoder quantisation and control delay.
+Each is off unless configured. (The filtered-difference velocity source is the controller's own:
+:mod:`smc_pin.control.velocity`.)"""
 
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
@@ -30,27 +30,6 @@ class PositionSensor:
         return y
 
 
-class FilteredDifference:
-    """Velocity from the measured position: (q[k] − q[k−1]) / T through a first-order low-pass
-    with cut-off ``cutoff_hz`` (exact discretisation). Starts at zero velocity."""
-
-    def __init__(self, cutoff_hz: float, q0: Array) -> None:
-        if not cutoff_hz > 0:
-            raise ValueError("velocity cutoff_hz must be positive")
-        self.cutoff_hz = float(cutoff_hz)
-        self.q_prev = np.asarray(q0, dtype=np.float64).copy()
-        self.value = np.zeros_like(self.q_prev)
-        self._dt, self._alpha = 0.0, 0.0
-
-    def step(self, q: Array, dt: float) -> Array:
-        if dt != self._dt:
-            self._dt, self._alpha = dt, 1.0 - math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
-        raw = (q - self.q_prev) / dt
-        self.q_prev = q
-        self.value = self.value + self._alpha * (raw - self.value)
-        return self.value
-
-
 class DelayLine:
     """A control delay of ``periods`` whole sampling periods: the torque computed at sample k is
     applied at sample k + periods (zero torque before the first one arrives)."""
@@ -60,6 +39,12 @@ class DelayLine:
             raise ValueError("delay must be a whole number of periods >= 0")
         self.periods = int(periods)
         self.queue: deque[Array] = deque(np.zeros(n) for _ in range(self.periods))
+
+    @property
+    def next(self) -> Array | None:
+        """The torque the next :meth:`push` returns (None without delay): it was computed
+        ``periods`` samples ago, so it is known before this sample's torque is."""
+        return self.queue[0] if self.periods else None
 
     def push(self, u: Array) -> Array:
         if self.periods == 0:

@@ -1,0 +1,368 @@
+"""The controller side of the loop as one object driven by measurements: what a robot runs.
+
+Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
+
+1. the velocity the controller uses: the observer's x̂2[k] (the paper), a filtered finite
+   difference of q, or a velocity the caller measured (``velocity_source="measured"``);
+2. the controller's torque û (eq. 18 and its family) from q, that velocity, the reference at t_k
+   and the fed-back estimate [m̂_p, d̂]; η advances (eq. 15); the torque is saturated,
+   ``|u_i| ≤ u_max,i``;
+3. the observer advances one period with q and the applied torque (eqs. 3, 4, 11);
+4. the identifier solves eq. (32) with the acceleration paired as ``pairing`` says (see
+   :mod:`smc_pin.control.identifier`); what the controller and the observer are fed of it goes
+   through their :class:`~smc_pin.control.identifier.EstimateFilter`. A controller that adapts its
+   own estimate (``adapts_estimate``, e.g. Slotine–Li) is its own identifier: its estimate is the
+   one reported and fed to the observer.
+
+:meth:`ObserverController.update` returns the torque to hold until the next sample. The object
+knows nothing of plants, files or configs (:meth:`ObserverController.from_config` hands the
+building to :mod:`smc_pin.builders`): a simulator, a real robot's loop or a replay of recorded
+data are all clients of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from smc_pin.control.controller import saturate
+from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
+from smc_pin.control.observer import SlidingObserver
+from smc_pin.control.velocity import FilteredDifference
+from smc_pin.dynamics.interface import Array, DynamicsModel
+
+VELOCITY_SOURCES = ("observer", "finite_difference", "measured")
+PAIRINGS = ("consistent", "current")
+#: reference samples evaluated at once (vectorised), ahead of the samples that use them
+REFERENCE_BLOCK = 4096
+
+
+class Reference(Protocol):
+    """y_r, ẏ_r, ÿ_r at an array of times, each (len(t), n) (see :mod:`smc_pin.sim.references`)."""
+
+    def sample(self, t: Array) -> tuple[Array, Array, Array]: ...
+
+
+class Controller(Protocol):
+    """What the loop needs of a controller: the eq. (18) family and Slotine–Li both have it."""
+
+    model: DynamicsModel
+    eta: Array
+    s_c: Array
+    adapts_estimate: bool
+
+    def reset(self, eta0: GainLike | None = None) -> None: ...
+
+    def step(
+        self, q: Array, dq: Array, y_r: Array, dy_r: Array, ddy_r: Array, dt: float,
+        m_p: float = 0.0, d: Array | None = None,
+    ) -> Array: ...  # fmt: skip
+
+
+class Identifier(Protocol):
+    """What the loop needs of an identifier of p = [m_p, d]."""
+
+    p_hat: Array
+    last_well_conditioned: bool
+    ill_conditioned_steps: int
+
+    def reset(self) -> None: ...
+
+    def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array: ...
+
+
+@dataclass
+class ObserverStart:
+    """The observer's initial state: x̂1(0) (None: the first measured q), x̂2(0), Θ1(0), Θ2(0)."""
+
+    q_hat: GainLike | None = None
+    dq_hat: GainLike = 0.0
+    theta1: GainLike = -10.0
+    theta2: GainLike = -100.0
+
+
+class ObserverController:
+    """Observer, controller, saturation, identifier and feedback filters, sampled at ``period``.
+
+    Readable after each :meth:`update` (the state after sample k, used at sample k + 1):
+    ``q_hat``, ``dq_hat`` (x̂1, x̂2 at t_k + T), ``theta1``, ``theta2``, ``eta``, ``p_hat`` (the raw
+    estimate [m̂_p, d̂]), ``p_fed`` (what the controller is fed), ``well_conditioned`` (whether
+    this sample's identification was usable), ``u_cmd`` (the torque before saturation), ``u``
+    (the returned torque), ``velocity`` (the velocity the controller used) and ``s_c``.
+
+    Args:
+        controller: any :class:`Controller` (its model is the robot's nominal model).
+        observer: the sliding observer, on the same model.
+        reference: the reference y_r(t), sampled at t0 + k T.
+        period: the sampling period T (s).
+        torque_limit: u_max per joint (inf for none).
+        identifier: None for no identification (the estimate stays at ``p0``).
+        feedback, observer_feedback: what the controller and the observer are fed of p̂.
+        velocity_source: ``observer`` | ``finite_difference`` | ``measured`` (the caller passes
+            ``velocity=`` to :meth:`update`: a tachometer, or a simulator's true velocity).
+        velocity_cutoff_hz: the cut-off of the filtered difference.
+        pairing: ``consistent`` | ``current``, see :mod:`smc_pin.control.identifier`.
+        observer_start: the observer's initial state, applied by :meth:`reset`.
+        p0: p̂(0) when there is no identifier (default: the feedback filter's initial value).
+        time_tolerance: how far (a fraction of T) a call's t may be from t0 + k T.
+    """
+
+    def __init__(
+        self,
+        *,
+        controller: Controller,
+        observer: SlidingObserver,
+        reference: Reference,
+        period: float,
+        torque_limit: GainLike,
+        identifier: Identifier | ProjectedIdentifier | None = None,
+        feedback: EstimateFilter | None = None,
+        observer_feedback: EstimateFilter | None = None,
+        velocity_source: str = "observer",
+        velocity_cutoff_hz: float = 50.0,
+        pairing: str = "consistent",
+        observer_start: ObserverStart | None = None,
+        p0: Sequence[float] | Array | None = None,
+        time_tolerance: float = 1e-6,
+    ) -> None:
+        if velocity_source not in VELOCITY_SOURCES:
+            raise ValueError(
+                f"velocity source {velocity_source!r}: allowed {', '.join(VELOCITY_SOURCES)}"
+            )
+        if pairing not in PAIRINGS:
+            raise ValueError(f"pairing {pairing!r}: allowed {', '.join(PAIRINGS)}")
+        if not period > 0:
+            raise ValueError(f"period must be positive, got {period}")
+        if not velocity_cutoff_hz > 0:
+            raise ValueError("velocity cutoff_hz must be positive")
+        n = observer.n
+        n_p = 1 + observer.disturbance_input.shape[1]
+        if controller.model.nv != n:
+            raise ValueError(f"controller has {controller.model.nv} joints, observer {n}")
+        if controller.adapts_estimate and identifier is not None:
+            raise ValueError(
+                "this controller adapts its own estimate: an identifier beside it would report "
+                "an estimate that is not in the loop (pass identifier=None)"
+            )
+        self.controller, self.observer, self.identifier = controller, observer, identifier
+        self.reference = reference
+        self.period = float(period)
+        self.n, self.n_p = n, n_p
+        limit = np.asarray(torque_limit, dtype=np.float64)
+        self.torque_limit = np.full(n, float(limit)) if limit.ndim == 0 else limit.copy()
+        if self.torque_limit.shape != (n,) or np.any(~(self.torque_limit > 0)):
+            raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
+        self._neg_limit = -self.torque_limit
+        if p0 is None:
+            p0 = feedback.p0 if feedback is not None else np.zeros(n_p)
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        if self.p0.shape != (n_p,):
+            raise ValueError(f"p0: expected {n_p} values [m_p, d...], got {self.p0.size}")
+        self.feedback = feedback if feedback is not None else EstimateFilter(self.p0, mode="off")
+        self.observer_feedback = (
+            observer_feedback if observer_feedback is not None
+            else EstimateFilter(self.p0, mode="off")
+        )  # fmt: skip
+        self.velocity_source = velocity_source
+        self.velocity_cutoff_hz = float(velocity_cutoff_hz)
+        self.pairing = pairing
+        self.consistent = pairing == "consistent"
+        self.observer_start = observer_start if observer_start is not None else ObserverStart()
+        self.time_tolerance = float(time_tolerance)
+        self._from_observer = velocity_source == "observer"
+        self._adaptive = bool(controller.adapts_estimate)
+        self.t0 = 0.0
+        self.k = 0
+        self.u = np.zeros(n)
+        self.u_cmd = np.zeros(n)
+        self.velocity = np.zeros(n)
+        self.well_conditioned = True
+        self._velocity_filter: FilteredDifference | None = None
+        self._previous: tuple[Array, Array, Array] | None = None
+        self._dq_hat_prev = np.zeros(n)
+        self._block = -1
+        self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
+        self._started = False
+
+    # -- construction from a config ----------------------------------------------------------
+    @classmethod
+    def from_config(
+        cls, path: str | Path | dict[str, Any], overrides: Sequence[str] = ()
+    ) -> ObserverController:
+        """Built from a config file (or its mapping) exactly as ``smc-pin run`` builds it;
+        ``overrides`` are ``--set`` strings such as ``"model.error=0"``. Call :meth:`reset`
+        before the first :meth:`update` (``smc_pin.builders.build`` gives the config's q0)."""
+        from smc_pin.builders import observer_controller_from_config
+
+        return observer_controller_from_config(path, list(overrides))
+
+    # -- state ---------------------------------------------------------------------------------
+    @property
+    def q_hat(self) -> Array:
+        """x̂1: the observer's estimate of q at the next sample."""
+        return self.observer.q_hat
+
+    @property
+    def dq_hat(self) -> Array:
+        """x̂2: the observer's estimate of q̇ at the next sample."""
+        return self.observer.dq_hat
+
+    @property
+    def theta1(self) -> Array:
+        return self.observer.theta1
+
+    @property
+    def theta2(self) -> Array:
+        return self.observer.theta2
+
+    @property
+    def eta(self) -> Array:
+        """The controller's switching gain η (eq. 15) for the next sample."""
+        return self.controller.eta
+
+    @property
+    def s_c(self) -> Array:
+        """The sliding surface Ŝ_c of the last sample (eq. 12)."""
+        return self.controller.s_c
+
+    @property
+    def p_hat(self) -> Array:
+        """The raw estimate [m̂_p, d̂] in the loop (the identifier's, or the controller's own)."""
+        if self._adaptive:
+            return self.controller.p_hat  # type: ignore[attr-defined, no-any-return]
+        return self.identifier.p_hat if self.identifier is not None else self.p0
+
+    @property
+    def p_fed(self) -> Array:
+        """What the controller is fed of the estimate (its own, when it adapts one)."""
+        if self._adaptive:
+            return self.controller.p_hat  # type: ignore[attr-defined, no-any-return]
+        return self.feedback.value
+
+    @property
+    def ill_conditioned_steps(self) -> int:
+        return self.identifier.ill_conditioned_steps if self.identifier is not None else 0
+
+    @property
+    def t(self) -> float:
+        """The time of the next expected :meth:`update`."""
+        return self.t0 + self.k * self.period
+
+    # -- the loop --------------------------------------------------------------------------------
+    def reset(self, q0: Sequence[float] | Array, t0: float = 0.0) -> None:
+        """Initial state: x̂1(0) = q0 unless ``observer_start.q_hat`` says otherwise, x̂2(0), Θ,
+        η(0), p̂(0); the next :meth:`update` is at ``t0``."""
+        q0 = diag_gain(q0, self.n, "q0")
+        start = self.observer_start
+        q_hat0 = q0 if start.q_hat is None else start.q_hat
+        self.observer.reset(q_hat0, start.dq_hat, start.theta1, start.theta2)
+        self.controller.reset()
+        if self.identifier is not None:
+            self.identifier.reset()
+        self.feedback.reset()
+        self.observer_feedback.reset()
+        self._velocity_filter = (
+            FilteredDifference(self.velocity_cutoff_hz, q0)
+            if self.velocity_source == "finite_difference"
+            else None
+        )
+        self.t0, self.k = float(t0), 0
+        self.u, self.u_cmd = np.zeros(self.n), np.zeros(self.n)
+        self.well_conditioned = True
+        self._previous = None
+        self._dq_hat_prev = self.observer.dq_hat
+        self._block = -1
+        self._started = True
+
+    def reference_at(self, k: int) -> tuple[Array, Array, Array]:
+        """y_r, ẏ_r, ÿ_r at t0 + k T (evaluated ahead in vectorised blocks)."""
+        block = k // REFERENCE_BLOCK
+        if block != self._block:
+            first = block * REFERENCE_BLOCK
+            t = self.t0 + np.arange(first, first + REFERENCE_BLOCK) * self.period
+            self._ref = self.reference.sample(t)
+            self._block = block
+        i = k - block * REFERENCE_BLOCK
+        y, dy, ddy = self._ref
+        return y[i], dy[i], ddy[i]
+
+    def update(
+        self,
+        t: float,
+        q: Array,
+        *,
+        velocity: Array | None = None,
+        applied_torque: Array | None = None,
+    ) -> Array:
+        """One control sample from the measured position ``q`` at time ``t``; returns the
+        saturated torque to hold until the next sample.
+
+        ``velocity``: the measured velocity, required with ``velocity_source="measured"`` and
+        ignored otherwise. ``applied_torque``: the torque that acts over this period when it is
+        not the one returned (a known actuation delay, or a measured torque); the observer and
+        the identifier use it.
+
+        Raises:
+            ValueError: before :meth:`reset`, or when ``t`` is not one period after the last call.
+        """
+        if not self._started:
+            raise ValueError("ObserverController.update before reset(q0): the state is not set")
+        k, T = self.k, self.period
+        expected = self.t0 + k * T
+        if abs(t - expected) > self.time_tolerance * T:
+            raise ValueError(
+                f"update at t = {t:.9g} s, expected t = {expected:.9g} s: calls must be one "
+                f"period T = {T:g} s apart, starting at t0 = {self.t0:g} s (sample {k})"
+            )
+        observer, controller, identifier = self.observer, self.controller, self.identifier
+        dq_hat_k = observer.dq_hat  # x̂2[k]: the observer's step below replaces its state
+        if self._from_observer:
+            v_c = dq_hat_k
+        elif self._velocity_filter is not None:
+            v_c = self._velocity_filter.step(q, T)
+        else:
+            if velocity is None:
+                raise ValueError("velocity_source 'measured': pass velocity= to update")
+            v_c = velocity
+        p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
+        y_r, dy_r, ddy_r = self.reference_at(k)
+        u_cmd = controller.step(q, v_c, y_r, dy_r, ddy_r, T, p_ctrl[0], p_ctrl[1:])
+        u = saturate(u_cmd, self.torque_limit, self._neg_limit)
+        self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
+        applied = u if applied_torque is None else applied_torque
+
+        observer.step(q, applied, T, p_obs[0], p_obs[1:])
+        self.well_conditioned = True
+        if self._adaptive:
+            self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
+        elif identifier is None:
+            pass
+        elif not self._from_observer:
+            # identification on the velocity the controller uses: the backward difference at k
+            # paired with the sample it was taken from, k − 1 (the "consistent" pairing)
+            if self._previous is not None:
+                q_prev, v_prev, u_prev = self._previous
+                self._identify(q_prev, v_prev, (v_c - v_prev) / T, u_prev)
+            self._previous = (q, v_c.copy(), applied)
+        elif self.consistent or k > 0:
+            if self.consistent:
+                a = (observer.dq_hat - dq_hat_k) / T
+            else:
+                a = (dq_hat_k - self._dq_hat_prev) / T
+            self._identify(q, dq_hat_k, a, applied)
+        self._dq_hat_prev = dq_hat_k
+        self.k = k + 1
+        return u
+
+    def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:
+        identifier, T = self.identifier, self.period
+        assert identifier is not None
+        p_hat = identifier.step(q, v, a, u)
+        self.well_conditioned = identifier.last_well_conditioned
+        self.feedback.step(p_hat, T)
+        self.observer_feedback.step(p_hat, T)

@@ -1,0 +1,91 @@
+"""Plants: the simulated robot the controller acts on, behind one interface.
+
+A plant holds the true state (q, q̇) and advances one control period under a torque held over it
+(a zero-order hold), applying the scenario's true payload mass m_p(t) and disturbance B_d d(t).
+Its model of the robot is its own: the Pinocchio plant integrates the rigid-body model by RK4
+(optionally the controller's model itself), the MuJoCo plant compiles the same URDF in another
+physics engine, with effects the controller's model does not have (armature, dry friction,
+joint limits).
+
+One module per engine (:mod:`.pinocchio`, :mod:`.mujoco`), each a class that satisfies
+:class:`Plant`; :data:`smc_pin.builders.PLANTS` maps ``plant.engine`` to its builder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.sim.signals import Signal
+
+
+@dataclass
+class Scenario:
+    """What acts on the robot besides the torque: m_p(t) and d(t) entering through B_d."""
+
+    payload_mass: Signal
+    disturbance: Sequence[Signal]
+    disturbance_input: Array  # B_d, (n, k)
+
+    def payload(self, t: Array) -> Array:
+        """m_p at the times ``t``."""
+        return np.broadcast_to(self.payload_mass(t), np.shape(t)).astype(np.float64)
+
+    def disturbances(self, t: Array) -> Array:
+        """d at the times ``t``, (len(t), k)."""
+        return np.stack(
+            [np.broadcast_to(s(t), np.shape(t)) for s in self.disturbance], axis=-1
+        ).astype(np.float64)
+
+    def parameters(self, t: Array) -> Array:
+        """[m_p, d] at the times ``t``: what the identifier estimates, (len(t), 1 + k)."""
+        return np.column_stack([self.payload(t), self.disturbances(t)])
+
+
+class StageSignals:
+    """m_p(t) and B_d d(t) on a regular grid ``i * step``, evaluated ahead in vectorised blocks
+    (a plant reads a few values per integration step: Python floats and rows of a list index
+    faster than numpy scalars)."""
+
+    BLOCK = 8192
+
+    def __init__(self, scenario: Scenario, step: float, t0: float = 0.0) -> None:
+        self.scenario, self.step, self.t0 = scenario, float(step), float(t0)
+        self._first = -1
+        self.mass: list[float] = []
+        self.torque: list[Array] = []
+
+    def load(self, first: int, last: int) -> int:
+        """Make the grid points ``first..last`` readable; returns the list offset of ``first``."""
+        if self._first < 0 or first < self._first or last >= self._first + len(self.mass):
+            count = max(self.BLOCK, last - first + 1)
+            t = self.t0 + np.arange(first, first + count) * self.step
+            self.mass = self.scenario.payload(t).tolist()
+            self.torque = list(self.scenario.disturbances(t) @ self.scenario.disturbance_input.T)
+            self._first = first
+        return first - self._first
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A simulated robot: state ``q``, ``v`` at time ``t``; one control period per advance."""
+
+    nv: int
+    joint_names: list[str]
+    period: float
+    scenario: Scenario
+    q: Array
+    v: Array
+    t: float
+
+    def reset(self, q0: Array, dq0: Array, t0: float = 0.0) -> None:
+        """Set the state at ``t0``."""
+        ...
+
+    def advance(self, u: Array) -> None:
+        """Integrate over [t, t + period] with the torque ``u`` held; ``t`` moves on a period."""
+        ...

@@ -1,0 +1,127 @@
+"""The rigid-body plant of eq. (5), integrated by RK4 through Pinocchio's ABA.
+
+    H(q, m_p) q̈ + C(q, q̇, m_p) q̇ + F q̇ + τ_c(q̇) + G(q, m_p) = u + B_d d
+
+with the true, time-varying m_p(t) and d(t) read at every RK4 stage, the torque u held over the
+period (zero-order hold) and ``substeps`` RK4 steps per period. F is the viscous friction of the
+model (the URDF's ``damping`` unless the config overrides it). τ_c is dry (Coulomb) friction
+from the URDF's ``friction`` attribute, smoothed as ``F_c tanh(q̇ / v_s)`` so that an explicit
+integrator can take it (an exact stick–slip model needs event detection RK4 does not have);
+``coulomb=False`` switches it off. The plant has no joint stops.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.sim.plants import Scenario, StageSignals
+
+
+def rk4_step(
+    fd: Callable[[Array, Array, Array, float], Array],
+    friction: Callable[[Array], Array],
+    q: Array,
+    v: Array,
+    tau: Array,
+    h: float,
+    m_p: tuple[float, float, float],
+    ext: tuple[Array, Array, Array],
+) -> tuple[Array, Array]:
+    """One RK4 step of q̈ = fd(q, q̇, τ + B_d d − friction(q̇), m_p); m_p/ext at t, t + h/2, t + h.
+
+    The increments are taken on the velocity alone (k_q of a stage is the v of the stage before),
+    which is the same RK4 with half the array arithmetic; and since v2 + v3 = 2v + (h/2)(a1 + a2)
+    and v4 = v + h a3, the position increment v + 2(v2 + v3) + v4 is 6v + h (a1 + a2 + a3).
+    """
+    u1 = tau + ext[1]
+    half = 0.5 * h
+    a1 = fd(q, v, tau + ext[0] - friction(v), m_p[0])
+    v2 = v + half * a1
+    a2 = fd(q + half * v, v2, u1 - friction(v2), m_p[1])
+    v3 = v + half * a2
+    a3 = fd(q + half * v2, v3, u1 - friction(v3), m_p[1])
+    v4 = v + h * a3
+    a4 = fd(q + h * v3, v4, tau + ext[2] - friction(v4), m_p[2])
+    a23 = a2 + a3
+    q_next = q + h * (v + (h / 6.0) * (a1 + a23))
+    v_next = v + (h / 6.0) * (a1 + 2.0 * a23 + a4)
+    return q_next, v_next
+
+
+class PinocchioPlant:
+    """RK4 on a :class:`~smc_pin.dynamics.interface.DynamicsModel` (the URDF robot or the
+    paper's closed form).
+
+    Args:
+        model: the plant's dynamics (its ``friction`` is the viscous F).
+        scenario: the true m_p(t) and B_d d(t).
+        period: the control period T over which a torque is held.
+        substeps: RK4 steps per period.
+        coulomb: dry friction F_c per joint (N·m; zeros for none).
+        coulomb_velocity: v_s of the smooth model ``F_c tanh(q̇ / v_s)`` (rad/s).
+    """
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        scenario: Scenario,
+        *,
+        period: float,
+        substeps: int = 1,
+        coulomb: Array | None = None,
+        coulomb_velocity: float = 0.01,
+    ) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if not coulomb_velocity > 0:
+            raise ValueError("coulomb_velocity must be positive")
+        self.model = model
+        self.scenario = scenario
+        self.nv = model.nv
+        self.joint_names = list(model.joint_names)
+        self.torque_limit = model.torque_limit.copy()
+        self.period = float(period)
+        self.substeps = int(substeps)
+        self.h = self.period / self.substeps
+        self.coulomb = np.zeros(self.nv) if coulomb is None else np.asarray(coulomb, float).copy()
+        self.coulomb_velocity = float(coulomb_velocity)
+        F = model.friction
+        if self.coulomb.any():
+            Fc, vs = self.coulomb, self.coulomb_velocity
+            self.friction: Callable[[Array], Array] = lambda v: F * v + Fc * np.tanh(v / vs)
+        else:
+            self.friction = F.__mul__  # F v: the bound product, as cheap as the operator
+        self.q = np.zeros(self.nv)
+        self.v = np.zeros(self.nv)
+        self.t0, self.k = 0.0, 0
+        self._stages = StageSignals(scenario, self.h / 2)
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.period
+
+    def reset(self, q0: Array, dq0: Array, t0: float = 0.0) -> None:
+        self.q = np.asarray(q0, dtype=np.float64).copy()
+        self.v = np.asarray(dq0, dtype=np.float64).copy()
+        self.t0, self.k = float(t0), 0
+        self._stages = StageSignals(self.scenario, self.h / 2, t0)
+
+    def advance(self, u: Array) -> None:
+        """Integrate over [t_k, t_k + T] with the torque held (RK4, ``substeps``)."""
+        sub = self.substeps
+        base = 2 * sub * self.k  # every RK4 stage time is a multiple of h/2
+        off = self._stages.load(base, base + 2 * sub)
+        m, ext, h = self._stages.mass, self._stages.torque, self.h
+        fd, friction = self.model.forward_dynamics, self.friction
+        q, v = self.q, self.v
+        for j in range(sub):
+            i = off + 2 * j
+            q, v = rk4_step(
+                fd, friction, q, v, u, h, (m[i], m[i + 1], m[i + 2]),
+                (ext[i], ext[i + 1], ext[i + 2]),
+            )  # fmt: skip
+        self.q, self.v = q, v
+        self.k += 1
