@@ -72,6 +72,7 @@ def run(
     summary.update(
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
         plant_engine=setup.config.plant.engine,
+        plant=describe_plant(setup),
         diverged=result.diverged,
         divergence_reason=result.reason if result.diverged else "",
         interrupted=result.interrupted,
@@ -82,6 +83,27 @@ def run(
         warnings=list(setup.warnings),
     )
     return result, summary
+
+
+def describe_plant(setup: Setup) -> str:
+    """One line on what the plant is, for the summary: its engine and what it adds."""
+    pc = setup.config.plant
+    if pc.engine == "pinocchio":
+        what = "RK4" if pc.dynamics == "urdf" else "RK4 on the paper's closed form"
+        coulomb = getattr(setup.plant, "coulomb", None)
+        dry = (
+            f", dry friction {pc.coulomb_friction}" if coulomb is not None and coulomb.any() else ""
+        )
+        return f"pinocchio ({what}, {setup.config.sim.substeps} step(s) per period{dry})"
+    plant: Any = setup.plant
+    mc = pc.mujoco
+    extras = [f"{mc.integrator}, {plant.steps} step(s) of {plant.timestep:g} s per period"]
+    if plant.armature.any():
+        extras.append(f"armature up to {plant.armature.max():g} kg·m²")
+    if plant.frictionloss.any():
+        extras.append(f"dry friction up to {plant.frictionloss.max():g} N·m")
+    extras.append("joint limits on" if plant.joint_limits else "joint limits off")
+    return f"mujoco ({', '.join(extras)})"
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -165,6 +187,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     d = ", ".join(f"{v:.4f}" for v in summary["disturbance_error_rms"])
     lines.append(f"{'disturbance_error_rms (N·m)':30s}{d}")
     lines.append(f"{'ill_conditioned_steps':30s}{summary['ill_conditioned_steps']}")
+    if summary.get("plant"):
+        lines.append(f"{'plant':30s}{summary['plant']}")
     lines.append(
         f"{'steps':30s}{summary['steps']}  (simulated {summary['sim_time_s']:.3f} s, "
         f"loop {summary['loop_wall_time_s']:.2f} s, total {summary.get('wall_time_s', 0):.2f} s"

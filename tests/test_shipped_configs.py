@@ -29,6 +29,22 @@ def test_arm_config_meets_targets(name):
     assert s["ill_conditioned_steps"] == 0
 
 
+def test_the_robot_that_is_not_its_model_runs_and_is_reported_honestly():
+    """UR5 on MuJoCo with armature and dry friction the model lacks: it runs the whole 10 s
+    within the torque limits; its tracking is what it is (README), not the exact-model target."""
+    cfg, base = load_config(REPO / "configs" / "ur5_mujoco.yaml")
+    assert cfg.plant.engine == "mujoco" and cfg.model.error == 0
+    setup = build(cfg, base)
+    assert setup.warnings == []
+    result, s = run(setup)
+    assert not s["diverged"] and s["steps"] == 10_000 and s["plant_engine"] == "mujoco"
+    assert np.all(np.abs(result.log["u"]) <= setup.plant.torque_limit)
+    # the same controller on the plant that is its model tracks far better: the gap is the
+    # unmodelled armature and friction, which is what this config is for
+    ur5 = run(build(*load_config(REPO / "configs" / "ur5.yaml")))[1]
+    assert max(s["tracking_rms"]) > 10 * max(ur5["tracking_rms"])
+
+
 def test_every_config_in_the_repo_is_tested():
     shipped = {p.stem for p in (REPO / "configs").glob("*.yaml")}
-    assert shipped == {"two_link", *ARMS}
+    assert shipped == {"two_link", *ARMS, "ur5_mujoco"}

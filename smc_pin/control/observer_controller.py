@@ -194,9 +194,11 @@ class ObserverController:
     def from_config(
         cls, path: str | Path | dict[str, Any], overrides: Sequence[str] = ()
     ) -> ObserverController:
-        """Built from a config file (or its mapping) exactly as ``smc-pin run`` builds it;
-        ``overrides`` are ``--set`` strings such as ``"model.error=0"``. Call :meth:`reset`
-        before the first :meth:`update` (``smc_pin.builders.build`` gives the config's q0)."""
+        """Built from a config file (or its mapping) exactly as ``smc-pin run`` builds it, and
+        reset at the config's q0 (``plant.q0``, or the reference at t = 0): ready for
+        ``update(0.0, q)``, or :meth:`reset` it at the robot's own start. ``overrides`` are
+        ``--set`` strings such as ``"model.error=0"``. Sensor noise, quantisation, delay and
+        the plant are the simulation's, not the controller's: they are not built here."""
         from smc_pin.builders import observer_controller_from_config
 
         return observer_controller_from_config(path, list(overrides))

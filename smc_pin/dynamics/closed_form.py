@@ -109,10 +109,6 @@ class TwoLinkClosedForm:
         tau0 = self.inverse_dynamics(q, v, a, 0.0)
         return tau0, self.inverse_dynamics(q, v, a, 1.0) - tau0
 
-    def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
-        """``H2 a + C2 v + G2``."""
-        return self.inverse_dynamics_affine(q, v, a)[1]
-
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         H1, C1, G1 = self.mass_matrix(q), self.coriolis(q, v), self.gravity(q)
         return PayloadSplit(

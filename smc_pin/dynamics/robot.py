@@ -246,10 +246,6 @@ class RobotModel:
         tau0 = pin.rnea(m0, d0, q, v, a)
         return tau0, pin.rnea(m1, d1, q, v, a) - tau0
 
-    def payload_torque(self, q: Array, v: Array, a: Array) -> Array:
-        """``H2 a + C2 v + G2``: the torque of a 1 kg payload, the regressor column of m_p."""
-        return self.inverse_dynamics_affine(q, v, a)[1]
-
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         """H1, H2, C1, C2, G1, G2 from the nominal model and the model with a 1 kg payload."""
         H1, C1, G1 = self.mass_matrix(q, 0.0), self.coriolis(q, v, 0.0), self.gravity(q, 0.0)

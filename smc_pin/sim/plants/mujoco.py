@@ -6,7 +6,8 @@ dropped and static bodies kept (``fusestatic="false"``: fusing mis-rotates child
 payload body is welded to the body of the payload frame's joint, at the payload's COM with its
 rotational inertia; its mass and inertia follow m_p(t). The disturbance is applied as
 generalized forces B_d d(t) and the torque through ``qfrc_applied``, both held over each MuJoCo
-step; ``timestep`` defaults to the control period / substeps.
+step (m_p and d at the step's midpoint: MuJoCo's RK4 cannot change an applied force between its
+stages); ``timestep`` defaults to the control period / substeps.
 
 What the controller's model does not have, and a real arm does, is set here: ``armature`` (rotor
 inertia reflected through the gearbox, kg·m²), ``frictionloss`` (dry friction, N·m, solved by
@@ -143,7 +144,7 @@ class MuJoCoPlant:
         self.steps = int(round(steps))
         if self.steps < 1 or abs(steps - self.steps) > 1e-9 * steps:
             raise ValueError(
-                f"timestep {timestep:g} s does not divide the control period {self.period:g} s"
+                f"timestep: {timestep:g} s does not divide the control period {self.period:g} s"
             )
         self.timestep = self.period / self.steps
         # the robot's joint order in MuJoCo's qpos/qvel (one coordinate per joint)
@@ -154,11 +155,9 @@ class MuJoCoPlant:
         model.opt.integrator = INTEGRATORS[integrator]
         model.opt.timestep = self.timestep
         model.dof_damping[self._dof] = robot.friction
-        model.dof_armature[self._dof] = _per_joint(armature, self.nv, "plant.mujoco.armature")
+        model.dof_armature[self._dof] = _per_joint(armature, self.nv, "armature")
         if frictionloss is not None:
-            model.dof_frictionloss[self._dof] = _per_joint(
-                frictionloss, self.nv, "plant.mujoco.frictionloss"
-            )
+            model.dof_frictionloss[self._dof] = _per_joint(frictionloss, self.nv, "frictionloss")
         if not joint_limits:
             model.jnt_limited[:] = 0
         self.integrator = integrator
@@ -171,7 +170,7 @@ class MuJoCoPlant:
             np.array(model.body_inertia[self._payload_body]) if self._payload_body >= 0 else None
         )
         self.t0, self.k = 0.0, 0
-        self._stages = StageSignals(scenario, self.timestep)
+        self._stages = StageSignals(scenario, self.timestep, self.timestep / 2)
 
     @property
     def q(self) -> Array:
@@ -196,9 +195,10 @@ class MuJoCoPlant:
     def reset(self, q0: Array, dq0: Array, t0: float = 0.0) -> None:
         model, data = self.mj_model, self.data
         self.t0, self.k = float(t0), 0
-        self._stages = StageSignals(self.scenario, self.timestep, t0)
-        self._stages.load(0, 0)
-        self._set_payload(self._stages.mass[0])
+        # held over each MuJoCo step: m_p and d at the step's midpoint (second order in the
+        # step for smooth signals, as RK4's stages are; the step's start would be first order)
+        self._stages = StageSignals(self.scenario, self.timestep, t0 + self.timestep / 2)
+        self._set_payload(float(self.scenario.payload(np.array([t0]))[0]))
         mujoco.mj_resetData(model, data)
         mujoco.mj_setConst(model, data)  # the solver's scaling at m_p(t0); it resets qpos
         mujoco.mj_resetData(model, data)

@@ -1,0 +1,137 @@
+"""The ObserverController: one object driven by measurements, whatever loop drives it."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from smc_pin import ObserverController
+from smc_pin.builders import load_setup
+from smc_pin.runner import run
+
+from .conftest import REPO
+
+CONFIGS = REPO / "configs"
+
+
+def _own_loop(setup, steps):
+    """A loop written against the public pieces: the controller and a plant, nothing else."""
+    oc, plant = setup.controller, setup.plant
+    oc.reset(setup.q0)
+    plant.reset(setup.q0, setup.dq0)
+    q_log = np.zeros((steps, plant.nv))
+    for k in range(steps):
+        q_log[k] = plant.q
+        plant.advance(oc.update(k * oc.period, plant.q))
+    return q_log
+
+
+@pytest.mark.parametrize(
+    "config, overrides",
+    [
+        ("two_link", ["sim.duration=1"]),
+        ("two_link", ["sim.duration=1", "velocity.source=finite_difference"]),
+        ("two_link", ["sim.duration=1", "controller.type=slotine_li"]),
+        ("panda", ["sim.duration=0.3"]),
+    ],
+)
+def test_own_loop_reproduces_the_run_exactly(config, overrides):
+    reference, _ = run(load_setup(CONFIGS / f"{config}.yaml", overrides))
+    q = _own_loop(load_setup(CONFIGS / f"{config}.yaml", overrides), reference.steps)
+    np.testing.assert_array_equal(q, reference.log["q"])
+
+
+def test_example_loop_reproduces_the_mujoco_run():
+    spec = importlib.util.spec_from_file_location("own_loop", REPO / "examples/own_loop_mujoco.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    log = module.simulate(duration=2.0)
+    result, _ = run(
+        load_setup(CONFIGS / "two_link.yaml", ["sim.duration=2", "plant.engine=mujoco"])
+    )
+    np.testing.assert_allclose(log["q"], result.log["q"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log["u"], result.log["u"], rtol=0, atol=1e-9)
+
+
+def test_from_config_is_ready_and_reports_its_state():
+    oc = ObserverController.from_config(CONFIGS / "two_link.yaml", ["model.error=0"])
+    assert oc.period == 1e-3 and oc.n == 2 and oc.n_p == 2
+    u = oc.update(0.0, np.zeros(2))
+    assert u.shape == (2,) and np.all(np.abs(u) <= oc.torque_limit)
+    assert np.all(np.abs(oc.u_cmd) >= np.abs(u))
+    for name in ("p_hat", "p_fed", "q_hat", "dq_hat", "eta"):
+        assert np.all(np.isfinite(getattr(oc, name))), name
+    assert oc.well_conditioned in (True, False)
+    oc.update(1e-3, np.zeros(2))
+    assert oc.t == pytest.approx(2e-3)
+
+
+def test_calls_must_be_one_period_apart():
+    oc = ObserverController.from_config(CONFIGS / "two_link.yaml")
+    oc.update(0.0, np.zeros(2))
+    with pytest.raises(ValueError, match=r"expected t = 0.001 s.*one period T = 0.001 s apart"):
+        oc.update(0.0025, np.zeros(2))
+    oc.update(0.001, np.zeros(2))  # the right time still works after a refused call
+
+
+def test_update_before_reset_and_a_missing_measured_velocity_are_refused():
+    setup = load_setup(CONFIGS / "two_link.yaml", ["velocity.source=oracle"])
+    fresh = ObserverController(
+        controller=setup.controller.controller, observer=setup.controller.observer,
+        reference=setup.reference, period=1e-3, torque_limit=np.inf,
+        velocity_source="measured",
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="before reset"):
+        fresh.update(0.0, np.zeros(2))
+    oc = setup.controller
+    oc.reset(setup.q0)
+    with pytest.raises(ValueError, match="pass velocity="):
+        oc.update(0.0, setup.q0)
+    assert oc.update(0.0, setup.q0, velocity=np.zeros(2)).shape == (2,)
+
+
+def test_reset_starts_over_exactly():
+    oc = ObserverController.from_config(CONFIGS / "two_link.yaml", ["model.error=0.1"])
+    q = np.array([0.01, -0.02])
+    first = [oc.update(k * 1e-3, q * k).copy() for k in range(50)]
+    p_after = oc.p_hat.copy()
+    oc.reset(np.zeros(2))
+    again = [oc.update(k * 1e-3, q * k).copy() for k in range(50)]
+    np.testing.assert_array_equal(np.array(first), np.array(again))
+    np.testing.assert_array_equal(oc.p_hat, p_after)
+    oc.reset(np.zeros(2), t0=5.0)
+    oc.update(5.0, np.zeros(2))  # t0 moves the clock
+
+
+def test_applied_torque_is_what_the_observer_sees():
+    a = ObserverController.from_config(CONFIGS / "two_link.yaml")
+    b = ObserverController.from_config(CONFIGS / "two_link.yaml")
+    a.update(0.0, np.zeros(2))
+    b.update(0.0, np.zeros(2), applied_torque=np.zeros(2))
+    np.testing.assert_array_equal(a.u, b.u)  # the same command ...
+    assert not np.array_equal(a.dq_hat, b.dq_hat)  # ... but the observer saw another torque
+
+
+def test_slotine_li_reports_the_estimate_in_its_loop():
+    setup = load_setup(
+        CONFIGS / "two_link.yaml", ["sim.duration=0.5", "controller.type=slotine_li"]
+    )
+    oc = setup.controller
+    assert oc.identifier is None  # the controller is its own identifier
+    result, summary = run(setup)
+    # the logged estimate at sample k is the one the controller used at k: its p̂ after k − 1
+    assert oc.p_hat is oc.controller.p_hat
+    assert np.any(result.log["p_hat"][-1] != result.log["p_hat"][0])  # it adapted
+    np.testing.assert_array_equal(result.log["p_hat"], result.log["p_fb"])
+
+
+def test_an_identifier_beside_a_self_adapting_controller_is_refused():
+    setup = load_setup(CONFIGS / "two_link.yaml", ["controller.type=slotine_li"])
+    paper = load_setup(CONFIGS / "two_link.yaml").controller.identifier
+    with pytest.raises(ValueError, match="adapts its own estimate"):
+        ObserverController(
+            controller=setup.controller.controller, observer=setup.controller.observer,
+            reference=setup.reference, period=1e-3, torque_limit=np.inf, identifier=paper,
+        )  # fmt: skip
