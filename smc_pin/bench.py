@@ -239,7 +239,11 @@ def bench_setup(
         "log_bytes_per_step": float(loop.bytes_per_step),
         "calls_control": f"{floor.control[0]} RNEA, {floor.control[1]} ABA, "
         f"{floor.control[2]} inertia",
-        "calls_plant": f"{floor.plant[0]} RNEA, {floor.plant[1]} ABA, {floor.plant[2]} inertia",
+        "calls_plant": (
+            f"{floor.mj_steps} mj_step"
+            if floor.mujoco is not None
+            else f"{floor.plant[0]} RNEA, {floor.plant[1]} ABA, {floor.plant[2]} inertia"
+        ),
     }
 
 

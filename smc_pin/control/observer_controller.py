@@ -89,7 +89,8 @@ class ObserverStart:
 class ObserverController:
     """Observer, controller, saturation, identifier and feedback filters, sampled at ``period``.
 
-    Readable after each :meth:`update` (the state after sample k, used at sample k + 1):
+    Readable after each :meth:`update` (the state after sample k, used at sample k + 1; read,
+    not written):
     ``q_hat``, ``dq_hat`` (x̂1, x̂2 at t_k + T), ``theta1``, ``theta2``, ``eta``, ``p_hat`` (the raw
     estimate [m̂_p, d̂]), ``p_fed`` (what the controller is fed), ``well_conditioned`` (whether
     this sample's identification was usable), ``u_cmd`` (the torque before saturation), ``u``
@@ -185,9 +186,12 @@ class ObserverController:
         self._velocity_filter: FilteredDifference | None = None
         self._previous: tuple[Array, Array, Array] | None = None
         self._dq_hat_prev = np.zeros(n)
-        self._block = -1
+        self._ref_first, self._ref_len = 0, 0
         self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
         self._started = False
+        self.p_hat: Array = self.p0
+        self.p_fed: Array = self.p0
+        self._refresh_estimates()
 
     # -- construction from a config ----------------------------------------------------------
     @classmethod
@@ -232,19 +236,13 @@ class ObserverController:
         """The sliding surface Ŝ_c of the last sample (eq. 12)."""
         return self.controller.s_c
 
-    @property
-    def p_hat(self) -> Array:
-        """The raw estimate [m̂_p, d̂] in the loop (the identifier's, or the controller's own)."""
+    def _refresh_estimates(self) -> None:
+        """``p_hat`` and ``p_fed``: plain attributes (read every sample by a logging loop)."""
         if self._adaptive:
-            return self.controller.p_hat  # type: ignore[attr-defined, no-any-return]
-        return self.identifier.p_hat if self.identifier is not None else self.p0
-
-    @property
-    def p_fed(self) -> Array:
-        """What the controller is fed of the estimate (its own, when it adapts one)."""
-        if self._adaptive:
-            return self.controller.p_hat  # type: ignore[attr-defined, no-any-return]
-        return self.feedback.value
+            self.p_hat = self.p_fed = self.controller.p_hat  # type: ignore[attr-defined]
+        else:
+            self.p_hat = self.identifier.p_hat if self.identifier is not None else self.p0
+            self.p_fed = self.feedback.value
 
     @property
     def ill_conditioned_steps(self) -> int:
@@ -278,19 +276,21 @@ class ObserverController:
         self.well_conditioned = True
         self._previous = None
         self._dq_hat_prev = self.observer.dq_hat
-        self._block = -1
+        self._ref = (np.empty((0, self.n)),) * 3
+        self._ref_first, self._ref_len = 0, 0
+        self._refresh_estimates()
         self._started = True
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
         """y_r, ẏ_r, ÿ_r at t0 + k T (evaluated ahead in vectorised blocks)."""
-        block = k // REFERENCE_BLOCK
-        if block != self._block:
-            first = block * REFERENCE_BLOCK
-            t = self.t0 + np.arange(first, first + REFERENCE_BLOCK) * self.period
-            self._ref = self.reference.sample(t)
-            self._block = block
-        i = k - block * REFERENCE_BLOCK
+        i = k - self._ref_first
         y, dy, ddy = self._ref
+        if not 0 <= i < len(y):
+            self._ref_first = first = k - k % REFERENCE_BLOCK
+            t = self.t0 + np.arange(first, first + REFERENCE_BLOCK) * self.period
+            self._ref = y, dy, ddy = self.reference.sample(t)
+            self._ref_len = len(y)
+            i = k - first
         return y[i], dy[i], ddy[i]
 
     def update(
@@ -332,7 +332,12 @@ class ObserverController:
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
-        y_r, dy_r, ddy_r = self.reference_at(k)
+        i = k - self._ref_first
+        if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
+            y, dy, ddy = self._ref
+            y_r, dy_r, ddy_r = y[i], dy[i], ddy[i]
+        else:
+            y_r, dy_r, ddy_r = self.reference_at(k)
         u_cmd = controller.step(q, v_c, y_r, dy_r, ddy_r, T, p_ctrl[0], p_ctrl[1:])
         u = saturate(u_cmd, self.torque_limit, self._neg_limit)
         self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
@@ -359,6 +364,10 @@ class ObserverController:
             self._identify(q, dq_hat_k, a, applied)
         self._dq_hat_prev = dq_hat_k
         self.k = k + 1
+        if self._adaptive or identifier is None:
+            self._refresh_estimates()
+        else:  # the common case, inline
+            self.p_hat, self.p_fed = identifier.p_hat, self.feedback.value
         return u
 
     def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:

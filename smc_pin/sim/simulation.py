@@ -131,8 +131,9 @@ class ClosedLoop:
         q = q_true if self.sensor is None else self.sensor.measure(q_true)
         # the state the sample starts from (the controller's state after sample k − 1)
         log["q"][k], log["dq"][k] = q_true, v_true
-        log["q_hat"][k], log["dq_hat"][k] = oc.q_hat, oc.dq_hat
-        log["theta1"][k], log["theta2"][k] = oc.theta1, oc.theta2
+        observer = oc.observer
+        log["q_hat"][k], log["dq_hat"][k] = observer.x_hat  # the rows x̂1, x̂2
+        log["theta1"][k], log["theta2"][k] = observer.theta
         log["p_fb"][k], log["p_hat"][k] = oc.p_fed, oc.p_hat
         delayed = self.delay.next if self.delay is not None else None
         u = oc.update(
