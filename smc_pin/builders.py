@@ -113,7 +113,7 @@ def build_robot(cfg: Config, base_dir: Path) -> RobotModel:
             payload_frame=rc.payload_frame,
             payload_com=rc.payload_com,
             payload_inertia=rc.payload_inertia,
-            package_dirs=[_resolve_path(p, base_dir) for p in rc.package_dirs],
+            package_dirs=resolved_package_dirs(cfg, base_dir),
             locked_joints=rc.locked_joints,
             friction=rc.friction,
             torque_limit=rc.torque_limit,
@@ -131,6 +131,11 @@ def build_robot(cfg: Config, base_dir: Path) -> RobotModel:
             "add the folder holding the package to robot.package_dirs)"
         )
     return robot
+
+
+def resolved_package_dirs(cfg: Config, base_dir: Path) -> list[str]:
+    """``robot.package_dirs`` made absolute against the config's folder."""
+    return [_resolve_path(p, base_dir) for p in cfg.robot.package_dirs]
 
 
 def resolved_urdf(cfg: Config, base_dir: Path) -> str:
@@ -300,33 +305,52 @@ def parameter_bounds(cfg: Config, k: int) -> tuple[list[float], list[float], lis
     return list(p0), list(p_min), list(p_max)
 
 
-ControllerBuilder = Callable[[Config, DynamicsModel, Array, Array], Controller]
+@dataclass
+class Parts:
+    """What the builders of the tables share, each value validated once (by :func:`build`)."""
+
+    cfg: Config
+    robot: RobotModel
+    plant_model: DynamicsModel  # the Pinocchio plant's dynamics
+    model: DynamicsModel  # the controller's, observer's and identifier's model
+    scenario: Scenario
+    q0: Array
+    p0: list[float]  # p̂(0), p_min, p_max of [m_p, d]
+    p_min: list[float]
+    p_max: list[float]
+
+    @property
+    def b_d(self) -> Array:
+        return self.scenario.disturbance_input
 
 
-def _adaptive_smc(cfg: Config, model: DynamicsModel, b_d: Array, q0: Array) -> Controller:
-    cc = cfg.controller
+ControllerBuilder = Callable[[Parts], Controller]
+
+
+def _adaptive_smc(parts: Parts) -> Controller:
+    cc = parts.cfg.controller
     c = AdaptiveSmoothSMC(
-        model, k=cc.k, lambda_c=cc.lambda_, rho_c=cc.rho, psi=cc.psi, disturbance_input=b_d,
-        disturbance_feedforward=cc.disturbance_feedforward,
+        parts.model, k=cc.k, lambda_c=cc.lambda_, rho_c=cc.rho, psi=cc.psi,
+        disturbance_input=parts.b_d, disturbance_feedforward=cc.disturbance_feedforward,
     )  # fmt: skip
     c.reset(cc.eta0)
     return c
 
 
-def _computed_torque(cfg: Config, model: DynamicsModel, b_d: Array, q0: Array) -> Controller:
-    cc = cfg.controller
+def _computed_torque(parts: Parts) -> Controller:
+    cc = parts.cfg.controller
     return computed_torque(
-        model, psi=cc.psi, disturbance_input=b_d,
+        parts.model, psi=cc.psi, disturbance_input=parts.b_d,
         disturbance_feedforward=cc.disturbance_feedforward,
     )  # fmt: skip
 
 
 def _constant_smc(switching: str) -> ControllerBuilder:
-    def build(cfg: Config, model: DynamicsModel, b_d: Array, q0: Array) -> Controller:
-        cc = cfg.controller
+    def build(parts: Parts) -> Controller:
+        cc = parts.cfg.controller
         c = SlidingModeController(
-            model, k=cc.k, switching=switching, adaptive=False, psi=cc.psi,
-            disturbance_input=b_d, disturbance_feedforward=cc.disturbance_feedforward,
+            parts.model, k=cc.k, switching=switching, adaptive=False, psi=cc.psi,
+            disturbance_input=parts.b_d, disturbance_feedforward=cc.disturbance_feedforward,
         )  # fmt: skip
         c.reset(-np.asarray(cc.gain, dtype=float))
         return c
@@ -334,17 +358,16 @@ def _constant_smc(switching: str) -> ControllerBuilder:
     return build
 
 
-def _slotine_li(cfg: Config, model: DynamicsModel, b_d: Array, q0: Array) -> Controller:
-    cc = cfg.controller
-    p0, p_min, p_max = parameter_bounds(cfg, b_d.shape[1])
+def _slotine_li(parts: Parts) -> Controller:
+    cc, model = parts.cfg.controller, parts.model
     if cc.kd == "auto":
-        H = model.mass_matrix(q0, float(p0[0]))
+        H = model.mass_matrix(parts.q0, float(parts.p0[0]))
         kd = diag_gain(cc.psi, model.nv, "psi") * np.diag(H)
     else:
         kd = cc.kd
     return SlotineLi(
-        model, psi=cc.psi, kd=kd, gamma=cc.adapt_gamma, disturbance_input=b_d,
-        p0=p0, p_min=p_min, p_max=p_max,
+        model, psi=cc.psi, kd=kd, gamma=cc.adapt_gamma, disturbance_input=parts.b_d,
+        p0=parts.p0, p_min=parts.p_min, p_max=parts.p_max,
     )  # fmt: skip
 
 
@@ -358,16 +381,15 @@ CONTROLLERS: dict[str, ControllerBuilder] = {
 }
 
 
-def _paper_identifier(cfg: Config, model: DynamicsModel, b_d: Array) -> Identifier:
-    p0, p_min, p_max = parameter_bounds(cfg, b_d.shape[1])
+def _paper_identifier(parts: Parts) -> Identifier:
     return ProjectedIdentifier(  # type: ignore[return-value]
-        model, disturbance_input=b_d, p0=p0, p_min=p_min, p_max=p_max,
-        min_rcond=cfg.identifier.min_rcond,
+        parts.model, disturbance_input=parts.b_d, p0=parts.p0, p_min=parts.p_min,
+        p_max=parts.p_max, min_rcond=parts.cfg.identifier.min_rcond,
     )  # fmt: skip
 
 
 #: ``identifier.method`` -> its builder
-IDENTIFIERS: dict[str, Callable[[Config, DynamicsModel, Array], Identifier]] = {
+IDENTIFIERS: dict[str, Callable[[Parts], Identifier]] = {
     "paper": _paper_identifier,
 }
 
@@ -389,57 +411,52 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
 
 
 def build_observer_controller(
-    cfg: Config,
-    model: DynamicsModel,
-    scenario: Scenario,
-    reference: Reference,
-    q0: Array,
-    torque_limit: Array,
+    parts: Parts, reference: Reference
 ) -> tuple[ObserverController, list[str]]:
     """The measurement-driven controller side (``observer``, ``controller``, ``identifier``,
     ``velocity``), and the warnings its settings deserve."""
-    b_d, n = scenario.disturbance_input, model.nv
-    observer = build_observer(cfg, model, b_d)
-    fast = controller_psi_bound(cfg, n)
+    cfg, model = parts.cfg, parts.model
+    observer = build_observer(cfg, model, parts.b_d)
+    fast = controller_psi_bound(cfg, model.nv)
     if fast is not None:
         raise ConfigError(fast)
     oc = cfg.observer
     start = ObserverStart(oc.q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0)
-    q_hat0 = q0 if oc.q_hat0 is None else oc.q_hat0
+    q_hat0 = parts.q0 if oc.q_hat0 is None else oc.q_hat0
     _guard("observer", lambda: observer.reset(q_hat0, oc.dq_hat0, oc.theta1_0, oc.theta2_0))
-    controller = _guard("controller", lambda: CONTROLLERS[cfg.controller.type](cfg, model, b_d, q0))
+    controller = _guard("controller", lambda: CONTROLLERS[cfg.controller.type](parts))
     ic = cfg.identifier
-    p0, _, _ = parameter_bounds(cfg, b_d.shape[1])
     identifier = None
     if ic.enabled and not controller.adapts_estimate:
-        identifier = _guard("identifier", lambda: IDENTIFIERS[ic.method](cfg, model, b_d))
+        identifier = _guard("identifier", lambda: IDENTIFIERS[ic.method](parts))
     fbc, fbo = ic.feedback.controller, ic.feedback.observer
-    feedback = EstimateFilter(p0, mode=fbc.mode if ic.enabled else "off", tau=fbc.tau)
-    observer_feedback = EstimateFilter(p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau)
+    feedback = EstimateFilter(parts.p0, mode=fbc.mode if ic.enabled else "off", tau=fbc.tau)
+    observer_feedback = EstimateFilter(
+        parts.p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau
+    )
     source = cfg.velocity.source
     controller_side = _guard(
         "velocity",
         lambda: ObserverController(
             controller=controller, observer=observer, reference=reference,
-            period=cfg.sim.control_dt, torque_limit=torque_limit, identifier=identifier,
-            feedback=feedback, observer_feedback=observer_feedback,
+            period=cfg.sim.control_dt, torque_limit=parts.plant_model.torque_limit.copy(),
+            identifier=identifier, feedback=feedback, observer_feedback=observer_feedback,
             velocity_source="measured" if source == "oracle" else source,
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
-            observer_start=start, p0=p0,
+            observer_start=start, p0=parts.p0,
         ),
     )  # fmt: skip
     return controller_side, _feedback_warnings(cfg, observer, model.joint_names)
 
 
 # -- plants ------------------------------------------------------------------------------------
-PlantBuilder = Callable[[Config, RobotModel, DynamicsModel, Scenario], tuple[Plant, list[str]]]
+PlantBuilder = Callable[[Parts], tuple[Plant, list[str]]]
 
 
-def _pinocchio_plant(
-    cfg: Config, robot: RobotModel, model: DynamicsModel, scenario: Scenario
-) -> tuple[Plant, list[str]]:
+def _pinocchio_plant(parts: Parts) -> tuple[Plant, list[str]]:
     from smc_pin.sim.plants.pinocchio import PinocchioPlant
 
+    cfg, robot, model = parts.cfg, parts.robot, parts.plant_model
     pc, warnings = cfg.plant, []
     urdf_coulomb = robot.coulomb_friction if model is robot else np.zeros(model.nv)
     coulomb = urdf_coulomb if pc.coulomb_friction == "smooth" else np.zeros(model.nv)
@@ -452,8 +469,7 @@ def _pinocchio_plant(
     h = cfg.sim.control_dt / cfg.sim.substeps
     if coulomb.any():
         # the smooth model's slope F_c / v_s is a stiff damping for explicit RK4 near q̇ = 0
-        H = model.mass_matrix(np.zeros(model.nv) if cfg.plant.q0 is None else
-                              _vector(cfg.plant.q0, model.nv, "plant.q0"))  # fmt: skip
+        H = model.mass_matrix(parts.q0)
         stiff = h * coulomb / (pc.coulomb_velocity * np.diag(H))
         if np.max(stiff) > 2.0:
             j = int(np.argmax(stiff))
@@ -465,23 +481,22 @@ def _pinocchio_plant(
     plant = _guard(
         "plant",
         lambda: PinocchioPlant(
-            model, scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
+            model, parts.scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
             coulomb=coulomb, coulomb_velocity=pc.coulomb_velocity,
         ),
     )  # fmt: skip
     return plant, warnings
 
 
-def _mujoco_plant(
-    cfg: Config, robot: RobotModel, model: DynamicsModel, scenario: Scenario
-) -> tuple[Plant, list[str]]:
+def _mujoco_plant(parts: Parts) -> tuple[Plant, list[str]]:
     from smc_pin.sim.plants.mujoco import MuJoCoPlant
 
+    cfg = parts.cfg
     mc = cfg.plant.mujoco
     plant = _guard(
         "plant.mujoco",
         lambda: MuJoCoPlant(
-            robot, scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
+            parts.robot, parts.scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
             integrator=mc.integrator, timestep=mc.timestep, armature=mc.armature,
             frictionloss=mc.frictionloss, joint_limits=mc.joint_limits,
         ),
@@ -527,18 +542,17 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     q0 = _vector(q0, n, "plant.q0")
     dq0 = _vector(cfg.plant.dq0, n, "plant.dq0")
     _check_signals(cfg, scenario, reference)
-    controller, warnings = build_observer_controller(
-        cfg, controller_model, scenario, reference, q0, plant_model.torque_limit.copy()
-    )
-    plant, plant_warnings = PLANTS[cfg.plant.engine](cfg, robot, plant_model, scenario)
+    p0, p_min, p_max = parameter_bounds(cfg, scenario.disturbance_input.shape[1])
+    parts = Parts(cfg, robot, plant_model, controller_model, scenario, q0, p0, p_min, p_max)
+    controller, warnings = build_observer_controller(parts, reference)
+    plant, plant_warnings = PLANTS[cfg.plant.engine](parts)
     settings = build_settings(cfg, n)
     resolved = cfg.to_dict()
     resolved["robot"]["urdf"] = resolved_urdf(cfg, base_dir)
-    resolved["robot"]["package_dirs"] = [_resolve_path(p, base_dir) for p in cfg.robot.package_dirs]
+    resolved["robot"]["package_dirs"] = resolved_package_dirs(cfg, base_dir)
     q_hat0 = q0 if cfg.observer.q_hat0 is None else cfg.observer.q_hat0
     resolved["observer"]["q_hat0"] = np.asarray(q_hat0, dtype=float).tolist()
     resolved["plant"]["q0"] = q0.tolist()
-    p0, p_min, p_max = parameter_bounds(cfg, scenario.disturbance_input.shape[1])
     resolved["identifier"].update(p0=p0, p_min=p_min, p_max=p_max)
     return Setup(
         config=cfg, robot=robot, controller_model=controller_model, scenario=scenario,
