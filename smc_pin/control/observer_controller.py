@@ -361,7 +361,10 @@ class ObserverController:
                 a = (observer.dq_hat - dq_hat_k) / T
             else:
                 a = (dq_hat_k - self._dq_hat_prev) / T
-            self._identify(q, dq_hat_k, a, applied)
+            p_hat = identifier.step(q, dq_hat_k, a, applied)  # (_identify, without the call)
+            self.well_conditioned = identifier.last_well_conditioned
+            self.feedback.step(p_hat, T)
+            self.observer_feedback.step(p_hat, T)
         self._dq_hat_prev = dq_hat_k
         self.k = k + 1
         if self._adaptive or identifier is None:

@@ -143,7 +143,8 @@ class ClosedLoop:
             u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
         if "q_meas" in log:
             log["q_meas"][k], log["dq_used"][k] = q, oc.velocity
-        log["eta"][k], log["s_c"][k] = oc.eta, oc.s_c
+        controller = oc.controller
+        log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
         log["u"][k], log["u_cmd"][k] = u, oc.u_cmd
         if not oc.well_conditioned:
             log["well_conditioned"][k] = False

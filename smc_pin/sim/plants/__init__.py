@@ -55,19 +55,22 @@ class StageSignals:
 
     def __init__(self, scenario: Scenario, step: float, t0: float = 0.0) -> None:
         self.scenario, self.step, self.t0 = scenario, float(step), float(t0)
-        self._first = -1
+        self.first, self.end = 0, 0  # the grid points held: first <= i < end
         self.mass: list[float] = []
         self.torque: list[Array] = []
 
     def load(self, first: int, last: int) -> int:
-        """Make the grid points ``first..last`` readable; returns the list offset of ``first``."""
-        if self._first < 0 or first < self._first or last >= self._first + len(self.mass):
+        """Make the grid points ``first..last`` readable; returns the list offset of ``first``.
+
+        A caller on the hot path tests ``self.first <= first and last < self.end`` itself and
+        computes the offset ``first - self.first`` without the call."""
+        if not (self.first <= first and last < self.end):
             count = max(self.BLOCK, last - first + 1)
             t = self.t0 + np.arange(first, first + count) * self.step
             self.mass = self.scenario.payload(t).tolist()
             self.torque = list(self.scenario.disturbances(t) @ self.scenario.disturbance_input.T)
-            self._first = first
-        return first - self._first
+            self.first, self.end = first, first + count
+        return first - self.first
 
 
 @runtime_checkable

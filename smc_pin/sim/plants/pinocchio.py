@@ -115,8 +115,12 @@ class PinocchioPlant:
         """Integrate over [t_k, t_k + T] with the torque held (RK4, ``substeps``)."""
         sub = self.substeps
         base = 2 * sub * self.k  # every RK4 stage time is a multiple of h/2
-        off = self._stages.load(base, base + 2 * sub)
-        m, ext, h = self._stages.mass, self._stages.torque, self.h
+        stages = self._stages
+        if stages.first <= base and base + 2 * sub < stages.end:
+            off = base - stages.first
+        else:
+            off = stages.load(base, base + 2 * sub)
+        m, ext, h = stages.mass, stages.torque, self.h
         fd, F, dry = self.model.forward_dynamics, self.model.friction, self.dry
         q, v = self.q, self.v
         for j in range(sub):
