@@ -113,6 +113,46 @@ class ObserverController:
         time_tolerance: how far (a fraction of T) a call's t may be from t0 + k T.
     """
 
+    # slots: more than 30 instance attributes would leave CPython's attribute lookups on the
+    # generic dict path (no split keys), and these are read on every sample
+    __slots__ = (
+        "controller",
+        "observer",
+        "identifier",
+        "reference",
+        "period",
+        "n",
+        "n_p",
+        "torque_limit",
+        "_neg_limit",
+        "p0",
+        "feedback",
+        "observer_feedback",
+        "velocity_source",
+        "velocity_cutoff_hz",
+        "pairing",
+        "consistent",
+        "observer_start",
+        "time_tolerance",
+        "_from_observer",
+        "_adaptive",
+        "t0",
+        "k",
+        "u",
+        "u_cmd",
+        "velocity",
+        "well_conditioned",
+        "_velocity_filter",
+        "_previous",
+        "_dq_hat_prev",
+        "_ref_first",
+        "_ref_len",
+        "_ref",
+        "_started",
+        "p_hat",
+        "p_fed",
+    )
+
     def __init__(
         self,
         *,

@@ -137,8 +137,8 @@ class ClosedLoop:
         log["p_fb"][k], log["p_hat"][k] = oc.p_fed, oc.p_hat
         delayed = self.delay.next if self.delay is not None else None
         u = oc.update(
-            log["t"][k], q, velocity=v_true if self.oracle else None, applied_torque=delayed
-        )
+            k * self.T, q, velocity=v_true if self.oracle else None, applied_torque=delayed
+        )  # t_k as a Python float: the same value as log["t"][k], cheaper arithmetic
         if self.delay is not None:
             u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
         if "q_meas" in log:
