@@ -29,7 +29,9 @@ from smc_pin.control import (
     SlotineLi,
     computed_torque,
 )
+from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import diag_gain, disturbance_map
+from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer_controller import (
     Controller,
     Identifier,
@@ -388,10 +390,56 @@ def _paper_identifier(parts: Parts) -> Identifier:
     )  # fmt: skip
 
 
+def _momentum_identifier(parts: Parts) -> Identifier:
+    mc = parts.cfg.identifier.momentum
+    return MomentumIdentifier(
+        parts.model, disturbance_input=parts.b_d, period=parts.cfg.sim.control_dt,
+        p0=parts.p0, p_min=parts.p_min, p_max=parts.p_max, tau=mc.tau, window=mc.window,
+        min_rcond=parts.cfg.identifier.min_rcond,
+    )  # fmt: skip
+
+
 #: ``identifier.method`` -> its builder
 IDENTIFIERS: dict[str, Callable[[Parts], Identifier]] = {
     "paper": _paper_identifier,
+    "momentum": _momentum_identifier,
 }
+
+
+def build_residual(
+    parts: Parts, identifier: Identifier | None, observer: SlidingObserver
+) -> tuple[MomentumResidual | None, list[str]]:
+    """The momentum residual: fed back with ``controller.residual_compensation``, and logged
+    whenever the momentum identifier computes its regression anyway."""
+    cfg = parts.cfg
+    shared = identifier.regression if isinstance(identifier, MomentumIdentifier) else None
+    if not cfg.controller.residual_compensation and shared is None:
+        return None, []
+    gain, T = cfg.identifier.residual_gain, cfg.sim.control_dt
+    if cfg.controller.residual_compensation and gain * T > 1.0:
+        raise ConfigError(
+            f"identifier.residual_gain: residual_gain * control_dt = {gain * T:g} (at most 1): "
+            f"a residual sampled at {1 / T:g} Hz cannot follow {gain:g} 1/s"
+        )
+    warnings: list[str] = []
+    gamma1 = observer.gamma[0]
+    if cfg.controller.residual_compensation and np.any(gain >= gamma1):
+        j = int(np.argmin(gamma1))
+        raise ConfigError(
+            f"identifier.residual_gain: {gain:g} 1/s is not below observer.gamma1 = "
+            f"{gamma1[j]:g} (joint {parts.model.joint_names[j]!r}): the observer told the "
+            "residual is the loop s³ + Γ1 s² + Γ2 s + K_O Γ2, unstable for K_O ≥ Γ1. Lower "
+            "identifier.residual_gain or raise observer.gamma1."
+        )
+    if cfg.controller.residual_compensation and np.any(gain > 0.8 * gamma1):
+        warnings.append(
+            f"identifier.residual_gain: {gain:g} 1/s is within 20% of the stability limit "
+            f"observer.gamma1 = {float(np.min(gamma1)):g} (expect a lightly damped residual)"
+        )
+    residual = MomentumResidual(
+        parts.model, disturbance_input=parts.b_d, period=T, gain=gain, regression=shared
+    )
+    return residual, warnings
 
 
 def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str]) -> list[str]:
@@ -434,6 +482,16 @@ def build_observer_controller(
     observer_feedback = EstimateFilter(
         parts.p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau
     )
+    residual, residual_warnings = build_residual(parts, identifier, observer)
+    ec = ic.events
+    events = (
+        PayloadChangeDetector(
+            period=cfg.sim.control_dt, threshold=ec.threshold, window=ec.window,
+            smoothing=ec.smoothing,
+        )
+        if ec.enabled and ic.enabled
+        else None
+    )  # fmt: skip
     source = cfg.velocity.source
     controller_side = _guard(
         "velocity",
@@ -443,10 +501,12 @@ def build_observer_controller(
             identifier=identifier, feedback=feedback, observer_feedback=observer_feedback,
             velocity_source="measured" if source == "oracle" else source,
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
-            observer_start=start, p0=parts.p0,
+            observer_start=start, p0=parts.p0, residual=residual,
+            compensate_residual=cfg.controller.residual_compensation, events=events,
         ),
     )  # fmt: skip
-    return controller_side, _feedback_warnings(cfg, observer, model.joint_names)
+    warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings
+    return controller_side, warnings
 
 
 # -- plants ------------------------------------------------------------------------------------

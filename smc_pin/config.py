@@ -196,6 +196,8 @@ class ControllerConfig(_Section):
     #: slotine_li: K_D in N·m·s/rad ("auto": ψ_i H_ii(q0)), and the adaptation gains Γ of [m_p, d]
     kd: NonNegativeGain | Literal["auto"] = "auto"
     adapt_gamma: NonNegativeGain = 20.0
+    #: feed back −r, the momentum residual: per joint, the torque the model still misses
+    residual_compensation: bool = False
 
 
 class VelocityConfig(_Section):
@@ -226,9 +228,28 @@ class FeedbackSection(_Section):
     )
 
 
+class MomentumConfig(_Section):
+    """``identifier.method: momentum``: the filtered momentum balance, no acceleration."""
+
+    tau: float = Field(0.05, gt=0, le=10, description="s, the regression's low-pass")
+    window: float = Field(0.0, ge=0, le=10, description="s of summed least squares; 0: per sample")
+
+
+class EventsConfig(_Section):
+    """The on-line payload change detector (``payload_events`` in the summary)."""
+
+    enabled: bool = True
+    threshold: float = Field(0.3, gt=0, description="kg of change within a window")
+    window: float = Field(0.2, gt=0, le=10, description="s")
+    smoothing: float = Field(0.02, gt=0, le=10, description="s, low-pass of m̂_p before the test")
+
+
 class IdentifierConfig(_Section):
     enabled: bool = True
-    method: Literal["paper"] = "paper"  # eq. (32)
+    method: Literal["paper", "momentum"] = "paper"  # paper: eq. (32)
+    momentum: MomentumConfig = Field(default_factory=MomentumConfig)
+    residual_gain: float = Field(50.0, gt=0, le=1e5, description="1/s, K_O of the residual")
+    events: EventsConfig = Field(default_factory=EventsConfig)
     p0: list[float] | None = None
     p_min: list[float] | None = None
     p_max: list[float] | None = None
@@ -345,10 +366,12 @@ def _signal_errors(cfg: Config) -> None:
     """Parse every signal now, so an unparsable one is reported with its key and column."""
     items: list[tuple[str, SignalText]] = [("plant.payload_mass", cfg.plant.payload_mass)]
     items += [(f"plant.disturbance[{i}]", s) for i, s in enumerate(cfg.plant.disturbance)]
-    items += [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q or [])]
-    for key, value in items:
+    references = [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q or [])]
+    for key, value in items + references:
         try:
-            Signal(value)
+            signal = Signal(value)
+            if key.startswith("reference"):
+                signal.derivative(2)  # a reference needs its velocity and acceleration
         except ConfigError as exc:
             raise ConfigError(f"{key}: {exc}") from None
 

@@ -40,7 +40,12 @@ from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
 class ProjectedIdentifier:
-    """State ``p_hat`` (the last estimate) and ``ill_conditioned_steps`` (a counter)."""
+    """State ``p_hat`` (the last estimate) and ``ill_conditioned_steps`` (a counter).
+
+    ``needs_acceleration``: its ``step`` takes the finite-difference acceleration ``a`` and the
+    torque of the same sample (the loop pairs them, ``pairing``)."""
+
+    needs_acceleration = True
 
     def __init__(
         self,
@@ -103,21 +108,7 @@ class ProjectedIdentifier:
         return phi, omega
 
     def _solve_normal(self, gram: list[list[float]]) -> Array | None:
-        """(ΦᵀΦ) p = Φᵀω from the Gram matrix of [Φ | ω], or None when Φ is ill-conditioned."""
-        n_p = self.n_p
-        diag = [gram[i][i] for i in range(n_p)]
-        # the squared column norms are ≥ 0: their sum is finite exactly when each one is
-        if not math.isfinite(sum(diag)) or min(diag) < self.min_column_norm**2:
-            return None
-        # rows of [[ΦᵀΦ, Φᵀω]]: the helpers read only the first n_p columns of A
-        A = gram[:n_p] if n_p <= 2 else [row[:n_p] for row in gram[:n_p]]
-        if equilibrated_rcond(A) < self.min_rcond:
-            return None
-        p = cholesky_solve(A, [row[n_p] for row in gram[:n_p]])
-        # a sum of finite values is finite unless it overflows, which is as useless an estimate
-        if p is None or not math.isfinite(sum(p)):
-            return None
-        return np.array(p)
+        return solve_normal(gram, self.n_p, self.min_rcond, self.min_column_norm)
 
     def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
@@ -131,6 +122,27 @@ class ProjectedIdentifier:
             self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
             self.last_well_conditioned = True
         return self.p_hat
+
+
+def solve_normal(
+    gram: list[list[float]], n_p: int, min_rcond: float, min_column_norm: float
+) -> Array | None:
+    """(ΦᵀΦ) p = Φᵀω from the Gram matrix of [Φ | ω] (as nested lists), or None when Φ is
+    ill-conditioned: a column below ``min_column_norm``, a column-equilibrated reciprocal
+    condition number below ``min_rcond``, or a non-finite result."""
+    diag = [gram[i][i] for i in range(n_p)]
+    # the squared column norms are ≥ 0: their sum is finite exactly when each one is
+    if not math.isfinite(sum(diag)) or min(diag) < min_column_norm**2:
+        return None
+    # rows of [[ΦᵀΦ, Φᵀω]]: the helpers read only the first n_p columns of A
+    A = gram[:n_p] if n_p <= 2 else [row[:n_p] for row in gram[:n_p]]
+    if equilibrated_rcond(A) < min_rcond:
+        return None
+    p = cholesky_solve(A, [row[n_p] for row in gram[:n_p]])
+    # a sum of finite values is finite unless it overflows, which is as useless an estimate
+    if p is None or not math.isfinite(sum(p)):
+        return None
+    return np.array(p)
 
 
 class EstimateFilter:

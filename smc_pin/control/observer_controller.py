@@ -30,8 +30,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from smc_pin.control.controller import saturate
+from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
+from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.velocity import FilteredDifference
 from smc_pin.dynamics.interface import Array, DynamicsModel
@@ -65,15 +67,21 @@ class Controller(Protocol):
 
 
 class Identifier(Protocol):
-    """What the loop needs of an identifier of p = [m_p, d]."""
+    """What the loop needs of an identifier of p = [m_p, d].
+
+    ``needs_acceleration``: True for eq. (32), whose ``step(q, v, a, u)`` takes the
+    finite-difference acceleration paired with the torque of the same sample; False for one whose
+    ``step(q, v, None, u_prev)`` takes the sample's velocity and the torque held over the period
+    before it (the momentum identifier)."""
 
     p_hat: Array
     last_well_conditioned: bool
     ill_conditioned_steps: int
+    needs_acceleration: bool
 
     def reset(self) -> None: ...
 
-    def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array: ...
+    def step(self, q: Array, v: Array, a: Array | None, u: Array) -> Array: ...
 
 
 @dataclass
@@ -151,6 +159,12 @@ class ObserverController:
         "_started",
         "p_hat",
         "p_fed",
+        "residual",
+        "compensate_residual",
+        "events",
+        "residual_torque",
+        "_momentum",
+        "_applied_prev",
     )
 
     def __init__(
@@ -170,6 +184,9 @@ class ObserverController:
         observer_start: ObserverStart | None = None,
         p0: Sequence[float] | Array | None = None,
         time_tolerance: float = 1e-6,
+        residual: MomentumResidual | None = None,
+        compensate_residual: bool = False,
+        events: PayloadChangeDetector | None = None,
     ) -> None:
         if velocity_source not in VELOCITY_SOURCES:
             raise ValueError(
@@ -217,6 +234,14 @@ class ObserverController:
         self.time_tolerance = float(time_tolerance)
         self._from_observer = velocity_source == "observer"
         self._adaptive = bool(controller.adapts_estimate)
+        if compensate_residual and residual is None:
+            raise ValueError("compensate_residual needs a residual (a MomentumResidual)")
+        self.residual, self.compensate_residual, self.events = (
+            residual, compensate_residual, events,
+        )  # fmt: skip
+        self.residual_torque = np.zeros(n)
+        self._momentum = identifier is not None and not identifier.needs_acceleration
+        self._applied_prev = np.zeros(n)
         self.t0 = 0.0
         self.k = 0
         self.u = np.zeros(n)
@@ -318,6 +343,12 @@ class ObserverController:
         self._dq_hat_prev = self.observer.dq_hat
         self._ref = (np.empty((0, self.n)),) * 3
         self._ref_first, self._ref_len = 0, 0
+        if self.residual is not None:
+            self.residual.reset()
+        if self.events is not None:
+            self.events.reset()
+        self.residual_torque = np.zeros(self.n)
+        self._applied_prev = np.zeros(self.n)
         self._refresh_estimates()
         self._started = True
 
@@ -371,7 +402,16 @@ class ObserverController:
             if velocity is None:
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
+        u_prev = self._applied_prev  # the torque held over [t_{k−1}, t_k]
+        if self._momentum:  # sample k's velocity and u[k−1]: known before u[k], which uses them
+            p_hat = identifier.step(q, v_c, None, u_prev)  # type: ignore[union-attr]
+            self.well_conditioned = identifier.last_well_conditioned  # type: ignore[union-attr]
+            self.feedback.step(p_hat, T)
+            self.observer_feedback.step(p_hat, T)
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
+        r = self.residual_torque
+        if self.residual is not None:
+            r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_ctrl).copy()
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
             y, dy, ddy = self._ref
@@ -379,22 +419,29 @@ class ObserverController:
         else:
             y_r, dy_r, ddy_r = self.reference_at(k)
         u_cmd = controller.step(q, v_c, y_r, dy_r, ddy_r, T, p_ctrl[0], p_ctrl[1:])
+        if self.compensate_residual:
+            u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
         u = saturate(u_cmd, self.torque_limit, self._neg_limit)
         self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
         applied = u if applied_torque is None else applied_torque
 
-        observer.step(q, applied, T, p_obs[0], p_obs[1:])
-        self.well_conditioned = True
+        # the observer is told the torque r estimates, as it is told d̂: r then integrates the
+        # observer's correction (an extended state), which removes the observer's lag on what
+        # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
+        observer.step(q, applied + r if self.compensate_residual else applied, T,
+                      p_obs[0], p_obs[1:])  # fmt: skip
+        if not self._momentum:
+            self.well_conditioned = True
         if self._adaptive:
             self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
-        elif identifier is None:
+        elif identifier is None or self._momentum:
             pass
         elif not self._from_observer:
             # identification on the velocity the controller uses: the backward difference at k
             # paired with the sample it was taken from, k − 1 (the "consistent" pairing)
             if self._previous is not None:
-                q_prev, v_prev, u_prev = self._previous
-                self._identify(q_prev, v_prev, (v_c - v_prev) / T, u_prev)
+                q_prev, v_prev, u_old = self._previous
+                self._identify(q_prev, v_prev, (v_c - v_prev) / T, u_old)
             self._previous = (q, v_c.copy(), applied)
         elif self.consistent or k > 0:
             if self.consistent:
@@ -406,11 +453,14 @@ class ObserverController:
             self.feedback.step(p_hat, T)
             self.observer_feedback.step(p_hat, T)
         self._dq_hat_prev = dq_hat_k
+        self._applied_prev = applied
         self.k = k + 1
         if self._adaptive or identifier is None:
             self._refresh_estimates()
         else:  # the common case, inline
             self.p_hat, self.p_fed = identifier.p_hat, self.feedback.value
+        if self.events is not None:
+            self.events.step(t, float(self.p_hat[0]))
         return u
 
     def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:

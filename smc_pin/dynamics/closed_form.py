@@ -109,6 +109,14 @@ class TwoLinkClosedForm:
         tau0 = self.inverse_dynamics(q, v, a, 0.0)
         return tau0, self.inverse_dynamics(q, v, a, 1.0) - tau0
 
+    def momentum_affine(self, q: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+        """``(H1 v, H2 v, C1ᵀv − G1, C2ᵀv − G2)``: the generalized momentum and its rate terms,
+        split by eqs. (7)–(9) (friction excluded)."""
+        p1, f1 = self.mass_matrix(q) @ v, self.coriolis(q, v).T @ v - self.gravity(q)
+        p = self.mass_matrix(q, 1.0) @ v
+        f = self.coriolis(q, v, 1.0).T @ v - self.gravity(q, 1.0)
+        return p1, p - p1, f1, f - f1
+
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         H1, C1, G1 = self.mass_matrix(q), self.coriolis(q, v), self.gravity(q)
         return PayloadSplit(

@@ -235,6 +235,12 @@ class RobotModel:
         controller, the observer) pays no inertia update for this. The copies are made at the
         first call; edit ``model`` before it (``perturbed`` makes its own).
         """
+        (m0, d0), (m1, d1) = self._affine_pair()
+        tau0 = pin.rnea(m0, d0, q, v, a)
+        return tau0, pin.rnea(m1, d1, q, v, a) - tau0
+
+    def _affine_pair(self) -> tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]]:
+        """The private copies of the model with 0 kg and 1 kg of payload (made at first use)."""
         if self._affine is None:
             pair = []
             for m_p in (0.0, 1.0):
@@ -242,9 +248,24 @@ class RobotModel:
                 copy_ = pin.Model(self.model)
                 pair.append((copy_, copy_.createData()))
             self._affine = (pair[0], pair[1])
-        (m0, d0), (m1, d1) = self._affine
-        tau0 = pin.rnea(m0, d0, q, v, a)
-        return tau0, pin.rnea(m1, d1, q, v, a) - tau0
+        return self._affine
+
+    def momentum_affine(self, q: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+        """``(H1 v, H2 v, C1ᵀv − G1, C2ᵀv − G2)``: the generalized momentum H v and the terms of
+        its rate ṗ = u + Cᵀv − G − F v (+ B_d d), split by eqs. (7)–(9); friction excluded.
+
+        On the 0 kg / 1 kg copies: per copy one RNEA with the velocity as the acceleration and
+        zero velocity (H v + G), the gravity and the Coriolis matrix.
+        """
+        zero = np.zeros(self.nv)
+        out = []
+        for model, data in self._affine_pair():
+            g = pin.computeGeneralizedGravity(model, data, q).copy()
+            p = pin.rnea(model, data, q, zero, v) - g
+            c = pin.computeCoriolisMatrix(model, data, q, v)
+            out.append((p, c.T @ v - g))
+        (p0, f0), (p1, f1) = out
+        return p0, p1 - p0, f0, f1 - f0
 
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
         """H1, H2, C1, C2, G1, G2 from the nominal model and the model with a 1 kg payload."""

@@ -1,7 +1,7 @@
 """Signals of time given as expression strings, parsed into a tree, never ``eval``-ed.
 
 Grammar (numbers, ``t``, ``pi``, ``+ - * / **``, unary ``-``/``+``, parentheses, and the functions
-``sin cos tan exp log sqrt tanh abs``)::
+``sin cos tan exp log sqrt tanh abs step``; step(x) is the Heaviside step, 1 for x ≥ 0)::
 
     expr   := term (("+" | "-") term)*
     term   := unary (("*" | "/") unary)*
@@ -29,7 +29,7 @@ Array = NDArray[np.float64]
 
 MAX_LENGTH = 2000
 MAX_DEPTH = 60
-FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs")
+FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "step")
 
 
 # -- the tree -------------------------------------------------------------------------------------
@@ -149,6 +149,7 @@ _NUMPY: dict[str, Callable[[Array], Array]] = {
     "tanh": np.tanh,
     "abs": np.abs,
     "sign": np.sign,  # only produced by differentiating abs
+    "step": lambda x: np.heaviside(x, 1.0),  # Heaviside: 0 for x < 0, 1 for x >= 0
 }
 
 
@@ -180,6 +181,11 @@ class Call(Node):
             outer = binary("-", ONE, binary("**", self, Const(2.0)))
         elif f == "abs":
             outer = Call("sign", x)
+        elif f == "step":
+            raise SignalError(
+                f"{self} has no derivative (it jumps): step() is for payloads and disturbances, "
+                "not where a velocity or an acceleration is needed (a reference)"
+            )
         else:  # sign: derivative zero almost everywhere
             return ZERO
         return mul(outer, dx)

@@ -115,6 +115,8 @@ class ClosedLoop:
         )
         self.oracle = settings.oracle_velocity
         self.delay = DelayLine(settings.delay, n) if settings.delay else None
+        if controller.residual is not None:
+            self.log["residual"] = np.full((N, n), np.nan)
         if self.sensor is not None or controller.velocity_source != "observer":
             self.log["q_meas"] = np.full((N, n), np.nan)
             self.log["dq_used"] = np.full((N, n), np.nan)
@@ -146,6 +148,8 @@ class ClosedLoop:
         controller = oc.controller
         log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
         log["u"][k], log["u_cmd"][k] = u, oc.u_cmd
+        if "residual" in log:
+            log["residual"][k] = oc.residual_torque
         if not oc.well_conditioned:
             log["well_conditioned"][k] = False
         return u

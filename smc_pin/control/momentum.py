@@ -1,0 +1,206 @@
+"""Identification from the generalized momentum, and the per-joint momentum residual.
+
+With the momentum p = H(q) q̇ and Ḣ = C + Cᵀ (the skew property), the robot's equation
+H q̈ + C q̇ + F q̇ + G = u + B_d d (eq. 5) reads ṗ = u + B_d d + Cᵀq̇ − G − F q̇: no
+acceleration. With the payload split of eqs. (7)–(9) (p = p1 + m_p p2, f = f1 + m_p f2,
+f1 = C1ᵀq̇ − G1 − F q̇, f2 = C2ᵀq̇ − G2) and the sampled loop's zero-order hold (u[k−1] acts over
+[t_{k−1}, t_k]), one period gives the exact regression
+
+    y_k = (p1[k] − p1[k−1]) / T − u[k−1] − ½ (f1[k−1] + f1[k])
+    φ_k = [ −(p2[k] − p2[k−1]) / T + ½ (f2[k−1] + f2[k]),  B_d ]
+    y_k = φ_k [m_p, d]ᵀ  (+ τ_ext: whatever torque the model misses)
+
+Pairing u[k] with p[k] instead of u[k−1] is the classic one-sample bug: its error grows as the
+filter below gets faster. :class:`MomentumRegression` low-passes y and φ with the same
+first-order filter (time constant ``tau``; the equation is linear, so it survives the filter), so
+that the momentum's difference quotient becomes a filtered derivative and nothing is
+differentiated twice. :class:`MomentumIdentifier` solves the filtered equation for [m_p, d] by
+least squares over the n joint equations (per sample, or summed over a sliding window), with the
+projection onto the bounds and the conditioning test of eq. (32)'s identifier.
+
+:class:`MomentumResidual` is the momentum observer (De Luca and Mattone, 2005) in its sampled
+form: r_k = r_{k−1} + (1 − e^{−K_O T}) (y_k − φ_k p̂ − r_{k−1}), a first-order estimate, per joint,
+of the torque the model misses after the identified payload and disturbance. Fed back as −r it
+rejects that torque joint by joint, which the one disturbance channel d̂ shared by every joint
+cannot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+
+import numpy as np
+
+from smc_pin.control.identifier import solve_normal
+from smc_pin.dynamics.interface import Array, DynamicsModel
+
+
+class MomentumRegression:
+    """y_k and the payload column of φ_k (above), raw and low-passed, from (q, q̇, u[k−1]).
+
+    State: the previous sample's momentum terms and the filters. ``step`` returns False at the
+    first sample after a reset (there is no previous one yet).
+    """
+
+    def __init__(self, model: DynamicsModel, *, period: float, tau: float) -> None:
+        if not tau > 0:
+            raise ValueError(f"momentum tau must be positive, got {tau}")
+        self.model = model
+        self.period = float(period)
+        self.tau = float(tau)
+        self.alpha = 1.0 - math.exp(-self.period / self.tau)
+        self.n = model.nv
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev: tuple[Array, Array, Array, Array] | None = None
+        self.valid = False  # y, φ hold a sample's values (not before the second sample)
+        self.y = np.zeros(self.n)  # raw y_k
+        self.phi_m = np.zeros(self.n)  # raw payload column of φ_k
+        self.y_f: Array | None = None  # filtered
+        self.phi_m_f: Array | None = None
+
+    def step(self, q: Array, v: Array, u_prev: Array) -> bool:
+        """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
+        p1, p2, f1, f2 = self.model.momentum_affine(q, v)
+        f1 = f1 - self.model.friction * v
+        prev, self._prev = self._prev, (p1, p2, f1, f2)
+        if prev is None:
+            return False
+        q1, q2, g1, g2 = prev
+        T = self.period
+        self.y = (p1 - q1) / T - u_prev - 0.5 * (g1 + f1)
+        self.phi_m = (q2 - p2) / T + 0.5 * (g2 + f2)
+        self.valid = True
+        if self.y_f is None or self.phi_m_f is None:  # start the filters on the first values
+            self.y_f, self.phi_m_f = self.y.copy(), self.phi_m.copy()
+        else:
+            a = self.alpha
+            self.y_f = self.y_f + a * (self.y - self.y_f)
+            self.phi_m_f = self.phi_m_f + a * (self.phi_m - self.phi_m_f)
+        return True
+
+
+class MomentumIdentifier:
+    """[m_p, d] from the filtered momentum balance: least squares over the n joint equations,
+    per sample (``window`` = 0) or summed over the last ``window`` seconds, projected onto
+    [p_min, p_max]. State ``p_hat``, ``ill_conditioned_steps``, ``last_well_conditioned``."""
+
+    needs_acceleration = False
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        disturbance_input: Array,
+        period: float,
+        p0: Sequence[float] | Array,
+        p_min: Sequence[float] | Array,
+        p_max: Sequence[float] | Array,
+        tau: float = 0.05,
+        window: float = 0.0,
+        min_rcond: float = 1e-3,
+        min_column_norm: float = 1e-9,
+    ) -> None:
+        n, k = disturbance_input.shape
+        if n != model.nv:
+            raise ValueError(f"disturbance_input has {n} rows, the model has {model.nv} joints")
+        self.n_p = 1 + k
+        if self.n_p > n:
+            raise ValueError(
+                f"{self.n_p} unknowns (m_p and {k} disturbance channels) but only {n} equations"
+            )
+        if not window >= 0:
+            raise ValueError(f"momentum window must be >= 0 s, got {window}")
+        self.model = model
+        self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
+        self.regression = MomentumRegression(model, period=period, tau=tau)
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.p_min = np.asarray(p_min, dtype=np.float64)
+        self.p_max = np.asarray(p_max, dtype=np.float64)
+        for name, arr in (("p0", self.p0), ("p_min", self.p_min), ("p_max", self.p_max)):
+            if arr.shape != (self.n_p,):
+                raise ValueError(f"{name}: expected {self.n_p} values [m_p, d...], got {arr.size}")
+        if np.any(self.p_min > self.p_max):
+            raise ValueError("p_min must not exceed p_max")
+        self.min_rcond = float(min_rcond)
+        self.min_column_norm = float(min_column_norm)
+        self.window_samples = max(1, int(round(window / period))) if window > 0 else 1
+        # [φ_f | y_f] in one buffer, its disturbance columns fixed (B_d filtered is B_d)
+        self._augmented = np.empty((n, self.n_p + 1), order="F")
+        self._augmented[:, 1 : self.n_p] = self.disturbance_input
+        self.reset()
+
+    def reset(self) -> None:
+        self.regression.reset()
+        self.p_hat = self.p0.copy()
+        self.ill_conditioned_steps = 0
+        self.last_well_conditioned = True
+        self._grams: deque[Array] = deque()
+        self._gram_sum = np.zeros((self.n_p + 1, self.n_p + 1))
+
+    def step(self, q: Array, v: Array, a: Array | None, u_prev: Array) -> Array:
+        """One sample: q[k], the velocity q̇[k] (any source), and u[k−1], the torque held over
+        [t_{k−1}, t_k] (``a`` is not used: nothing is differentiated)."""
+        reg = self.regression
+        if not reg.step(q, v, u_prev):
+            return self.p_hat
+        aug = self._augmented
+        aug[:, 0] = reg.phi_m_f
+        aug[:, self.n_p] = reg.y_f
+        gram = aug.T @ aug
+        if self.window_samples > 1:
+            self._grams.append(gram)
+            self._gram_sum = self._gram_sum + gram
+            if len(self._grams) > self.window_samples:
+                self._gram_sum = self._gram_sum - self._grams.popleft()
+            gram = self._gram_sum
+        p = solve_normal(gram.tolist(), self.n_p, self.min_rcond, self.min_column_norm)
+        if p is None:
+            self.ill_conditioned_steps += 1
+            self.last_well_conditioned = False
+        else:
+            self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
+            self.last_well_conditioned = True
+        return self.p_hat
+
+
+class MomentumResidual:
+    """The momentum observer's residual r (per joint, N·m): what the model misses after the
+    estimate [m̂_p, d̂], through a first-order lag of bandwidth ``gain`` (K_O, 1/s)."""
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        disturbance_input: Array,
+        period: float,
+        gain: float,
+        regression: MomentumRegression | None = None,
+    ) -> None:
+        if not gain > 0:
+            raise ValueError(f"residual_gain must be positive, got {gain}")
+        self.gain = float(gain)
+        self.beta = 1.0 - math.exp(-self.gain * period)
+        self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
+        # shared with a MomentumIdentifier when there is one (its step advances it)
+        self.shared = regression is not None
+        self.regression = regression or MomentumRegression(model, period=period, tau=1.0)
+        self.r = np.zeros(model.nv)
+
+    def reset(self) -> None:
+        if not self.shared:
+            self.regression.reset()
+        self.r = np.zeros_like(self.r)
+
+    def step(self, q: Array, v: Array, u_prev: Array, p_hat: Array) -> Array:
+        """Advance one sample; ``p_hat`` is the estimate the controller compensates."""
+        reg = self.regression
+        if not self.shared:
+            reg.step(q, v, u_prev)
+        if reg.valid:
+            e = reg.y - reg.phi_m * p_hat[0] - self.disturbance_input @ p_hat[1:]
+            self.r = self.r + self.beta * (e - self.r)
+        return self.r
