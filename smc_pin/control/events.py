@@ -5,7 +5,8 @@ The detector compares the estimate, smoothed over ``smoothing`` seconds, with it
 event; slow drifts (a payload that decays over seconds) move the estimate far less within one
 window and are not events. It stays quiet until the estimate has first settled (the start-up
 transient from p̂(0) is not a payload change), and after an event until the estimate settles
-again (its change within a window small for a whole window); the event's ``to`` is the settled value, its ``t`` the time the change was detected.
+again (its change within a window small for a whole window); the event's ``to`` is the settled
+value, its ``t`` the time the change was detected.
 """
 
 from __future__ import annotations
