@@ -27,8 +27,13 @@ NOISE = ["sensor.noise_std=1e-5", "sensor.quantization=6e-6", "sensor.seed=1"]
 CONDITIONS = {"no noise": [], "noise": NOISE}
 
 
-def simulate(config: str, *overrides: str) -> tuple[dict, dict]:
-    cfg, base = load_config(REPO / "configs" / config, list(overrides))
+#: claims 1-5 are the paper's: its identifier, no residual (configs/ur5.yaml ships more)
+PAPER = ["identifier.method=paper", "controller.residual_compensation=false"]
+
+
+def simulate(config: str, *overrides: str, paper: bool = True) -> tuple[dict, dict]:
+    """A shipped config with ``overrides``, as the paper's scheme unless ``paper`` is False."""
+    cfg, base = load_config(REPO / "configs" / config, [*(PAPER if paper else []), *overrides])
     result, summary = run(build(cfg, base))
     return result.log, summary
 
@@ -194,12 +199,68 @@ def main(out: str = "docs/claims.md") -> None:
         "",
     ]
 
-    # 6. every controller on every shipped config -------------------------------------------
+    # 6. beyond the paper ------------------------------------------------------------------------
+    lines += [
+        "## 6. Beyond the paper: identification that survives noise, per-joint residual",
+        "",
+        "Exact model (and the UR5 also with the 10% model error). *paper*: eq. (32); "
+        "*momentum*: the filtered momentum balance (τ_f = 0.1 s). *residual*: the momentum "
+        "residual fed back per joint (`controller.residual_compensation`; K_O = 150 1/s on the "
+        "UR5 with its observer's Γ1 = 200, Γ2 = 10000; 8 1/s on the two-link, whose Γ1 = 10 "
+        "bounds it). Payload error in % of the mean payload.",
+        "",
+        "| robot | model error | condition | method | residual | tracking_max (rad) "
+        "| payload_error_rms | disturbance_error_rms (N·m) | control_tv_per_s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    beyond = {}
+    cases = [("two-link", "two_link.yaml", 0.0), ("UR5", "ur5.yaml", 0.0), ("UR5", "ur5.yaml", 0.1)]
+    for robot, config, err in cases:
+        gain = (
+            "identifier.residual_gain=8" if robot == "two-link" else "identifier.residual_gain=150"
+        )
+        for cond, extra in CONDITIONS.items():
+            for method in ("paper", "momentum"):
+                for residual in (False, True):
+                    log, s = simulate(
+                        config, f"model.error={err}", f"identifier.method={method}",
+                        "identifier.momentum.tau=0.1", gain,
+                        f"controller.residual_compensation={str(residual).lower()}", *extra,
+                        paper=False,
+                    )  # fmt: skip
+                    m_mean = float(np.mean(log["p_true"][log["t"] >= 2.0, 0]))
+                    row = (max(s["tracking_max"]), 100 * s["payload_error_rms"] / m_mean,
+                           max(s["disturbance_error_rms"]), max(s["control_tv_per_s"]))  # fmt: skip
+                    beyond[(robot, err, cond, method, residual)] = row
+                    lines.append(
+                        f"| {robot} | {int(err * 100)}% | {cond} | {method} | "
+                        f"{'on' if residual else 'off'} | {fmt(row[0])} | {fmt(row[1], 2)}% | "
+                        f"{fmt(row[2])} | {fmt(row[3])} |"
+                    )
+    gain_noise = [
+        beyond[(r, 0.0, "noise", "paper", False)][1]
+        / beyond[(r, 0.0, "noise", "momentum", False)][1]
+        for r in ("two-link", "UR5")
+    ]
+    lines += [
+        "",
+        f"With noise the momentum identifier's payload error is {fmt(min(gain_noise), 2)}–"
+        f"{fmt(max(gain_noise), 2)} times smaller than eq. (32)'s (nothing is differentiated "
+        "twice; the filter averages). Its price is lag: d(t) is followed through the filter, so "
+        "its disturbance error without noise is larger than eq. (32)'s. The residual takes what "
+        "the model misses joint by joint: with the 10% model error it holds the UR5's tracking "
+        f"to {fmt(beyond[('UR5', 0.1, 'no noise', 'momentum', True)][0])} rad, against "
+        f"{fmt(beyond[('UR5', 0.1, 'no noise', 'paper', False)][0])} rad for the paper's scheme; "
+        "it cannot unbias m̂_p (that needs calibration).",
+        "",
+    ]
+
+    # 7. every controller on every shipped config -------------------------------------------
     from smc_pin.compare import compare
     from smc_pin.config import CONTROLLER_TYPES
 
     lines += [
-        "## 6. Every controller on every shipped config",
+        "## 7. Every controller on every shipped config",
         "",
         "As shipped (the two-link with its 10% model error), observer velocity, no noise: "
         "tracking_max (rad, worst joint), control_tv_per_s (N·m/s, worst joint).",

@@ -301,11 +301,12 @@ def run_benchmark(
     robots: tuple[str, ...] = ROBOTS,
     chains: tuple[int, ...] = CHAINS,
     plant: str = "pinocchio",
+    overrides: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Benchmark the shipped configs named in ``robots`` (exact model) and generated chains, on
-    the ``plant`` engine."""
+    the ``plant`` engine, each with ``overrides`` (``--set`` strings)."""
     results: dict[str, Any] = {}
-    engine = [f"plant.engine={plant}"]
+    engine = [f"plant.engine={plant}", *overrides]
     for name in robots:
         results[name] = bench_setup(_config_setup(name, ["model.error=0", *engine]), steps=steps)
     with tempfile.TemporaryDirectory() as tmp:
@@ -357,6 +358,7 @@ def main(
     chains: tuple[int, ...] = CHAINS,
     cpu: int | None = None,
     plant: str = "pinocchio",
+    overrides: Sequence[str] = (),
 ) -> None:
     if plant not in PLANT_ENGINES:
         raise SmcPinError(f"--plant {plant!r}: allowed {', '.join(PLANT_ENGINES)}")
@@ -368,12 +370,14 @@ def main(
         raise SmcPinError(f"--robots: no shipped config {unknown}; allowed: {', '.join(shipped)}")
     if cpu is not None:
         pin_to_cpu(cpu)
-    results = run_benchmark(steps=steps, robots=robots, chains=chains, plant=plant)
+    results = run_benchmark(
+        steps=steps, robots=robots, chains=chains, plant=plant, overrides=overrides
+    )
     if as_json:
         print(json.dumps(results, indent=2))
     else:
         print(format_table(results))
-        print(f"(plant: {plant})")
+        print(f"(plant: {plant}" + (f"; --set {' '.join(overrides)})" if overrides else ")"))
         if cpu is not None:
             print(f"(pinned to CPU {cpu})")
 

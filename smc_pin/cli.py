@@ -97,6 +97,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     bench_main(
         as_json=args.json, steps=args.steps, robots=parse_list(args.robots),
         chains=parse_chains(args.chains), cpu=args.cpu, plant=args.plant,
+        overrides=args.set or [],
     )  # fmt: skip
     return 0
 
@@ -189,6 +190,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--plant", default="pinocchio", choices=["pinocchio", "mujoco"],
         help="the plant engine the full step integrates (default pinocchio)",
+    )  # fmt: skip
+    bench.add_argument(
+        "--set", action="append", metavar="KEY=VALUE",
+        help="override a value of every benchmarked config (repeatable)",
     )  # fmt: skip
     bench.set_defaults(func=_cmd_bench)
     return parser

@@ -71,6 +71,11 @@ def run(
     )
     summary.update(
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
+        payload_events=(
+            [e.as_dict() for e in setup.controller.events.events]
+            if setup.controller.events is not None
+            else []
+        ),
         plant_engine=setup.config.plant.engine,
         plant=describe_plant(setup),
         diverged=result.diverged,
@@ -187,6 +192,14 @@ def format_summary(summary: dict[str, Any]) -> str:
     d = ", ".join(f"{v:.4f}" for v in summary["disturbance_error_rms"])
     lines.append(f"{'disturbance_error_rms (N·m)':30s}{d}")
     lines.append(f"{'ill_conditioned_steps':30s}{summary['ill_conditioned_steps']}")
+    events = summary.get("payload_events", [])
+    shown = "; ".join(
+        f"t = {e['t']:.3f} s: {e['from']:.3f} -> "
+        + ("?" if e["to"] is None or e["to"] != e["to"] else f"{e['to']:.3f}")
+        + " kg"
+        for e in events
+    )
+    lines.append(f"{'payload_events':30s}{len(events)}" + (f"  ({shown})" if events else ""))
     if summary.get("plant"):
         lines.append(f"{'plant':30s}{summary['plant']}")
     lines.append(

@@ -13,7 +13,18 @@ from .conftest import REPO
 REFERENCE = np.load(REPO / "tests" / "data" / "reference_runs.npz")
 CASES = {
     "two_link": ("two_link", ["sim.duration=1"]),
-    "panda": ("panda", ["sim.duration=0.5"]),
+    # recorded with the paper's identifier, which configs/panda.yaml used then (it now ships
+    # the momentum identifier with residual compensation): the same loop, pinned to that
+    "panda": (
+        "panda",
+        [
+            "sim.duration=0.5",
+            "identifier.method=paper",
+            "controller.residual_compensation=false",
+            "observer.gamma1=100",
+            "observer.gamma2=5000",
+        ],
+    ),  # fmt: skip
     "two_link_error": (
         "two_link",
         ["sim.duration=1", "model.error=0.1", "identifier.pairing=current"],

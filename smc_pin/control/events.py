@@ -1,12 +1,15 @@
 """On-line detection of payload changes (a grasp, a release) from the estimate m̂_p alone.
 
 The detector compares the estimate, smoothed over ``smoothing`` seconds, with its value
-``window`` seconds earlier. A change of at least ``threshold`` kg within the window is an
+``window`` seconds earlier. A change of at least ``threshold`` kg within the window, and at
+least ``noise_factor`` times the estimate's usual wander within a window (learnt over about a
+second while nothing happens: a noisy estimate must move further to be believed), is an
 event; slow drifts (a payload that decays over seconds) move the estimate far less within one
 window and are not events. It stays quiet until the estimate has first settled (the start-up
 transient from p̂(0) is not a payload change), and after an event until the estimate settles
-again (its change within a window small for a whole window); the event's ``to`` is the settled
-value, its ``t`` the time the change was detected.
+again (its change within a window small for a whole window). A change must last a quarter of
+a window to count (a burst of noise does not); the event's ``t`` is when it began to be seen,
+its ``from`` the estimate a window before, its ``to`` the settled value after.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ class PayloadChangeDetector:
 
     def __init__(
         self, *, period: float, threshold: float = 0.3, window: float = 0.2,
-        smoothing: float = 0.02,
+        smoothing: float = 0.02, noise_factor: float = 6.0,
     ) -> None:  # fmt: skip
         if not (threshold > 0 and window > 0 and smoothing > 0):
             raise ValueError("events: threshold, window and smoothing must be positive")
@@ -40,6 +43,9 @@ class PayloadChangeDetector:
         self.threshold = float(threshold)
         self.lag = max(1, int(round(window / period)))
         self.alpha = 1.0 - math.exp(-self.period / smoothing)
+        self.noise_factor = float(noise_factor)
+        self.confirm = max(1, self.lag // 4)  # samples a change must last to be one
+        self._wander_alpha = 1.0 - math.exp(-self.period / 1.0)  # over about a second
         self.reset()
 
     def reset(self) -> None:
@@ -49,6 +55,10 @@ class PayloadChangeDetector:
         self._history: deque[float] = deque(maxlen=self.lag + 1)
         self._settling = True  # waiting for the estimate to settle (start-up, after an event)
         self._quiet = 0  # consecutive quiet samples while settling
+        self._quiet_sum = 0.0
+        self._wander = 0.0  # mean |change within a window| while armed and quiet
+        self._crossed: tuple[float, float, float] | None = None  # (t, before, sign) of a crossing
+        self._persist = 0
         self._before = 0.0
 
     def step(self, t: float, m_hat: float) -> PayloadEvent | None:
@@ -62,16 +72,30 @@ class PayloadChangeDetector:
         change = s - history[0]
         if self._settling:
             # settled: the change within a window stays small for a whole window
-            self._quiet = self._quiet + 1 if abs(change) < 0.25 * self.threshold else 0
+            quiet = abs(change) < 0.25 * self.threshold
+            self._quiet = self._quiet + 1 if quiet else 0
+            self._quiet_sum = self._quiet_sum + abs(change) if quiet else 0.0
             if self._quiet >= self.lag:
                 self._settling = False
                 self.armed = True
+                self._wander = max(self._wander, self._quiet_sum / self._quiet)
                 if self.events and math.isnan(self.events[-1].to_mass):
                     self.events[-1].to_mass = s
             return None
-        if abs(change) >= self.threshold:
-            event = PayloadEvent(t=t, from_mass=history[0], to_mass=math.nan)
-            self.events.append(event)
-            self._settling, self.armed, self._quiet = True, False, 0
-            return event
+        # the estimate's own wander within a window, learnt while nothing happens: a noisy
+        # estimate needs a larger change to be believed
+        if abs(change) >= max(self.threshold, self.noise_factor * self._wander):
+            if self._crossed is None:  # the first sample of a possible change
+                self._crossed = (t, history[0], math.copysign(1.0, change))
+            t0, before, sign = self._crossed
+            self._persist = self._persist + 1 if math.copysign(1.0, change) == sign else 0
+            if self._persist >= self.confirm:  # it lasted: a change, not a noise burst
+                event = PayloadEvent(t=t0, from_mass=before, to_mass=math.nan)
+                self.events.append(event)
+                self._settling, self.armed, self._quiet = True, False, 0
+                self._crossed, self._persist = None, 0
+                return event
+            return None
+        self._crossed, self._persist = None, 0
+        self._wander += self._wander_alpha * (abs(change) - self._wander)
         return None

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from smc_pin.control.controller import saturate
-from smc_pin.control.events import PayloadChangeDetector
+from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
 from smc_pin.control.momentum import MomentumResidual
@@ -165,6 +165,7 @@ class ObserverController:
         "residual_torque",
         "_momentum",
         "_applied_prev",
+        "event",
     )
 
     def __init__(
@@ -241,6 +242,7 @@ class ObserverController:
         )  # fmt: skip
         self.residual_torque = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
+        self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self._applied_prev = np.zeros(n)
         self.t0 = 0.0
         self.k = 0
@@ -349,6 +351,7 @@ class ObserverController:
             self.events.reset()
         self.residual_torque = np.zeros(self.n)
         self._applied_prev = np.zeros(self.n)
+        self.event = None
         self._refresh_estimates()
         self._started = True
 
@@ -460,7 +463,7 @@ class ObserverController:
         else:  # the common case, inline
             self.p_hat, self.p_fed = identifier.p_hat, self.feedback.value
         if self.events is not None:
-            self.events.step(t, float(self.p_hat[0]))
+            self.event = self.events.step(t, float(self.p_hat[0]))
         return u
 
     def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:

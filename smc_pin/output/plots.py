@@ -113,21 +113,32 @@ def tracking_figure(
 
 
 def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
-    """Fig. 2: m̂_p vs m_p(t) and d̂ vs d(t) (raw estimate and the fed-back, filtered one)."""
+    """Fig. 2: m̂_p vs m_p(t) and d̂ vs d(t) (raw estimate and the fed-back, filtered one); the
+    payload changes detected on-line as vertical lines; the momentum residual r per joint, when
+    the run has one."""
     t = log["t"]
     k = log["p_true"].shape[1] - 1
-    fig = Figure(figsize=(10, 3.2 * (1 + k)))
-    fig.subplots_adjust(
-        left=0.09, right=0.98, bottom=0.12 / (1 + k), top=1 - 0.1 / (1 + k), hspace=0.15
-    )
-    axes = np.atleast_1d(fig.subplots(1 + k, 1, sharex=True))
+    rows = 1 + k + ("residual" in log)
+    fig = Figure(figsize=(10, 3.2 * rows))
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12 / rows, top=1 - 0.1 / rows, hspace=0.15)
+    axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
     labels = ["payload m_p (kg)"] + [f"disturbance d{j + 1} (N·m)" for j in range(k)]
-    for j, ax in enumerate(axes):
-        _plot(ax, t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate (eq. 32)")
+    events = t[log["payload_event"]] if "payload_event" in log else t[:0]
+    for j, ax in enumerate(axes[: 1 + k]):
+        _plot(ax, t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate")
         _plot(ax, t, log["p_fb"][:, j], color="C1", lw=1.2, label="fed back to the controller")
         _plot(ax, t, log["p_true"][:, j], color="k", ls="--", lw=1.2, label="true")
         ax.set_ylabel(labels[j])
+    for i, te in enumerate(events):  # the payload changes detected on-line
+        axes[0].axvline(te, color="C3", lw=1.0, ls=":", label="change detected" if i == 0 else None)
+    for ax in axes[: 1 + k]:
         ax.legend(fontsize=8)
+    if "residual" in log:
+        ax = axes[-1]
+        for j in range(log["residual"].shape[1]):
+            _plot(ax, t, log["residual"][:, j], lw=0.8, label=f"joint {j + 1}")
+        ax.set_ylabel("momentum residual r (N·m)")
+        ax.legend(fontsize=7, ncol=min(7, log["residual"].shape[1]))
     axes[-1].set_xlabel("t (s)")
     if title:
         fig.suptitle(title)

@@ -117,6 +117,8 @@ class ClosedLoop:
         self.delay = DelayLine(settings.delay, n) if settings.delay else None
         if controller.residual is not None:
             self.log["residual"] = np.full((N, n), np.nan)
+        if controller.events is not None:
+            self.log["payload_event"] = np.zeros(N, dtype=bool)  # True where one was detected
         if self.sensor is not None or controller.velocity_source != "observer":
             self.log["q_meas"] = np.full((N, n), np.nan)
             self.log["dq_used"] = np.full((N, n), np.nan)
@@ -150,6 +152,8 @@ class ClosedLoop:
         log["u"][k], log["u_cmd"][k] = u, oc.u_cmd
         if "residual" in log:
             log["residual"][k] = oc.residual_torque
+        if oc.event is not None:
+            log["payload_event"][k] = True
         if not oc.well_conditioned:
             log["well_conditioned"][k] = False
         return u

@@ -1,0 +1,150 @@
+"""Identification from the generalized momentum, the residual, step() and payload change events."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from smc_pin.builders import load_setup
+from smc_pin.config import load_config
+from smc_pin.control.events import PayloadChangeDetector
+from smc_pin.dynamics import TwoLinkClosedForm, load_robot
+from smc_pin.errors import ConfigError
+from smc_pin.runner import run
+
+from .conftest import REPO
+
+CONFIGS = REPO / "configs"
+ENCODER = 2 * math.pi / 2**20  # a 20-bit encoder
+NOISE = ["sensor.noise_std=1e-5", f"sensor.quantization={ENCODER}"]
+MOMENTUM = ["identifier.method=momentum"]
+PAPER = ["identifier.method=paper", "controller.residual_compensation=false"]
+
+
+def _summary(config, *overrides):
+    setup = load_setup(CONFIGS / f"{config}.yaml", list(overrides))
+    result, summary = run(setup)
+    return summary, result.log, setup
+
+
+@pytest.mark.parametrize("model", ["robot", "closed_form"])
+def test_momentum_terms_are_the_split_momentum_and_its_rate(model, rng):
+    if model == "robot":
+        m = load_robot("ur5", payload_frame="tool0", payload_com=(0, 0.02, 0.05))
+    else:
+        m = TwoLinkClosedForm()
+    q, v = rng.uniform(-1, 1, m.nv), rng.uniform(-1, 1, m.nv)
+    p1, p2, f1, f2 = m.momentum_affine(q, v)
+    for m_p in (0.0, 2.5):
+        H, C, G = m.mass_matrix(q, m_p), m.coriolis(q, v, m_p), m.gravity(q, m_p)
+        np.testing.assert_allclose(p1 + m_p * p2, H @ v, atol=1e-12)
+        np.testing.assert_allclose(f1 + m_p * f2, C.T @ v - G, atol=1e-10)
+
+
+def test_the_sampled_momentum_balance_is_exact_on_the_true_velocity():
+    """The plant is the model and the velocity the truth: the regression (u[k−1] over the
+    period, the trapezoid on the rest) leaves only the integrator's error."""
+    s, _, _ = _summary(
+        "two_link", "model.error=0", "velocity.source=oracle", *MOMENTUM,
+        "identifier.momentum.tau=0.002",
+    )  # fmt: skip
+    assert s["payload_error_rms"] < 2e-3, s["payload_error_rms"]
+    assert s["disturbance_error_rms"][0] < 1e-2, s["disturbance_error_rms"]
+
+
+def test_momentum_survives_encoder_noise_where_eq_32_does_not():
+    """Two-link, exact model, 1e-5 rad of noise and a 20-bit encoder (the issue's targets)."""
+    paper, _, _ = _summary("two_link", "model.error=0", *NOISE)
+    mom, _, _ = _summary(
+        "two_link", "model.error=0", *NOISE, *MOMENTUM, "identifier.momentum.tau=0.1"
+    )
+    assert mom["payload_error_rms"] <= min(0.2, 0.2 * paper["payload_error_rms"]), (mom, paper)
+    assert mom["disturbance_error_rms"][0] <= 0.3 * paper["disturbance_error_rms"][0]
+    quiet, _, _ = _summary("two_link", "model.error=0", *MOMENTUM, "identifier.momentum.tau=0.1")
+    assert quiet["payload_error_rms"] <= 0.02
+
+
+def test_ur5_with_noise_identifies_its_payload_to_half_a_percent():
+    s, log, _ = _summary("ur5", *NOISE)
+    mean = float(np.mean(log["p_true"][log["t"] >= 2.0, 0]))
+    assert s["payload_error_rms"] <= 0.005 * mean, s["payload_error_rms"]
+
+
+def test_pick_and_place_is_tracked_and_each_change_reported_once():
+    s, log, _ = _summary(
+        "ur5", "model.error=0", *NOISE, "plant.payload_mass='1 + 2*step(t - 4) - 2*step(t - 7)'"
+    )
+    t, err = log["t"], np.abs(log["p_hat"][:, 0] - log["p_true"][:, 0])
+    for start, end in ((4.5, 7.0), (7.5, 10.0)):
+        window = (t >= start) & (t < end)
+        assert err[window].max() <= 0.15, (start, err[window].max())
+    events = s["payload_events"]
+    assert [round(e["from"]) for e in events] == [1, 3] and [round(e["to"]) for e in events] == [
+        3,
+        1,
+    ]
+    for event, change in zip(events, (4.0, 7.0), strict=True):
+        assert change <= event["t"] <= change + 0.3, events
+    assert int(log["payload_event"].sum()) == 2  # marked in the log where they were detected
+
+
+def test_a_slowly_changing_payload_is_no_event():
+    s, _, _ = _summary("two_link", "model.error=0", *NOISE, *MOMENTUM)
+    assert s["payload_events"] == []
+
+
+def test_residual_compensation_holds_a_ur10_whose_model_is_10_percent_off():
+    s, _, setup = _summary("ur5", "robot.urdf=ur10", "model.error=0.1")
+    assert setup.config.controller.residual_compensation
+    assert max(s["tracking_max"]) <= 0.02, s["tracking_max"]
+    assert max(s["saturation_fraction"]) == 0.0
+    off, _, _ = _summary("ur5", "robot.urdf=ur10", "model.error=0.1", *PAPER)
+    assert max(off["tracking_max"]) > 0.5  # the paper's scheme alone: a limit cycle
+
+
+def test_the_residual_is_logged_and_is_what_the_model_misses():
+    """With the exact model there is nothing to miss; with dry friction in the plant, the
+    residual of the wrist is about that friction."""
+    _, exact, _ = _summary("ur5", "model.error=0", "sim.duration=3")
+    late = exact["t"] >= 2.0
+    assert np.abs(exact["residual"][late]).max() < 0.5
+    _, log, _ = _summary("ur5_mujoco", "sim.duration=3")
+    assert np.sqrt(np.mean(log["residual"][late, 5] ** 2)) > 0.3  # 1 N·m of friction there
+
+
+@pytest.mark.parametrize(
+    "overrides, words",
+    [
+        (["identifier.residual_gain=250"], "not below observer.gamma1"),
+        (["identifier.residual_gain=1500", "observer.gamma1=2000"], r"residual_gain \* control_dt"),
+    ],
+)
+def test_unstable_residual_gains_are_refused(overrides, words):
+    with pytest.raises(ConfigError, match=words):
+        load_setup(CONFIGS / "ur5.yaml", overrides)
+
+
+def test_step_is_for_payloads_not_references():
+    with pytest.raises(ConfigError, match=r"reference\.q\[0\].*no derivative"):
+        load_config(CONFIGS / "two_link.yaml", ["reference.q=['0.1*step(t - 1)', '0']"])
+    cfg, _ = load_config(CONFIGS / "two_link.yaml", ["plant.payload_mass='2*step(t - 1)'"])
+    assert cfg.plant.payload_mass == "2*step(t - 1)"
+
+
+def test_change_detector_on_synthetic_estimates():
+    T = 1e-3
+    t = np.arange(0, 6, T)
+    rng = np.random.default_rng(0)
+    start = 2.0 * (1 - np.exp(-t / 0.1))  # converging from p̂(0) = 0
+    drift = 0.3 * t / 6  # slow
+    jump = 1.5 * (t >= 3.0)
+    m_hat = start + drift + jump + 0.02 * rng.standard_normal(t.size)
+    detector = PayloadChangeDetector(period=T)
+    for tk, m in zip(t, m_hat, strict=True):
+        detector.step(float(tk), float(m))
+    events = detector.events
+    assert len(events) == 1 and 3.0 <= events[0].t <= 3.3
+    assert events[0].from_mass == pytest.approx(2.15, abs=0.1)
+    assert events[0].to_mass == pytest.approx(3.65, abs=0.1)
