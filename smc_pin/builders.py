@@ -475,7 +475,7 @@ def build_observer_controller(
     controller = _guard("controller", lambda: CONTROLLERS[cfg.controller.type](parts))
     ic = cfg.identifier
     identifier = None
-    if ic.enabled and not controller.adapts_estimate:
+    if ic.enabled:  # beside a controller that adapts its own estimate, it feeds the observer
         identifier = _guard("identifier", lambda: IDENTIFIERS[ic.method](parts))
     fbc, fbo = ic.feedback.controller, ic.feedback.observer
     feedback = EstimateFilter(parts.p0, mode=fbc.mode if ic.enabled else "off", tau=fbc.tau)

@@ -119,19 +119,22 @@ def test_slotine_li_reports_the_estimate_in_its_loop():
         CONFIGS / "two_link.yaml", ["sim.duration=0.5", "controller.type=slotine_li"]
     )
     oc = setup.controller
-    assert oc.identifier is None  # the controller is its own identifier
     result, summary = run(setup)
-    # the logged estimate at sample k is the one the controller used at k: its p̂ after k − 1
+    # the reported estimate is the controller's own (what its torque uses) ...
     assert oc.p_hat is oc.controller.p_hat
-    assert np.any(result.log["p_hat"][-1] != result.log["p_hat"][0])  # it adapted
     np.testing.assert_array_equal(result.log["p_hat"], result.log["p_fb"])
+    assert np.any(result.log["p_hat"][-1] != result.log["p_hat"][0])  # it adapted
+    # ... while the identifier beside it feeds the observer only
+    assert oc.identifier is not None
+    assert not np.array_equal(oc.observer_feedback.value, oc.p_hat)
 
 
-def test_an_identifier_beside_a_self_adapting_controller_is_refused():
-    setup = load_setup(CONFIGS / "two_link.yaml", ["controller.type=slotine_li"])
-    paper = load_setup(CONFIGS / "two_link.yaml").controller.identifier
-    with pytest.raises(ValueError, match="adapts its own estimate"):
-        ObserverController(
-            controller=setup.controller.controller, observer=setup.controller.observer,
-            reference=setup.reference, period=1e-3, torque_limit=np.inf, identifier=paper,
-        )  # fmt: skip
+def test_slotine_li_adapts_without_an_identifier():
+    setup = load_setup(
+        CONFIGS / "two_link.yaml",
+        ["sim.duration=0.2", "controller.type=slotine_li", "identifier.enabled=false"],
+    )
+    oc = setup.controller
+    assert oc.identifier is None
+    setup.closed_loop().run()
+    assert np.any(oc.p_hat != oc.controller.p0)

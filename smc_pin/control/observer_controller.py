@@ -11,8 +11,9 @@ Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
 4. the identifier solves eq. (32) with the acceleration paired as ``pairing`` says (see
    :mod:`smc_pin.control.identifier`); what the controller and the observer are fed of it goes
    through their :class:`~smc_pin.control.identifier.EstimateFilter`. A controller that adapts its
-   own estimate (``adapts_estimate``, e.g. Slotine–Li) is its own identifier: its estimate is the
-   one reported and fed to the observer.
+   own estimate (``adapts_estimate``, e.g. Slotine–Li) uses that one: it is the estimate reported
+   (``p_hat``, ``p_fed``); an identifier beside it feeds the observer only (without one, the
+   observer is fed the controller's estimate).
 
 :meth:`ObserverController.update` returns the torque to hold until the next sample. The object
 knows nothing of plants, files or configs (:meth:`ObserverController.from_config` hands the
@@ -203,11 +204,6 @@ class ObserverController:
         n_p = 1 + observer.disturbance_input.shape[1]
         if controller.model.nv != n:
             raise ValueError(f"controller has {controller.model.nv} joints, observer {n}")
-        if controller.adapts_estimate and identifier is not None:
-            raise ValueError(
-                "this controller adapts its own estimate: an identifier beside it would report "
-                "an estimate that is not in the loop (pass identifier=None)"
-            )
         self.controller, self.observer, self.identifier = controller, observer, identifier
         self.reference = reference
         self.period = float(period)
@@ -414,7 +410,11 @@ class ObserverController:
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         r = self.residual_torque
         if self.residual is not None:
-            r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_ctrl).copy()
+            # what the identifier's estimate leaves unexplained (beside a self-adapting
+            # controller too: measured against its own estimate, the residual and the
+            # adaptation integrate the same error and drift apart)
+            p_res = p_ctrl if self.identifier is not None or not self._adaptive else self.p_hat
+            r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res).copy()
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
             y, dy, ddy = self._ref
@@ -435,9 +435,10 @@ class ObserverController:
                       p_obs[0], p_obs[1:])  # fmt: skip
         if not self._momentum:
             self.well_conditioned = True
-        if self._adaptive:
-            self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
-        elif identifier is None or self._momentum:
+        if identifier is None:
+            if self._adaptive:  # the observer is fed the controller's own estimate
+                self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
+        elif self._momentum:
             pass
         elif not self._from_observer:
             # identification on the velocity the controller uses: the backward difference at k
