@@ -107,14 +107,12 @@ class ProjectedIdentifier:
         omega -= self.model.friction * dq_hat
         return phi, omega
 
-    def _solve_normal(self, gram: list[list[float]]) -> Array | None:
-        return solve_normal(gram, self.n_p, self.min_rcond, self.min_column_norm)
-
     def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
         self.regression(q, dq_hat, a, u)
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
-        p = self._solve_normal((self._augmented.T @ self._augmented).tolist())
+        gram = (self._augmented.T @ self._augmented).tolist()
+        p = solve_normal(gram, self.n_p, self.min_rcond, self.min_column_norm)
         if p is None:
             self.ill_conditioned_steps += 1
             self.last_well_conditioned = False

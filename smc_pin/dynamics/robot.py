@@ -235,7 +235,7 @@ class RobotModel:
         controller, the observer) pays no inertia update for this. The copies are made at the
         first call; edit ``model`` before it (``perturbed`` makes its own).
         """
-        (m0, d0), (m1, d1) = self._affine_pair()
+        (m0, d0), (m1, d1) = self._affine or self._affine_pair()
         tau0 = pin.rnea(m0, d0, q, v, a)
         return tau0, pin.rnea(m1, d1, q, v, a) - tau0
 
