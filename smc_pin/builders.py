@@ -70,6 +70,8 @@ class Setup:
     dq0: Array
     resolved: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
+    #: what the inputs say that nothing uses (said once, not a problem of the run)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def torque_limit(self) -> Array:
@@ -170,7 +172,14 @@ def build_models(cfg: Config, robot: RobotModel) -> tuple[DynamicsModel, Dynamic
         "urdf": robot,
         "paper_closed_form": plant_model if cfg.model.dynamics != "paper_closed_form" else None,
     }[cfg.model.dynamics] or closed_form("model.dynamics")
-    return plant_model, base.perturbed(cfg.model.error, seed=cfg.model.seed)
+    model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
+    problems = model.physical_problems() if isinstance(model, RobotModel) else []
+    if problems:
+        raise ConfigError(
+            f"model.error: the controller's model (error {cfg.model.error:g}, seed "
+            f"{cfg.model.seed}) is not physical: {'; '.join(problems)}"
+        )
+    return plant_model, model
 
 
 def build_scenario(cfg: Config, robot: RobotModel) -> Scenario:
@@ -506,6 +515,12 @@ def build_observer_controller(
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings
+    if cfg.metrics.after >= cfg.sim.duration:
+        warnings.append(
+            f"metrics.after: {cfg.metrics.after:g} s is not below sim.duration = "
+            f"{cfg.sim.duration:g} s: no sample is measured (every metric is null); lower "
+            "metrics.after"
+        )
     return controller_side, warnings
 
 
@@ -572,6 +587,29 @@ PLANTS: dict[str, PlantBuilder] = {
 
 
 # -- the whole run -----------------------------------------------------------------------------
+def check_start(cfg: Config, robot: RobotModel, q0: Array, dq0: Array) -> None:
+    """The initial state within the robot's limits, the velocity filter within the sampling."""
+    names = robot.joint_names
+    for key, value, low, high in (
+        ("plant.q0", q0, robot.position_lower, robot.position_upper),
+        ("plant.dq0", dq0, -robot.velocity_limit, robot.velocity_limit),
+    ):
+        checked = high > low  # a limit of 0 (velocity) or lower == upper means "not given"
+        bad = checked & ((value < low - 1e-9) | (value > high + 1e-9))
+        if np.any(bad):
+            j = int(np.argmax(bad))
+            raise ConfigError(
+                f"{key}: {value[j]:.6g} on joint {names[j]!r} is outside its limits "
+                f"[{low[j]:.6g}, {high[j]:.6g}]"
+            )
+    nyquist = 0.5 / cfg.sim.control_dt
+    if cfg.velocity.source == "finite_difference" and cfg.velocity.cutoff_hz >= nyquist:
+        raise ConfigError(
+            f"velocity.cutoff_hz: {cfg.velocity.cutoff_hz:g} Hz is not below the Nyquist "
+            f"frequency {nyquist:g} Hz of sim.control_dt = {cfg.sim.control_dt:g} s"
+        )
+
+
 def build_settings(cfg: Config, n: int) -> LoopSettings:
     """The simulation's own settings (``sim``, ``sensor``, the oracle velocity)."""
     sc = cfg.sim
@@ -601,6 +639,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     q0 = reference.sample(np.zeros(1))[0][0] if cfg.plant.q0 is None else cfg.plant.q0
     q0 = _vector(q0, n, "plant.q0")
     dq0 = _vector(cfg.plant.dq0, n, "plant.dq0")
+    check_start(cfg, robot, q0, dq0)
     _check_signals(cfg, scenario, reference)
     p0, p_min, p_max = parameter_bounds(cfg, scenario.disturbance_input.shape[1])
     parts = Parts(cfg, robot, plant_model, controller_model, scenario, q0, p0, p_min, p_max)
@@ -617,7 +656,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     return Setup(
         config=cfg, robot=robot, controller_model=controller_model, scenario=scenario,
         reference=reference, controller=controller, plant=plant, settings=settings, q0=q0,
-        dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
+        dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings, notes=list(robot.notes),
     )  # fmt: skip
 
 

@@ -69,8 +69,19 @@ def run(
     summary = summarize(
         result.log, after=setup.config.metrics.after, torque_limit=setup.torque_limit
     )
+    warnings = list(setup.warnings)
+    warnings += _estimate_warnings(setup, result.log, summary)
+    excursions = limit_excursions(result.log, setup)
+    warnings += [
+        f"joint {e['joint']!r} left its position limits at t = {e['t']:.4f} s, by up to "
+        f"{e['by']:.4g} ({setup.config.plant.engine} plant"
+        + (", which has no joint stops)" if setup.config.plant.engine == "pinocchio" else ")")
+        for e in excursions
+    ]
     summary.update(
+        limit_excursions=excursions,
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
+        ill_conditioned_fraction=setup.controller.ill_conditioned_steps / max(result.steps, 1),
         payload_events=(
             [e.as_dict() for e in setup.controller.events.events]
             if setup.controller.events is not None
@@ -85,9 +96,58 @@ def run(
         sim_time_s=result.steps * setup.settings.control_dt,
         loop_wall_time_s=result.loop_wall_time_s,
         joint_names=setup.robot.joint_names,
-        warnings=list(setup.warnings),
+        warnings=warnings,
+        notes=list(setup.notes),
     )
     return result, summary
+
+
+#: more ill-conditioned identification samples than this share is said
+ILL_CONDITIONED_WARN = 0.2
+
+
+def _estimate_warnings(setup: Setup, log: dict[str, Array], summary: dict[str, Any]) -> list[str]:
+    """Say when the identification could not be read: mostly ill-conditioned, or an estimate
+    that never left p̂(0) (its error is then not a measurement: it is set to null)."""
+    oc, out = setup.controller, []
+    steps = max(len(log["t"]), 1)
+    if oc.identifier is not None and oc.ill_conditioned_steps > ILL_CONDITIONED_WARN * steps:
+        out.append(
+            f"identifier: {oc.ill_conditioned_steps} of {steps} samples "
+            f"({100 * oc.ill_conditioned_steps / steps:.0f}%) were ill-conditioned (the estimate "
+            "was held); the disturbance channels and the payload are not separable on this "
+            "motion (excite more joints, or use fewer channels)"
+        )
+    if not len(log["t"]):
+        return out
+    still = np.all(log["p_hat"] == log["p_hat"][0], axis=0)
+    names = ["payload"] + [f"disturbance d{j + 1}" for j in range(len(still) - 1)]
+    if setup.config.identifier.enabled and np.any(still):
+        out.append(
+            "identifier: the estimate of "
+            + ", ".join(n for n, s in zip(names, still, strict=True) if s)
+            + " never left p̂(0): its error is not reported (null)"
+        )
+        if still[0]:
+            summary["payload_error_rms"] = float("nan")
+            summary["payload_error_mean"] = float("nan")
+        for j in np.flatnonzero(still[1:]):
+            summary["disturbance_error_rms"][j] = float("nan")
+    return out
+
+
+def limit_excursions(log: dict[str, Array], setup: Setup) -> list[dict[str, Any]]:
+    """Each joint that left its position limits: the first time and the largest excess."""
+    robot, out = setup.robot, []
+    q, t = log["q"], log["t"]
+    low, high = robot.position_lower, robot.position_upper
+    limited = high > low
+    excess = np.maximum(low - q, q - high) * limited
+    for j in np.flatnonzero(np.any(excess > 1e-6, axis=0)):
+        k = int(np.argmax(excess[:, j] > 1e-6))
+        out.append({"joint": robot.joint_names[j], "t": float(t[k]),
+                    "by": float(excess[:, j].max())})  # fmt: skip
+    return out
 
 
 def describe_plant(setup: Setup) -> str:
@@ -211,6 +271,8 @@ def format_summary(summary: dict[str, Any]) -> str:
             else ")"
         )
     )
+    for note in summary.get("notes", []):
+        lines.append(f"note: {note}")
     for warning in summary.get("warnings", []):
         lines.append(f"WARNING: {warning}")
     if summary["diverged"]:

@@ -9,9 +9,14 @@ setting the inertia of its parent joint in place (no model is rebuilt per call).
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import difflib
+import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +28,134 @@ from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
 
 #: URDF joint types that have nq == nv == 1 once continuous joints are read as unbounded revolute.
 _SUPPORTED_JOINTS = {"revolute", "continuous", "prismatic", "fixed"}
+
+#: the URDF elements each element may hold (a misspelt one is refused: urdfdom would ignore it and
+#: run with a default, e.g. a body without its mass); extensions (gazebo, mujoco, drake, ...) pass
+_CHILDREN = {
+    "link": {"inertial", "visual", "collision"},
+    "inertial": {"origin", "mass", "inertia"},
+    "joint": {"origin", "parent", "child", "axis", "limit", "dynamics", "mimic",
+              "safety_controller", "calibration"},
+}  # fmt: skip
+_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """Capture what C++ code (urdfdom) writes to file descriptor 2; the text is in the list
+    once the block ends. Nothing reaches the console."""
+    out: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", "replace"))
+
+
+def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) -> list[str]:
+    """Refuse misspelt elements and physically impossible inertials, naming the element, the link
+    and the line (urdfdom would accept them silently or run with defaults). Returns notes on the
+    other elements nothing reads (said, not refused: e.g. an ``<origin>`` directly in a link);
+    the joints in ``ignore`` (locked ones) are not noted."""
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(xml_text.encode("utf-8"))
+    except etree.XMLSyntaxError as exc:
+        raise RobotLoadError(f"{origin}: not a well-formed URDF (XML error: {exc})") from None
+    notes: list[str] = []
+    for element in root.iter():
+        allowed = _CHILDREN.get(element.tag) if isinstance(element.tag, str) else None
+        if allowed is None or element.getparent() is None:
+            continue
+        if element.tag == "joint" and element.getparent().tag != "robot":
+            continue  # e.g. a <joint> inside <transmission>
+        for child in element:
+            if not isinstance(child.tag, str) or child.tag in allowed:
+                continue
+            owner = element.get("name", element.getparent().get("name", ""))
+            what = (
+                f"{origin}: line {child.sourceline}: <{child.tag}> is not a URDF element of "
+                f"<{element.tag}> {owner!r}"
+            )
+            close = difflib.get_close_matches(child.tag, allowed, n=1, cutoff=0.75)
+            if close:  # a misspelling: what was meant is missing, and would default
+                close = f" Did you mean: {close[0]}?"
+                raise RobotLoadError(f"{what}.{close} (allowed: {', '.join(sorted(allowed))})")
+            notes.append(f"{what}: nothing reads it")
+    for tag, why in (("mimic", "each such joint moves on its own here"),
+                     ("safety_controller", "not used"), ("calibration", "not used")):  # fmt: skip
+        joints = [j.get("name", "?") for j in root.iter("joint") if j.find(tag) is not None]
+        joints = [j for j in joints if j not in ignore]
+        if joints:
+            notes.append(f"{origin}: <{tag}> of joint(s) {listing(joints, 8)}: {why}")
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name, where = link.get("name", "?"), f"{origin}: line {inertial.sourceline}: link"
+        mass = inertial.find("mass")
+        if mass is None or mass.get("value") is None:
+            raise RobotLoadError(f"{where} {name!r}: <inertial> has no <mass value=...>")
+        try:
+            m = float(mass.get("value"))
+            inertia = inertial.find("inertia")
+            values = (
+                {k: float(inertia.get(k, "0")) for k in _INERTIA} if inertia is not None else {}
+            )
+        except (TypeError, ValueError) as exc:
+            raise RobotLoadError(f"{where} {name!r}: {exc}") from None
+        if not np.isfinite(m) or m < 0:
+            raise RobotLoadError(f"{where} {name!r}: mass {m:g} kg is negative or not finite")
+        if not values:
+            continue
+        I = np.array([[values["ixx"], values["ixy"], values["ixz"]],
+                      [values["ixy"], values["iyy"], values["iyz"]],
+                      [values["ixz"], values["iyz"], values["izz"]]])  # fmt: skip
+        problem = inertia_problem(I)
+        if problem.startswith("violates"):  # common in the wild (point-like bodies): said
+            notes.append(f"{where} {name!r}: its inertia {problem}: not a physical body")
+        elif problem:
+            raise RobotLoadError(f"{where} {name!r}: its inertia {problem}")
+    return notes
+
+
+def inertia_problem(I: Array) -> str:
+    """Why a rotational inertia about the COM is not physical, or ``""``: it must be positive
+    semi-definite and its principal moments must satisfy the triangle inequality."""
+    if not np.all(np.isfinite(I)):
+        return "is not finite"
+    eig = np.linalg.eigvalsh(0.5 * (I + I.T))
+    tol = 1e-9 * max(1.0, float(np.abs(eig).max()))
+    if eig[0] < -tol:
+        return f"is not positive semi-definite (principal moments {_moments(eig)} kg·m²)"
+    a, b, c = eig
+    if a + b < c - tol:
+        return (
+            f"violates the triangle inequality: principal moments {_moments(eig)} kg·m², "
+            f"{a:.4g} + {b:.4g} < {c:.4g}"
+        )
+    return ""
+
+
+def inertia_from_parameters(params: Array) -> pin.Inertia:
+    """``pin.Inertia.FromDynamicParameters`` that also takes a massless body (its COM is then
+    undefined and Pinocchio's conversion gives NaN): zero mass, the rotational inertia kept."""
+    if params[0] > 0:
+        return pin.Inertia.FromDynamicParameters(params)
+    ixx, ixy, iyy, ixz, iyz, izz = params[4:]
+    rotational = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return pin.Inertia(0.0, np.zeros(3), rotational)
+
+
+def _moments(eig: Array) -> str:
+    return ", ".join(f"{x:.4g}" for x in eig)
 
 
 def _as_vector(x: Sequence[float] | Array | float, n: int, what: str) -> Array:
@@ -96,6 +229,8 @@ class RobotModel:
         source_dir: Path | None = None,
     ) -> None:
         self.model = model
+        #: what the URDF says that nothing uses, said once (the run's warnings carry it)
+        self.notes: list[str] = []
         self.source_dir = source_dir
         self._prepared_xml = prepared_xml if prepared_xml is not None else urdf_xml
         self.data = model.createData()
@@ -113,6 +248,12 @@ class RobotModel:
             if friction is None
             else _as_vector(friction, self.nv, "friction")
         )
+        urdf_damping = np.array(model.damping, dtype=np.float64)
+        if friction is not None and np.any(urdf_damping != self.friction) and urdf_damping.any():
+            self.notes.append(
+                f"robot {name!r}: the URDF's <dynamics damping> ({_moments(urdf_damping)}) is "
+                "replaced by robot.friction"
+            )
         #: dry (Coulomb) friction per joint, N·m: the URDF's ``<dynamics friction>``. The
         #: models' algorithms exclude it; a plant may apply it.
         self.coulomb_friction: Array = np.array(model.friction, dtype=np.float64)
@@ -187,7 +328,7 @@ class RobotModel:
             raise ValueError(
                 f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
             )
-        self.model.inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(
+        self.model.inertias[self._payload_joint] = inertia_from_parameters(
             self._base_params + m_p * self._unit_params
         )
         self._m_p = m_p
@@ -280,33 +421,73 @@ class RobotModel:
 
         Without a seed every inertial parameter of every body (mass, first moment, rotational
         inertia: the 10 dynamic parameters) and every friction coefficient is scaled by
-        ``1 + error``; with a seed each is scaled by ``1 ± error`` with an independent random sign.
-        The payload is not perturbed: it is what the identifier estimates.
+        ``1 + error``: each body the same body, heavier. With a seed each body's mass, its
+        centre of mass (from the joint) and its rotational inertia about the centre of mass are
+        scaled by ``1 ± error`` with independent random signs, and each friction coefficient
+        likewise: every perturbed body stays physical (scaling the 10 parameters one by one
+        does not: a negative inertia, a broken triangle inequality). The payload is not
+        perturbed: it is what the identifier estimates.
         """
         error = float(error)
         if not np.isfinite(error) or error <= -1.0:
             raise ValueError(f"model error must be a finite number > -1, got {error}")
         rng = np.random.default_rng(seed) if seed is not None else None
 
-        def scale(size: int) -> Array:
-            if rng is None:
-                return np.full(size, 1.0 + error)
-            return 1.0 + error * rng.choice([-1.0, 1.0], size=size)
+        def sign() -> float:
+            return float(rng.choice([-1.0, 1.0])) if rng is not None else 1.0
 
         self._set_payload(0.0)
         model = pin.Model(self.model)
         for j in range(1, model.njoints):
-            params = np.array(model.inertias[j].toDynamicParameters())
-            model.inertias[j] = pin.Inertia.FromDynamicParameters(params * scale(10))
+            body = model.inertias[j]
+            if rng is None and body.mass > 0:
+                params = np.array(body.toDynamicParameters())
+                model.inertias[j] = pin.Inertia.FromDynamicParameters(params * (1.0 + error))
+                continue
+            mass, lever = body.mass * (1 + sign() * error), np.array(body.lever)
+            lever = lever * (1 + sign() * error) if rng is not None else lever
+            model.inertias[j] = pin.Inertia(
+                mass, lever, np.array(body.inertia) * (1 + sign() * error)
+            )
         twin = copy.copy(self)
         twin.model = model
         twin.data = model.createData()
-        twin.friction = self.friction * scale(self.nv)
+        twin.friction = self.friction * (
+            np.full(self.nv, 1.0 + error) if rng is None
+            else 1.0 + error * rng.choice([-1.0, 1.0], size=self.nv)
+        )  # fmt: skip
         twin.torque_limit = self.torque_limit.copy()
         twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
         twin._m_p = 0.0
         twin._affine = None
         return twin
+
+    def physical_problems(self) -> list[str]:
+        """Why each body of the model is not physical (negative mass, a rotational inertia about
+        its COM that is not positive semi-definite or breaks the triangle inequality); empty
+        when every body is. The payload is not counted (its model is checked on loading)."""
+        self._set_payload(0.0)
+        problems = []
+        for j in range(1, self.model.njoints):
+            body = self.model.inertias[j]
+            where = f"the body moved by joint {self.model.names[j]!r}"
+            if not np.isfinite(body.mass) or body.mass < 0:
+                problems.append(f"{where}: mass {body.mass:.4g} kg")
+                continue
+            problem = inertia_problem(np.array(body.inertia))
+            if problem:
+                problems.append(f"{where}: its inertia {problem}")
+        return problems
+
+    def singular_joint(self, q: Array | None = None) -> str | None:
+        """The joint that moves no inertia at ``q`` (default: neutral), when H(q) is singular."""
+        H = self.mass_matrix(self.neutral() if q is None else q)
+        if not np.all(np.isfinite(H)):
+            return self.joint_names[int(np.argmax(~np.isfinite(H).all(axis=1)))]
+        eig, vec = np.linalg.eigh(H)
+        if eig[0] > 1e-12 * max(1.0, float(eig[-1])):
+            return None
+        return self.joint_names[int(np.argmax(np.abs(vec[:, 0])))]
 
     def neutral(self) -> Array:
         """The neutral configuration (all joint coordinates zero for revolute/prismatic joints)."""
@@ -434,12 +615,22 @@ def load_robot(
         dirs.append(shipped.package_dir)
 
     prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}")
+    notes = check_urdf_elements(xml_text, f"URDF of {name!r}", ignore=list(locked_joints))
     try:
-        full = pin.buildModelFromXML(prepared)
+        with _captured_stderr() as noise:  # urdfdom's C++ messages, for the error only
+            full = pin.buildModelFromXML(prepared)
     except (RuntimeError, ValueError) as exc:
+        said = " ".join(line.strip() for line in "".join(noise).splitlines() if line.strip())
         raise RobotLoadError(
             f"Pinocchio cannot build a model from the URDF of {name!r}: {exc}"
-        ) from exc
+            + (f" (urdfdom: {said})" if said else "")
+        ) from None
+    said = "".join(noise).strip()
+    if said:  # urdfdom complained and went on: the model is not what the file says
+        raise RobotLoadError(
+            f"the URDF of {name!r} is malformed: "
+            + " ".join(line.strip() for line in said.splitlines() if line.strip())
+        )
     for jname in continuous:
         if full.existJointName(jname):
             jid = full.getJointId(jname)
@@ -462,11 +653,13 @@ def load_robot(
         model = full
     if model.nv == 0:
         raise RobotLoadError(f"robot {name!r} has no movable joint (after locking {locked})")
+    if not np.all(np.isfinite([model.inertias[j].mass for j in range(model.njoints)])):
+        raise RobotLoadError(f"robot {name!r}: a body's inertial parameters are not finite")
     if model.nq != model.nv:  # pragma: no cover - excluded by _prepare_urdf
         raise RobotLoadError(f"robot {name!r}: nq={model.nq} != nv={model.nv} is not supported")
 
     try:
-        return RobotModel(
+        robot = RobotModel(
             model,
             name=name,
             urdf_xml=xml_text,
@@ -483,3 +676,12 @@ def load_robot(
         )
     except ValueError as exc:
         raise RobotLoadError(f"robot {name!r}: {exc}") from exc
+    robot.notes = notes + robot.notes
+    singular = robot.singular_joint()
+    if singular is not None:
+        raise RobotLoadError(
+            f"robot {name!r}: H(q) is singular at q = 0: joint {singular!r} moves no inertia (its "
+            "link and everything beyond it have no <inertial>, or zero mass and inertia); a "
+            "massless leaf on a fixed joint is fine, a massless body on a moving joint is not"
+        )
+    return robot

@@ -236,6 +236,8 @@ def binary(op: str, a: Node, b: Node) -> Node:
             return a
         if a == ZERO:
             return neg(b)
+        if a == b:  # the same expression: t - t is 0 (and 1/(t - t) then undefined)
+            return ZERO
     elif op == "*":
         if ZERO in (a, b):
             return ZERO
@@ -244,6 +246,8 @@ def binary(op: str, a: Node, b: Node) -> Node:
         if b == ONE:
             return a
     elif op == "/":
+        if b == ZERO:  # 0/0 and x/0 alike: undefined for every t
+            raise _NonFinite(f"({a} / 0)")
         if a == ZERO:
             return ZERO
         if b == ONE:
@@ -397,7 +401,8 @@ def parse(text: str) -> Node:
         return _Parser(text).parse()
     except _NonFinite as exc:
         raise SignalError(
-            f"signal {text!r}: the constant {exc} is not a finite number (overflow or undefined)"
+            f"signal {text!r}: {exc} is not a finite number for any t (a division by zero, an "
+            "overflow or an undefined value)"
         ) from None
 
 
