@@ -84,8 +84,16 @@ class Setup:
 
 
 def _resolve_path(value: str, base: Path) -> str:
-    p = Path(value).expanduser()
+    p = _expand_user(Path(value))
     return str(p if p.is_absolute() else (base / p).resolve())
+
+
+def _expand_user(p: Path) -> Path:
+    """``~`` and ``~user`` expanded where they name a home folder, else the path as written."""
+    try:
+        return p.expanduser()
+    except RuntimeError:  # "~nobody": no such user
+        return p
 
 
 def _looks_like_path(value: str) -> bool:
@@ -126,7 +134,10 @@ def build_robot(cfg: Config, base_dir: Path) -> RobotModel:
         key = "robot.locked_joints" if "to lock" in str(exc) else "robot.payload_frame"
         raise ConfigError(f"{key}: {exc}") from None
     except RobotLoadError as exc:
-        raise ConfigError(f"robot.urdf: {exc}") from None
+        # the robot's own arguments (payload_com, payload_inertia, friction, torque_limit) are
+        # named as the keys they came from; the rest is the URDF's
+        argument = getattr(exc, "argument", None)
+        raise ConfigError(f"robot.{argument or 'urdf'}: {exc}") from None
     missing = robot.missing_meshes()
     if missing:
         raise ConfigError(
@@ -311,7 +322,8 @@ def parameter_bounds(cfg: Config, k: int) -> tuple[list[float], list[float], lis
     for key, arr in (("p0", p0), ("p_min", p_min), ("p_max", p_max)):
         if len(arr) != 1 + k:
             raise ConfigError(
-                f"identifier.{key}: expected {1 + k} values [m_p, d1..d{k}], got {len(arr)}"
+                f"identifier.{key}: expected {1 + k} values "
+                f"[m_p, {'d1' if k == 1 else f'd1..d{k}'}], got {len(arr)}"
             )
     return list(p0), list(p_min), list(p_max)
 

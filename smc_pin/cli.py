@@ -74,6 +74,25 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from smc_pin.output.files import log_to_csv
+
+    run_dir = Path(args.run_dir)
+    for name in ("log.npz", "summary.json"):
+        if not (run_dir / name).is_file():
+            raise SmcPinError(f"{run_dir} is not a results folder: {name} is missing")
+    with np.load(run_dir / "log.npz") as data:
+        log = {k: data[k] for k in data.files}
+    names = json.loads((run_dir / "summary.json").read_text()).get("joint_names", [])
+    path = log_to_csv(log, names, Path(args.output) if args.output else run_dir / "log.csv")
+    print(f"wrote {path} ({len(log['t'])} rows)")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from smc_pin.compare import run_compare
 
@@ -137,6 +156,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to keep the viewer open after the replay (default: until Ctrl-C)",
     )
     view.set_defaults(func=_cmd_view)
+
+    export = sub.add_parser("export", help="write a run's log.npz as a CSV (log.csv)")
+    export.add_argument("run_dir", help="a results folder of smc-pin run")
+    export.add_argument("-o", "--output", help="the CSV file (default RUN_DIR/log.csv)")
+    export.set_defaults(func=_cmd_export)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario")
     cmp_.add_argument("config", help="YAML config file")

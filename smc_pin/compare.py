@@ -65,6 +65,7 @@ def compare(
             records.append({
                 "label": label, "controller": controller, "velocity": velocity, "error": "",
                 "summary": summary, "log": result.log, "joint_names": setup.robot.joint_names,
+                "robot": setup.robot.name,
                 "torque_limit": setup.torque_limit,
             })  # fmt: skip
     return records
@@ -190,7 +191,8 @@ def run_compare(
     load_config(config, list(overrides))  # fail early, before any run, on a bad config
     out_dir = prepare_out_dir(out, config.with_name(config.stem + "-compare"))
     records = compare(config, ctrl, vel, overrides, progress=lambda s: echo(f"running {s} ..."))
-    write_comparison(out_dir, records, f"{config.stem}: {', '.join(ctrl)}")
+    robot = next((r["robot"] for r in records if r.get("robot")), config.stem)
+    write_comparison(out_dir, records, f"{robot} ({config.name}): {', '.join(ctrl)}")
     echo((out_dir / "comparison.md").read_text())
     echo(f"results: {out_dir}")
     return out_dir

@@ -8,6 +8,7 @@ against the number of joints n, the payload frame, the number of unknowns n_p â‰
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -408,8 +409,14 @@ def read_yaml(path: Path) -> Any:
         raise ConfigError(f"{path}: YAML error: {exc}") from None
 
 
+_INDEXED = re.compile(r"^(?P<name>[^\[\]]+)(?P<index>(?:\[-?\d+\])*)$")
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply ``dotted.key=VALUE`` overrides (VALUE parsed as YAML) to a copy of ``data``."""
+    """Apply ``dotted.key=VALUE`` overrides (VALUE parsed as YAML) to a copy of ``data``.
+
+    A part may index a list: ``reference.waypoints.q[1]=[0, 0.5]``, ``observer.gamma1[0]=20``
+    (the list must exist, in the file or in an earlier override)."""
     out = copy.deepcopy(data)
     for item in overrides:
         if "=" not in item:
@@ -422,13 +429,51 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             value = yaml.safe_load(raw)
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {item!r}: VALUE is not valid YAML ({exc})") from None
-        node = out
-        for p in parts[:-1]:
-            if not isinstance(node.get(p, {}), dict):
-                raise ConfigError(f"--set {item!r}: {p!r} is not a section")
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
+        steps: list[str | int] = []
+        for p in parts:
+            m = _INDEXED.match(p)
+            if m is None:
+                raise ConfigError(f"--set {item!r}: {p!r} is not a key or key[index]")
+            steps.append(m.group("name"))
+            steps += [int(i) for i in re.findall(r"-?\d+", m.group("index"))]
+        node: Any = out
+        for here, nxt in zip(steps[:-1], steps[1:], strict=True):
+            node = _descend(node, here, isinstance(nxt, int), item)
+        last = steps[-1]
+        if isinstance(last, int):
+            _check_index(node, last, item)
+        elif not isinstance(node, dict):
+            raise ConfigError(f"--set {item!r}: {last!r} is set inside a list, not a section")
+        node[last] = value
     return out
+
+
+def _check_index(node: Any, index: int, item: str) -> None:
+    if not isinstance(node, list):
+        raise ConfigError(f"--set {item!r}: [{index}] indexes something that is not a list")
+    if not -len(node) <= index < len(node):
+        raise ConfigError(
+            f"--set {item!r}: index {index} is out of range (the list has {len(node)} items; "
+            "set the whole list to change its length)"
+        )
+
+
+def _descend(node: Any, step: str | int, list_next: bool, item: str) -> Any:
+    if isinstance(step, int):
+        _check_index(node, step, item)
+        return node[step]
+    if not isinstance(node, dict):
+        raise ConfigError(f"--set {item!r}: {step!r} is looked up inside a list")
+    if list_next:
+        if not isinstance(node.get(step), list):
+            raise ConfigError(
+                f"--set {item!r}: {step!r} is not a list here (give it whole first: "
+                f"--set {step}=[...])"
+            )
+        return node[step]
+    if not isinstance(node.get(step, {}), dict):
+        raise ConfigError(f"--set {item!r}: {step!r} is not a section")
+    return node.setdefault(step, {})
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None) -> tuple[Config, Path]:

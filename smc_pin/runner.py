@@ -25,7 +25,7 @@ from smc_pin.dynamics.interface import Array
 from smc_pin.errors import ConfigError
 from smc_pin.output.files import write_atomic, write_text_atomic
 from smc_pin.output.replay import write_animation
-from smc_pin.sim.metrics import summarize
+from smc_pin.sim.metrics import summarize, unit_label
 from smc_pin.sim.simulation import SimulationResult
 
 __all__ = ["RunResult", "Setup", "build", "run", "run_config_file", "view_run", "write_results"]
@@ -96,6 +96,7 @@ def run(
         sim_time_s=result.steps * setup.settings.control_dt,
         loop_wall_time_s=result.loop_wall_time_s,
         joint_names=setup.robot.joint_names,
+        joint_units=setup.robot.joint_units,
         warnings=warnings,
         notes=list(setup.notes),
     )
@@ -199,7 +200,13 @@ def write_results(
 
         title = f"{setup.robot.name}: {out_dir.name}"
         files += write_figures(
-            out_dir, result.log, setup.robot.joint_names, setup.torque_limit, title, figures
+            out_dir,
+            result.log,
+            setup.robot.joint_names,
+            setup.torque_limit,
+            title,
+            figures,
+            units=setup.robot.joint_units,
         )
     files.append(
         write_text_atomic(out_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
@@ -233,12 +240,15 @@ def prepare_out_dir(out: str | Path | None, config_path: Path) -> Path:
 def format_summary(summary: dict[str, Any]) -> str:
     """A small text table of the per-joint metrics and the scalars."""
     names = summary["joint_names"]
+    units = summary.get("joint_units")
+    pos, vel = unit_label(units, "rad", "m"), unit_label(units, "rad/s", "m/s")
+    tv, force = unit_label(units, "N·m/s", "N/s"), unit_label(units, "N·m", "N")
     rows = [
-        ("tracking_rms (rad)", "tracking_rms", "{:.3e}"),
-        ("tracking_max (rad)", "tracking_max", "{:.3e}"),
-        ("velocity_error_rms (rad/s)", "velocity_error_rms", "{:.3e}"),
-        ("control_tv_per_s (N·m/s)", "control_tv_per_s", "{:.1f}"),
-        ("max_abs_torque (N·m)", "max_abs_torque", "{:.2f}"),
+        (f"tracking_rms ({pos})", "tracking_rms", "{:.3e}"),
+        (f"tracking_max ({pos})", "tracking_max", "{:.3e}"),
+        (f"velocity_error_rms ({vel})", "velocity_error_rms", "{:.3e}"),
+        (f"control_tv_per_s ({tv})", "control_tv_per_s", "{:.1f}"),
+        (f"max_abs_torque ({force})", "max_abs_torque", "{:.2f}"),
         ("saturation_fraction", "saturation_fraction", "{:.4f}"),
     ]
     width = max(12, *(len(n) for n in names))
@@ -380,6 +390,7 @@ def _write_with_helpers(
         return write_results(out_dir, setup, result, summary)
     figure_args = {
         "log": result.log, "joint_names": setup.robot.joint_names,
+        "units": setup.robot.joint_units,
         "torque_limit": setup.torque_limit, "title": f"{setup.robot.name}: {out_dir.name}",
     }  # fmt: skip
     jobs: dict[str, Any] = {"figures": {**figure_args, "which": ("tracking", "identification")}}

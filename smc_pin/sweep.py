@@ -179,7 +179,7 @@ def execute_run(
         if keep:
             write_results(folder, setup, result, summary)
     except SmcPinError as exc:
-        row["error"] = str(exc).splitlines()[0]
+        row["error"] = " / ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         row["diverged"] = None
     except Exception as exc:  # a bug must not end the sweep: record it on the row
         row["error"] = f"{type(exc).__name__}: {exc}"
@@ -291,14 +291,17 @@ def write_report(out: Path, rows: list[dict[str, Any]], keys: list[str], metric:
             lines.append("| " + " | ".join(_cell(r.get(h, "")) for h in head) + " |")
         lines.append("")
 
-    table("Best", ok[:5])
-    table("Worst", ok[::-1][:5])
+    if len(ok) <= 10:  # best and worst would list the same rows
+        table("All runs, best first", ok)
+    else:
+        table("Best", ok[:5])
+        table("Worst", ok[::-1][:5])
     if failed:
         lines += ["## Failed", "", "| run | " + " | ".join(cols) + " | error |",
                   "|" + "---|" * (len(cols) + 2)]  # fmt: skip
         for r in failed:
             cells = " | ".join(_cell(r.get(c, "")) for c in cols)
-            lines.append(f"| {r['run']} | {cells} | {str(r['error'])[:120]} |")
+            lines.append(f"| {r['run']} | {cells} | {str(r['error']).replace('|', '/')} |")
     files.append(write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n"))
     files += _plots(out, ok, keys, metric)
     return files
@@ -363,6 +366,13 @@ def run_sweep(
     if not runs:
         raise ConfigError("the sweep has no runs: give --grid, --random or --seeds")
     load_config(config, list(overrides))  # fail early on a bad base config
+    # every swept key against the schema, before any worker starts (a typo fails every run)
+    for key in [*grid_values, *dists]:
+        try:
+            load_config(config, [*overrides, *overrides_of({key: runs[0][key]})])
+        except ConfigError as exc:
+            raise ConfigError(f"--grid/--random {key!r}: {exc}") from None
+    check_metric(config, list(overrides), metric)
     if out is None:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         out = Path("runs") / f"{config.stem}-sweep-{stamp}"
@@ -376,4 +386,32 @@ def run_sweep(
     write_report(out, rows, keys, metric)
     echo((out / "sweep.md").read_text())
     echo(f"results: {out}")
-    return 130 if interrupted else 0
+    if interrupted:
+        return 130
+    if rows and all(r.get("error") for r in rows):
+        echo(f"smc-pin sweep: every one of the {len(rows)} runs failed (sweep.md lists why)")
+        return 1
+    return 0
+
+
+def metric_names(config: Path, overrides: list[str]) -> list[str]:
+    """The numeric columns a run of ``config`` gives (from a run of a few samples)."""
+    from smc_pin.builders import load_setup
+    from smc_pin.runner import run
+
+    setup = load_setup(config, [*overrides, "sim.duration=0.005", "metrics.after=0"])
+    _, summary = run(setup)
+    flat = flatten_summary(summary)
+    return sorted(k for k, v in flat.items() if isinstance(v, (int, float)) and k != "steps")
+
+
+def check_metric(config: Path, overrides: list[str], metric: str) -> None:
+    """Refuse a ``--metric`` that no run has, listing those that exist."""
+    names = metric_names(config, overrides)
+    if metric not in names:
+        from smc_pin.errors import listing, suggest
+
+        raise ConfigError(
+            f"--metric {metric!r}: no such metric.{suggest(metric, names)} "
+            f"Metrics: {listing(names, 80)}"
+        )

@@ -88,7 +88,8 @@ def test_report_files(small_sweep, tmp_path):
                                           "tracking_max_max")}  # fmt: skip
     assert {"sweep.csv", "sweep.md", "sweep_controller.psi.png"} <= files
     md = (tmp_path / "sweep.md").read_text()
-    assert "## Best" in md and "## Failed" in md
+    # 4 runs: one table (best and worst would list the same rows), and the failures
+    assert "## All runs, best first" in md and "## Worst" not in md and "## Failed" in md
 
 
 def test_resume_skips_finished_runs(small_sweep):

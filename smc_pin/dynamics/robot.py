@@ -242,6 +242,11 @@ class RobotModel:
         self.nq: int = model.nq
         self.nv: int = model.nv
         self.joint_names: list[str] = [model.names[i] for i in range(1, model.njoints)]
+        #: "rad" for a revolute joint, "m" for a prismatic one (its torque is then a force, N)
+        self.joint_units: list[str] = [
+            "m" if model.joints[i].shortname().startswith("JointModelP") else "rad"
+            for i in range(1, model.njoints)
+        ]
         self.frame_names: list[str] = [f.name for f in model.frames]
         self.friction: Array = (
             np.array(model.damping, dtype=np.float64)
@@ -494,20 +499,28 @@ class RobotModel:
         return np.array(pin.neutral(self.model))
 
     def suggested_payload_frame(self) -> str:
-        """A frame at the end of the deepest revolute chain (gripper fingers, usually prismatic,
-        are skipped), preferring tool-like names (tcp, tool, flange, ee, hand)."""
+        """A frame at the end of the deepest revolute chain, gripper joints (fingers, jaws,
+        usually the last joints) skipped, preferring tool-like names (tcp, tool, flange,
+        end effector, hand): the payload sits where the tool is, not on a finger."""
         depth = [0] * self.model.njoints
         for j in range(1, self.model.njoints):
             depth[j] = depth[self.model.parents[j]] + 1
         joints = range(1, self.model.njoints)
-        revolute = [j for j in joints if self.model.joints[j].shortname().startswith("JointModelR")]
+        gripper = ("gripper", "finger", "jaw", "claw")
+        revolute = [j for j in joints if self.model.joints[j].shortname().startswith("JointModelR")
+                    and not any(w in self.model.names[j].lower() for w in gripper)]  # fmt: skip
         deepest = max(revolute or joints, key=lambda j: (depth[j], j))
         frames = [f.name for f in self.model.frames if f.parentJoint == deepest]
-        for word in ("tcp", "tool", "flange", "end_effector", "ee", "eef", "hand"):
-            named = [f for f in frames if word in f.lower()]
+        for word in ("tcp", "tool", "flange", "end_effector", "eef", "ee", "hand"):
+            named = [
+                f
+                for f in frames
+                if word in f.lower() and not any(g in f.lower() for g in gripper[1:])
+            ]
             if named:
                 return named[-1]
-        return frames[-1] if frames else self.model.names[deepest]
+        plain = [f for f in frames if not any(g in f.lower() for g in gripper[1:])]
+        return (plain or frames or [self.model.names[deepest]])[-1]
 
     def missing_meshes(self) -> list[str]:
         """Visual mesh files the URDF names that cannot be found (``package://`` URIs resolve
@@ -592,7 +605,10 @@ def load_robot(
     """
     dirs = [Path(p) for p in (package_dirs or ())]
     text = str(source)
-    path = Path(text).expanduser()
+    try:
+        path = Path(text).expanduser()
+    except RuntimeError:  # "~nobody": no such user's home; the name as written
+        path = Path(text)
     if text.lower().replace("-", "_") == "two_link" and not path.exists():
         from smc_pin.dynamics.two_link import two_link_urdf
 
@@ -675,7 +691,11 @@ def load_robot(
             source_dir=source_dir,
         )
     except ValueError as exc:
-        raise RobotLoadError(f"robot {name!r}: {exc}") from exc
+        error = RobotLoadError(f"robot {name!r}: {exc}")
+        first = str(exc).split(":")[0].split()[0] if str(exc) else ""
+        if first in ("payload_com", "payload_inertia", "friction", "torque_limit"):
+            error.argument = first  # type: ignore[attr-defined]
+        raise error from exc
     robot.notes = notes + robot.notes
     singular = robot.singular_joint()
     if singular is not None:

@@ -11,6 +11,7 @@ from matplotlib.ticker import FuncFormatter
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.output.files import write_atomic
+from smc_pin.sim.metrics import unit_label
 
 MAX_POINTS = 1500
 
@@ -65,9 +66,15 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def tracking_figure(
-    log: dict[str, Array], joint_names: list[str], torque_limit: Array, title: str = ""
+    log: dict[str, Array],
+    joint_names: list[str],
+    torque_limit: Array,
+    title: str = "",
+    units: list[str] | None = None,
 ) -> Figure:
-    """Fig. 1: q vs y_r, tracking errors, torques with their limits, observer errors."""
+    """Fig. 1: q vs y_r, tracking errors, torques with their limits, observer errors
+    (``units``: "rad" or "m" per joint; prismatic joints are in m and N)."""
+    pos, force = unit_label(units, "rad", "m"), unit_label(units, "N·m", "N")
     t = log["t"]
     fig = Figure(figsize=(12, 8))
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.92, wspace=0.22, hspace=0.25)
@@ -77,13 +84,13 @@ def tracking_figure(
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
         _plot(ax, t, log["q"][:, i], color=c, label=f"q {name}")
         _plot(ax, t, log["q_ref"][:, i], color=c, ls="--", lw=1, label=f"y_r {name}")
-    ax.set_ylabel("position (rad)")
+    ax.set_ylabel(f"position ({pos})")
     ax.set_title("joint positions and references")
     ax.legend(fontsize=7, ncol=2)
     ax = axes[0, 1]
     for i, (name, c) in enumerate(zip(joint_names, colors, strict=True)):
         _plot(ax, t, log["q"][:, i] - log["q_ref"][:, i], color=c, label=name)
-    ax.set_ylabel("q − y_r (rad)")
+    ax.set_ylabel(f"q − y_r ({pos})")
     ax.set_title("tracking error")
     _symlog(ax, 1e-4)
     ax.legend(fontsize=7)
@@ -93,7 +100,7 @@ def tracking_figure(
         if np.isfinite(torque_limit[i]):
             ax.axhline(torque_limit[i], color=c, ls=":", lw=0.8)
             ax.axhline(-torque_limit[i], color=c, ls=":", lw=0.8)
-    ax.set_ylabel("torque (N·m)")
+    ax.set_ylabel(f"torque ({force})")
     ax.set_xlabel("t (s)")
     ax.set_title("applied torque (dotted: limits)")
     ax.legend(fontsize=7)
@@ -171,11 +178,12 @@ def write_figures(
     torque_limit: Array,
     title: str,
     which: tuple[str, ...] = FIGURES,
+    units: list[str] | None = None,
 ) -> list[Path]:
     """Write ``tracking.png`` and/or ``identification.png`` into ``out_dir``."""
     files = []
     if "tracking" in which:
-        fig = tracking_figure(log, joint_names, torque_limit, title)
+        fig = tracking_figure(log, joint_names, torque_limit, title, units)
         files.append(_save(fig, out_dir / "tracking.png"))
     if "identification" in which:
         files.append(_save(identification_figure(log, title), out_dir / "identification.png"))

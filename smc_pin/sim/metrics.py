@@ -119,3 +119,13 @@ def predicted_identification_bias(
             float(np.corrcoef(pred[:, j], meas[:, j])[0, 1]) for j in range(pred.shape[1])
         ],
     }
+
+
+def unit_label(units: list[str] | None, revolute: str, prismatic: str) -> str:
+    """The unit of a per-joint quantity: ``revolute``, ``prismatic`` or both when mixed."""
+    kinds = set(units or ["rad"])
+    if kinds == {"m"}:
+        return prismatic
+    if kinds == {"rad"}:
+        return revolute
+    return f"{revolute}; {prismatic} for prismatic joints"
