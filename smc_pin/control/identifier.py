@@ -58,26 +58,13 @@ class ProjectedIdentifier:
         min_rcond: float = 1e-3,
         min_column_norm: float = 1e-9,
     ) -> None:
-        n, k = disturbance_input.shape
-        if n != model.nv:
-            raise ValueError(f"disturbance_input has {n} rows, the model has {model.nv} joints")
-        self.n_p = 1 + k
-        if self.n_p > n:
-            raise ValueError(
-                f"{self.n_p} unknowns (m_p and {k} disturbance channels) but only {n} equations: "
-                "Φ^T Φ is singular; use at most n - 1 disturbance channels"
-            )
         self.model = model
-        self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
-        self.p_min = np.asarray(p_min, dtype=np.float64)
-        self.p_max = np.asarray(p_max, dtype=np.float64)
-        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.disturbance_input, self.p0, self.p_min, self.p_max = estimate_layout(
+            model, disturbance_input, p0, p_min, p_max
+        )
+        n = model.nv
+        self.n_p = len(self.p0)
         self.p_hat = self.p0.copy()
-        for name, arr in (("p0", self.p0), ("p_min", self.p_min), ("p_max", self.p_max)):
-            if arr.shape != (self.n_p,):
-                raise ValueError(f"{name}: expected {self.n_p} values [m_p, d...], got {arr.size}")
-        if np.any(self.p_min > self.p_max):
-            raise ValueError("p_min must not exceed p_max")
         self.min_rcond = float(min_rcond)
         self.min_column_norm = float(min_column_norm)
         self.ill_conditioned_steps = 0
@@ -120,6 +107,33 @@ class ProjectedIdentifier:
             self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
             self.last_well_conditioned = True
         return self.p_hat
+
+
+def estimate_layout(
+    model: DynamicsModel,
+    disturbance_input: Array,
+    p0: Sequence[float] | Array,
+    p_min: Sequence[float] | Array,
+    p_max: Sequence[float] | Array,
+) -> tuple[Array, Array, Array, Array]:
+    """B_d, p̂(0), p_min, p_max of an identifier of [m_p, d], checked: n_p = 1 + k ≤ n unknowns,
+    one value each, p_min ≤ p_max."""
+    n, k = disturbance_input.shape
+    if n != model.nv:
+        raise ValueError(f"disturbance_input has {n} rows, the model has {model.nv} joints")
+    n_p = 1 + k
+    if n_p > n:
+        raise ValueError(
+            f"{n_p} unknowns (m_p and {k} disturbance channels) but only {n} equations: "
+            "Φ^T Φ is singular; use at most n - 1 disturbance channels"
+        )
+    arrays = [np.asarray(a, dtype=np.float64).copy() for a in (p0, p_min, p_max)]
+    for name, arr in zip(("p0", "p_min", "p_max"), arrays, strict=True):
+        if arr.shape != (n_p,):
+            raise ValueError(f"{name}: expected {n_p} values [m_p, d...], got {arr.size}")
+    if np.any(arrays[1] > arrays[2]):
+        raise ValueError("p_min must not exceed p_max")
+    return np.asarray(disturbance_input, dtype=np.float64), arrays[0], arrays[1], arrays[2]
 
 
 def solve_normal(

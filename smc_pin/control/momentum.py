@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from smc_pin.control.identifier import solve_normal
+from smc_pin.control.identifier import estimate_layout, solve_normal
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
@@ -104,27 +104,14 @@ class MomentumIdentifier:
         min_rcond: float = 1e-3,
         min_column_norm: float = 1e-9,
     ) -> None:
-        n, k = disturbance_input.shape
-        if n != model.nv:
-            raise ValueError(f"disturbance_input has {n} rows, the model has {model.nv} joints")
-        self.n_p = 1 + k
-        if self.n_p > n:
-            raise ValueError(
-                f"{self.n_p} unknowns (m_p and {k} disturbance channels) but only {n} equations"
-            )
         if not window >= 0:
             raise ValueError(f"momentum window must be >= 0 s, got {window}")
         self.model = model
-        self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
+        self.disturbance_input, self.p0, self.p_min, self.p_max = estimate_layout(
+            model, disturbance_input, p0, p_min, p_max
+        )
+        n, self.n_p = model.nv, len(self.p0)
         self.regression = MomentumRegression(model, period=period, tau=tau)
-        self.p0 = np.asarray(p0, dtype=np.float64).copy()
-        self.p_min = np.asarray(p_min, dtype=np.float64)
-        self.p_max = np.asarray(p_max, dtype=np.float64)
-        for name, arr in (("p0", self.p0), ("p_min", self.p_min), ("p_max", self.p_max)):
-            if arr.shape != (self.n_p,):
-                raise ValueError(f"{name}: expected {self.n_p} values [m_p, d...], got {arr.size}")
-        if np.any(self.p_min > self.p_max):
-            raise ValueError("p_min must not exceed p_max")
         self.min_rcond = float(min_rcond)
         self.min_column_norm = float(min_column_norm)
         self.window_samples = max(1, int(round(window / period))) if window > 0 else 1
