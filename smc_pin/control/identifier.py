@@ -39,7 +39,33 @@ from smc_pin.control.small_linalg import cholesky_solve, equilibrated_rcond
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
-class ProjectedIdentifier:
+class ProjectedEstimate:
+    """What the least-squares identifiers share: the estimate ``p_hat`` of [m_p, d], projected
+    onto [p_min, p_max], and the count of ill-conditioned samples."""
+
+    n_p: int
+    p_hat: Array
+    p_min: Array
+    p_max: Array
+    min_rcond: float
+    min_column_norm: float
+    ill_conditioned_steps: int
+    last_well_conditioned: bool
+
+    def accept(self, gram: list[list[float]]) -> Array:
+        """Solve the normal equations of the Gram matrix of [Φ | ω] and project the solution onto
+        [p_min, p_max]; an ill-conditioned sample keeps the last estimate and is counted."""
+        p = solve_normal(gram, self.n_p, self.min_rcond, self.min_column_norm)
+        if p is None:
+            self.ill_conditioned_steps += 1
+            self.last_well_conditioned = False
+        else:
+            self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
+            self.last_well_conditioned = True
+        return self.p_hat
+
+
+class ProjectedIdentifier(ProjectedEstimate):
     """State ``p_hat`` (the last estimate) and ``ill_conditioned_steps`` (a counter).
 
     ``needs_acceleration``: its ``step`` takes the finite-difference acceleration ``a`` and the
@@ -98,15 +124,7 @@ class ProjectedIdentifier:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
         self.regression(q, dq_hat, a, u)
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
-        gram = (self._augmented.T @ self._augmented).tolist()
-        p = solve_normal(gram, self.n_p, self.min_rcond, self.min_column_norm)
-        if p is None:
-            self.ill_conditioned_steps += 1
-            self.last_well_conditioned = False
-        else:
-            self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
-            self.last_well_conditioned = True
-        return self.p_hat
+        return self.accept((self._augmented.T @ self._augmented).tolist())
 
 
 def estimate_layout(

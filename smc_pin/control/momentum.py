@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from smc_pin.control.identifier import estimate_layout, solve_normal
+from smc_pin.control.identifier import ProjectedEstimate, estimate_layout
 from smc_pin.dynamics.interface import Array, DynamicsModel
 
 
@@ -83,7 +83,7 @@ class MomentumRegression:
         return True
 
 
-class MomentumIdentifier:
+class MomentumIdentifier(ProjectedEstimate):
     """[m_p, d] from the filtered momentum balance: least squares over the n joint equations,
     per sample (``window`` = 0) or summed over the last ``window`` seconds, projected onto
     [p_min, p_max]. State ``p_hat``, ``ill_conditioned_steps``, ``last_well_conditioned``."""
@@ -144,14 +144,7 @@ class MomentumIdentifier:
             if len(self._grams) > self.window_samples:
                 self._gram_sum = self._gram_sum - self._grams.popleft()
             gram = self._gram_sum
-        p = solve_normal(gram.tolist(), self.n_p, self.min_rcond, self.min_column_norm)
-        if p is None:
-            self.ill_conditioned_steps += 1
-            self.last_well_conditioned = False
-        else:
-            self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
-            self.last_well_conditioned = True
-        return self.p_hat
+        return self.accept(gram.tolist())
 
 
 class MomentumResidual:
