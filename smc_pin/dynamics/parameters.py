@@ -1,0 +1,189 @@
+"""The robot's own dynamic parameters: their regressor, what data can identify, and a least-squares
+fit that changes the nominal model as little as the data allow.
+
+Inverse dynamics is linear in the parameters: τ = Y(q, q̇, q̈) π, with π per body the ten
+parameters ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint frame
+(Pinocchio's ``computeJointTorqueRegressor`` and ``Inertia.toDynamicParameters`` order), and per
+joint, appended, the viscous friction (column q̇_i), the dry friction (sign q̇_i) and, when asked
+for, the armature (q̈_i). Only some combinations of π move any torque: the identifiable (base)
+part is the row space of the stacked regressor, found here by its singular value decomposition
+(numerically the same subspace as QR with column pivoting gives, without the choice of which
+parameters to keep).
+
+:func:`fit` solves for the parameters by least squares in that subspace only, starting from the
+nominal: the correction is the minimum-norm δπ with Y (π_nom + δπ) = τ in the least-squares sense,
+so the nominal is kept wherever the data say nothing. H, C, G depend on the identifiable part
+only, so a model corrected this way predicts torques, and splits a payload, as well as the data
+allow. Nothing here simulates or reads files: a caller gives measured (q, q̇, q̈, τ).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.robot import RobotModel, inertia_problem
+
+#: names of a body's ten parameters, in order
+BODY_PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which columns of the regressor are which parameters."""
+
+    bodies: list[str]  # the joint moving each body
+    joints: list[str]
+    armature: bool
+
+    @property
+    def n_inertial(self) -> int:
+        return 10 * len(self.bodies)
+
+    @property
+    def size(self) -> int:
+        return self.n_inertial + len(self.joints) * (3 if self.armature else 2)
+
+    def names(self) -> list[str]:
+        out = [f"{b}.{p}" for b in self.bodies for p in BODY_PARAMETERS]
+        out += [f"{j}.viscous" for j in self.joints] + [f"{j}.coulomb" for j in self.joints]
+        if self.armature:
+            out += [f"{j}.armature" for j in self.joints]
+        return out
+
+
+def layout(robot: RobotModel, armature: bool = False) -> Layout:
+    model = robot.model
+    return Layout([model.names[j] for j in range(1, model.njoints)], robot.joint_names, armature)
+
+
+def nominal_parameters(robot: RobotModel, armature: bool = False) -> Array:
+    """π of the robot's model (payload at 0 kg): inertial parameters, viscous friction, its
+    dry friction (the URDF's), armature (0: the model has none)."""
+    robot._set_payload(0.0)
+    model = robot.model
+    inertial = [np.array(model.inertias[j].toDynamicParameters()) for j in range(1, model.njoints)]
+    parts = [*inertial, robot.friction, robot.coulomb_friction]
+    if armature:
+        parts.append(np.zeros(robot.nv))
+    return np.concatenate(parts)
+
+
+def regressor(
+    robot: RobotModel, q: Array, v: Array, a: Array, armature: bool = False,
+    velocity_deadband: float = 1e-3,
+) -> Array:  # fmt: skip
+    """Y(q, q̇, q̈) with τ = Y π for π in :func:`nominal_parameters`' layout (n × size).
+
+    The dry-friction column is sign(q̇), taken as 0 within ``velocity_deadband`` rad/s of rest
+    (where the sign of a measured velocity is noise)."""
+    model, data = robot.model, robot.data
+    y_inertial = np.array(pin.computeJointTorqueRegressor(model, data, q, v, a))
+    sign = np.where(np.abs(v) > velocity_deadband, np.sign(v), 0.0)
+    parts = [y_inertial, np.diag(v), np.diag(sign)]
+    if armature:
+        parts.append(np.diag(a))
+    return np.hstack(parts)
+
+
+@dataclass
+class Fit:
+    """The result of :func:`fit`."""
+
+    parameters: Array  # π, full (the nominal corrected within the identifiable subspace)
+    nominal: Array
+    rank: int  # the number of identifiable combinations (base parameters)
+    condition_number: float  # of the stacked regressor on its identifiable subspace
+    basis: Array  # rank × size: the identifiable directions (rows, orthonormal)
+    base: Array  # basis @ parameters: the identified combinations
+    base_std: Array  # their standard deviations, from the residual
+    residual_rms: Array  # per joint, N·m, of the fitted parameters on the fitting data
+    residual_rms_nominal: Array  # the same for the nominal parameters
+
+
+def fit(Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8) -> Fit:
+    """Least squares of ``Y π = tau`` (Y stacked over samples: (samples·n) × size, tau the
+    matching torques) within the identifiable subspace, starting from ``nominal``.
+
+    Raises:
+        ValueError: no identifiable direction, or fewer equations than identifiable
+            parameters.
+    """
+    Y = np.asarray(Y, dtype=np.float64)
+    tau = np.asarray(tau, dtype=np.float64).ravel()
+    if Y.shape[0] != tau.size or Y.shape[1] != nominal.size:
+        raise ValueError(f"regressor {Y.shape} does not match {tau.size} torques, "
+                         f"{nominal.size} parameters")  # fmt: skip
+    U, s, Vt = np.linalg.svd(Y, full_matrices=False)
+    if s.size == 0 or s[0] == 0:
+        raise ValueError("the regressor is zero: the data excite no parameter")
+    rank = int(np.sum(s > rcond * s[0]))
+    if Y.shape[0] <= rank:
+        raise ValueError(f"{Y.shape[0]} equations for {rank} identifiable parameters")
+    basis = Vt[:rank]
+    r0 = tau - Y @ nominal
+    # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ r0
+    delta = basis.T @ ((U[:, :rank].T @ r0) / s[:rank])
+    params = nominal + delta
+    residual = tau - Y @ params
+    dof = max(Y.shape[0] - rank, 1)
+    sigma2 = float(residual @ residual) / dof
+    base_std = np.sqrt(sigma2) / s[:rank]
+    per_joint = lambda r: np.sqrt(np.mean(r.reshape(-1, n_joints) ** 2, axis=0))  # noqa: E731
+    return Fit(
+        parameters=params, nominal=nominal.copy(), rank=rank,
+        condition_number=float(s[0] / s[rank - 1]), basis=basis, base=basis @ params,
+        base_std=base_std, residual_rms=per_joint(residual), residual_rms_nominal=per_joint(r0),
+    )  # fmt: skip
+
+
+def body_problems(params: Array, lay: Layout) -> list[str]:
+    """Why each body of ``params`` is not physical (negative mass, an inertia about its COM that
+    is not positive semi-definite or breaks the triangle inequality), or an empty list."""
+    problems = []
+    for b, name in enumerate(lay.bodies):
+        p = params[10 * b : 10 * b + 10]
+        m = p[0]
+        if m < 0:
+            problems.append(f"the body of joint {name!r}: mass {m:.4g} kg")
+            continue
+        if m == 0:
+            continue
+        c = p[1:4] / m
+        ixx, ixy, iyy, ixz, iyz, izz = p[4:]
+        I_origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        I_com = I_origin - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+        problem = inertia_problem(I_com)
+        if problem:
+            problems.append(f"the body of joint {name!r}: its inertia {problem}")
+    return problems
+
+
+def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
+    """A copy of ``robot`` whose bodies and friction are ``params`` (the payload keeps its
+    shape, on top of the corrected body). Armature, when in the layout, is returned by
+    :func:`armature_of`; the rigid-body model has none."""
+    robot._set_payload(0.0)
+    twin = robot.perturbed(0.0)
+    model = twin.model
+    for b in range(len(lay.bodies)):
+        model.inertias[b + 1] = pin.Inertia.FromDynamicParameters(params[10 * b : 10 * b + 10])
+    n = len(lay.joints)
+    off = lay.n_inertial
+    twin.friction = params[off : off + n].copy()
+    twin.coulomb_friction = params[off + n : off + 2 * n].copy()
+    twin.data = model.createData()
+    twin._base_params = np.array(model.inertias[robot._payload_joint].toDynamicParameters())
+    twin._m_p, twin._affine = 0.0, None
+    return twin
+
+
+def armature_of(params: Array, lay: Layout) -> Array | None:
+    """The armature per joint in ``params`` (None when the layout has none)."""
+    if not lay.armature:
+        return None
+    n, off = len(lay.joints), lay.n_inertial
+    return params[off + 2 * n : off + 3 * n].copy()
