@@ -159,9 +159,57 @@ def resolved_urdf(cfg: Config, base_dir: Path) -> str:
     return _resolve_path(urdf, base_dir) if _looks_like_path(urdf) else urdf
 
 
-def build_models(cfg: Config, robot: RobotModel) -> tuple[DynamicsModel, DynamicsModel]:
+def calibration_folder(value: str, base_dir: Path) -> Path:
+    """The folder ``model.calibration`` names (it may name its calibration.yaml)."""
+    path = _expand_user(Path(value))
+    path = path if path.is_absolute() else base_dir / path
+    folder = path.parent if path.suffix in (".yaml", ".yml") else path
+    for name in ("calibration.yaml", "calibrated.urdf"):
+        if not (folder / name).is_file():
+            raise ConfigError(
+                f"model.calibration: {folder} is not a calibration folder ({name} is missing; "
+                "smc-pin calibrate writes one)"
+            )
+    return folder
+
+
+def calibrated_model(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotModel:
+    """The robot with the parameters of ``model.calibration``: its calibrated.urdf (links,
+    viscous and dry friction) and the armature of its calibration.yaml."""
+    import yaml
+
+    folder = calibration_folder(str(cfg.model.calibration), base_dir)
+    try:
+        doc = yaml.safe_load((folder / "calibration.yaml").read_text(encoding="utf-8"))
+        joints = {j["name"]: j for j in doc["joints"]}
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise ConfigError(f"model.calibration: {folder / 'calibration.yaml'}: {exc}") from None
+    if sorted(joints) != sorted(robot.joint_names):
+        raise ConfigError(
+            f"model.calibration: {folder} calibrates the joints {', '.join(joints)}, not "
+            f"{robot.name}'s ({', '.join(robot.joint_names)})"
+        )
+    rc = cfg.robot
+    try:
+        model = load_robot(
+            folder / "calibrated.urdf", payload_frame=rc.payload_frame, payload_com=rc.payload_com,
+            payload_inertia=rc.payload_inertia, package_dirs=robot.package_dirs,
+            locked_joints=rc.locked_joints, torque_limit=rc.torque_limit,
+        )  # fmt: skip
+    except (RobotLoadError, FrameError) as exc:
+        raise ConfigError(f"model.calibration: {exc}") from None
+    for i, name in enumerate(model.joint_names):
+        model.model.armature[model.model.joints[i + 1].idx_v] = float(joints[name]["armature"])
+    model.calibration = str(folder)  # type: ignore[attr-defined]
+    return model
+
+
+def build_models(
+    cfg: Config, robot: RobotModel, base_dir: Path = Path(".")
+) -> tuple[DynamicsModel, DynamicsModel]:
     """(the Pinocchio plant's dynamics, the controller's model) of ``plant.dynamics`` and
-    ``model.dynamics``/``model.error``."""
+    ``model.dynamics``/``model.error``, or ``model.calibration`` (then the error describes the
+    nominal the calibration started from and is not applied again)."""
 
     def closed_form(key: str) -> TwoLinkClosedForm:
         if robot.nv != 2:
@@ -183,7 +231,10 @@ def build_models(cfg: Config, robot: RobotModel) -> tuple[DynamicsModel, Dynamic
         "urdf": robot,
         "paper_closed_form": plant_model if cfg.model.dynamics != "paper_closed_form" else None,
     }[cfg.model.dynamics] or closed_form("model.dynamics")
-    model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
+    if cfg.model.calibration:
+        model: DynamicsModel = calibrated_model(cfg, robot, base_dir)
+    else:
+        model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
     problems = model.physical_problems() if isinstance(model, RobotModel) else []
     if problems:
         raise ConfigError(
@@ -645,7 +696,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     """Load the robot and build the controller side, the plant and the loop's settings."""
     robot = build_robot(cfg, base_dir)
     n = robot.nv
-    plant_model, controller_model = build_models(cfg, robot)
+    plant_model, controller_model = build_models(cfg, robot, base_dir)
     scenario = build_scenario(cfg, robot)
     reference = build_reference(cfg, robot)
     q0 = reference.sample(np.zeros(1))[0][0] if cfg.plant.q0 is None else cfg.plant.q0

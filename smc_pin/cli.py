@@ -74,6 +74,16 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from smc_pin.calibration import calibrate
+
+    calibrate(
+        Path(args.config), args.out, overrides=args.set or [],
+        from_log=Path(args.from_log) if args.from_log else None, progress=not args.quiet,
+    )  # fmt: skip
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     import json
 
@@ -156,6 +166,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to keep the viewer open after the replay (default: until Ctrl-C)",
     )
     view.set_defaults(func=_cmd_view)
+
+    cal = sub.add_parser("calibrate", help="identify the robot's own dynamics (base parameters)")
+    cal.add_argument("config", help="YAML config file (its robot, plant, sensor, calibration)")
+    cal.add_argument("--out", required=True, help="results folder (must not exist or be empty)")
+    cal.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
+    cal.add_argument(
+        "--from-log", metavar="FILE",
+        help="identify from recorded data: a log.npz of smc-pin run, or a CSV with t, q_<joint>..., "
+        "tau_<joint>... (no simulation)",
+    )  # fmt: skip
+    cal.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    cal.set_defaults(func=_cmd_calibrate)
 
     export = sub.add_parser("export", help="write a run's log.npz as a CSV (log.csv)")
     export.add_argument("run_dir", help="a results folder of smc-pin run")

@@ -98,6 +98,24 @@ class ModelConfig(_Section):
     dynamics: Literal["plant", "urdf", "paper_closed_form"] = "plant"
     error: float = Field(0.0, gt=-1.0, le=1.0)
     seed: int | None = None
+    #: a folder written by ``smc-pin calibrate`` (or its calibration.yaml): the controller's,
+    #: observer's and identifier's model take its parameters; model.error is not applied on top
+    calibration: str | None = None
+
+
+class CalibrationConfig(_Section):
+    """``smc-pin calibrate``: the excitation, and what is identified."""
+
+    payload_mass: float = Field(0.0, ge=0, description="kg, known, during the excitation")
+    armature: bool = False  # identify the armature (rotor inertia) per joint too
+    duration: float = Field(20.0, gt=0, le=600, description="s of each excitation trajectory")
+    harmonics: int = Field(5, ge=1, le=20)
+    base_frequency: float = Field(0.1, gt=0, le=10, description="Hz")
+    amplitude: float = Field(0.8, gt=0, le=1, description="share of the admissible range")
+    candidates: int = Field(40, ge=1, le=10000)
+    seed: int = 0
+    filter_hz: float = Field(15.0, gt=0, description="zero-phase low-pass of the measurements")
+    max_condition: float = Field(1e4, gt=1)
 
 
 def _yaml_off(value: Any) -> Any:
@@ -296,6 +314,7 @@ class Config(_Section):
     sim: SimConfig = Field(default_factory=SimConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     viz: VizConfig = Field(default_factory=VizConfig)
+    calibration: CalibrationConfig = Field(default_factory=CalibrationConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain data (aliases, e.g. ``lambda``, as in YAML)."""

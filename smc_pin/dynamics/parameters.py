@@ -162,6 +162,62 @@ def body_problems(params: Array, lay: Layout) -> list[str]:
     return problems
 
 
+def _com_inertia(p: Array) -> tuple[float, Array]:
+    m = float(p[0])
+    c = p[1:4] / m if m > 0 else np.zeros(3)
+    ixx, ixy, iyy, ixz, iyz, izz = p[4:]
+    I_origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return m, I_origin - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+
+
+def _slack(params: Array, lay: Layout) -> Array:
+    """Per body, the smallest of: mass, the least principal moment about the COM, and the
+    triangle slacks a + b − c (≥ 0 for a physical body)."""
+    out = []
+    for b in range(len(lay.bodies)):
+        m, I_c = _com_inertia(params[10 * b : 10 * b + 10])
+        if m <= 0:
+            out.append(m)
+            continue
+        e = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
+        out.append(min(m, e[0], e[0] + e[1] - e[2]))
+    return np.array(out)
+
+
+def make_physical(result: Fit, lay: Layout, margin: float = 1e-9) -> Array:
+    """The fitted parameters moved, within what the data cannot see (the null space of the
+    stacked regressor: the base parameters, and every prediction on the data, stay the same), as
+    little as possible until every body is physical (mass ≥ 0, inertia about the COM positive
+    semi-definite, the triangle inequality). The minimum-norm correction alone can break a body
+    that the nominal had at its limit (a thin rod: I_xx + I_zz ≈ I_yy). Returns the parameters,
+    the fitted ones unchanged when they already are physical or no such move is found."""
+    from scipy.optimize import minimize
+
+    params = result.parameters
+    if np.all(_slack(params, lay) >= -margin) and not body_problems(params, lay):
+        return params
+    # an orthonormal basis of the directions the data cannot see and that leave friction and
+    # armature as fitted: the null space of [basis; the friction and armature rows]
+    fixed = np.eye(lay.size)[lay.n_inertial :]
+    _, s, Vt = np.linalg.svd(np.vstack([result.basis, fixed]))
+    N = Vt[int(np.sum(s > 1e-9 * s[0])) :].T
+    if N.shape[1] == 0:
+        return params
+    scale = max(1e-12, float(np.max(np.abs(params[: lay.n_inertial]))))
+
+    def constraints(z: Array) -> Array:
+        return _slack(params + N @ z * scale, lay) - margin
+
+    solution = minimize(
+        lambda z: float(z @ z), np.zeros(N.shape[1]), jac=lambda z: 2 * z, method="SLSQP",
+        constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 200},
+    )  # fmt: skip
+    moved = params + N @ solution.x * scale
+    if np.all(_slack(moved, lay) >= -10 * margin) and not body_problems(moved, lay):
+        return moved
+    return params
+
+
 def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
     """A copy of ``robot`` whose bodies and friction are ``params`` (the payload keeps its
     shape, on top of the corrected body). Armature, when in the layout, is returned by

@@ -1,0 +1,519 @@
+"""``smc-pin calibrate``: identify the robot's own dynamics, so that payload identification is
+unbiased.
+
+1. Plan an excitation: a finite Fourier series per joint around the config's start,
+   q_i(t) = c_i + Σ_l A_il sin(2π l f0 t + φ_il), scaled inside the position, velocity and
+   torque limits; of ``calibration.candidates`` random draws, the one whose regressor (on the
+   nominal model) is best conditioned.
+2. Run it on the config's plant (any engine) with the payload fixed at
+   ``calibration.payload_mass`` and no disturbance, tracked by computed torque on the nominal
+   model, with the config's sensor (noise, quantisation): or read a recorded log instead.
+3. From what a robot gives, measured q and applied torque: a zero-phase low-pass of both,
+   velocities and accelerations by central differences, the edges dropped; the held torque
+   u[k] (over [t_k, t_{k+1}]) taken at t_k as (u[k−1] + u[k]) / 2; the known payload's torque
+   subtracted.
+4. Fit the parameters (:mod:`smc_pin.dynamics.parameters`): inertial, viscous and dry friction,
+   armature when asked; the minimum-norm correction of the nominal within what the data
+   identify; each fitted body checked for physical consistency.
+5. Validate on a second excitation (another draw) not used for fitting: the torque residual of
+   the nominal, the calibrated and (in simulation) the plant's own parameters, the last being the
+   floor that the sensor noise sets.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from smc_pin.builders import build, load_setup
+from smc_pin.config import Config, load_config
+from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.parameters import (
+    Fit,
+    Layout,
+    armature_of,
+    body_problems,
+    fit,
+    layout,
+    make_physical,
+    nominal_parameters,
+    regressor,
+)
+from smc_pin.dynamics.robot import RobotModel
+from smc_pin.errors import ConfigError
+from smc_pin.output.files import write_atomic, write_text_atomic
+
+EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
+DECIMATE = 2  # every second sample into the regression
+
+
+# -- the excitation -------------------------------------------------------------------------------
+def _series(t: Array, c: Array, A: Array, phase: Array, f0: float) -> tuple[Array, Array, Array]:
+    """q, q̇, q̈ of the Fourier series at the times t (len(t) × n)."""
+    harmonics = np.arange(1, A.shape[1] + 1)
+    w = 2 * math.pi * f0 * harmonics  # (L,)
+    arg = t[:, None, None] * w[None, None, :] + phase[None]  # (T, n, L)
+    q = c + np.sum(A * np.sin(arg), axis=2)
+    dq = np.sum(A * w * np.cos(arg), axis=2)
+    ddq = -np.sum(A * w**2 * np.sin(arg), axis=2)
+    return q, dq, ddq
+
+
+def _expressions(c: Array, A: Array, phase: Array, f0: float) -> list[str]:
+    out = []
+    for i in range(len(c)):
+        terms = [f"{c[i]:.17g}"]
+        for m in range(A.shape[1]):
+            w = 2 * math.pi * f0 * (m + 1)
+            terms.append(f"{A[i, m]:.17g}*sin({w:.17g}*t + {phase[i, m]:.17g})")
+        out.append(" + ".join(terms))
+    return out
+
+
+def plan_excitation(
+    cfg: Config, robot: RobotModel, model: RobotModel, c: Array, rng: np.random.Generator
+) -> tuple[list[str], float, Array]:
+    """One excitation: (reference expressions, the condition number of its regressor, q0)."""
+    cc, n = cfg.calibration, robot.nv
+    f0, L = cc.base_frequency, cc.harmonics
+    t = np.linspace(0.0, 1.0 / f0, 400, endpoint=False)
+    low, high = robot.position_lower, robot.position_upper
+    room = np.minimum(c - low, high - c)
+    room = np.where(np.isfinite(room) & (high > low), room, 1.0)
+    room = np.minimum(room, 1.0)  # at most ±1 rad around the start
+    vmax = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
+    best: tuple[float, list[str], Array] | None = None
+    lay = layout(model, cc.armature)
+    for _ in range(cc.candidates):
+        A = rng.uniform(0.2, 1.0, (n, L)) / np.arange(1, L + 1)
+        phase = rng.uniform(0, 2 * math.pi, (n, L))
+        q, dq, _ = _series(t, c, A, phase, f0)
+        scale = np.min(
+            np.stack([cc.amplitude * room / np.max(np.abs(q - c), axis=0),
+                      cc.amplitude * vmax / np.max(np.abs(dq), axis=0)]), axis=0,
+        )  # fmt: skip
+        A = A * scale[:, None]
+        for _ in range(20):  # inside the torque limits (of the nominal model, with the payload)
+            q, dq, ddq = _series(t, c, A, phase, f0)
+            tau = np.array([
+                model.inverse_dynamics(q[k], dq[k], ddq[k], cc.payload_mass) for k in range(len(t))
+            ])  # fmt: skip
+            worst = np.max(np.abs(tau), axis=0) / model.torque_limit
+            if np.all(worst <= cc.amplitude):
+                break
+            A = A * np.where(worst > cc.amplitude, 0.8, 1.0)[:, None]
+        Y = np.vstack([regressor(model, q[k], dq[k], ddq[k], cc.armature)
+                       for k in range(0, len(t), 4)])  # fmt: skip
+        cond = _condition(Y, lay)
+        if best is None or cond < best[0]:
+            best = (cond, _expressions(c, A, phase, f0), A)
+    assert best is not None
+    return best[1], best[0], c
+
+
+def _condition(Y: Array, lay: Layout) -> float:
+    """The condition number of the column-scaled regressor on its identifiable subspace."""
+    norms = np.linalg.norm(Y, axis=0)
+    keep = norms > 1e-9 * max(norms.max(), 1e-300)
+    s = np.linalg.svd(Y[:, keep] / norms[keep], compute_uv=False)
+    rank = int(np.sum(s > 1e-8 * s[0]))
+    return float(s[0] / s[rank - 1])
+
+
+# -- data ----------------------------------------------------------------------------------
+def excitation_overrides(cfg: Config, expressions: list[str], q0: Array, dq0: Array) -> list[str]:
+    k = len(cfg.plant.disturbance)
+    return [
+        f"reference.q={json.dumps(expressions)}", "reference.check_limits=true",
+        "controller.type=computed_torque", "controller.residual_compensation=false",
+        "identifier.enabled=false", "identifier.events.enabled=false",
+        f"plant.payload_mass={cfg.calibration.payload_mass}",
+        f"plant.disturbance={json.dumps(['0'] * k)}",
+        f"plant.q0={json.dumps(q0.tolist())}", f"plant.dq0={json.dumps(dq0.tolist())}",
+        f"sim.duration={cfg.calibration.duration}", "metrics.after=0", "model.calibration=null",
+    ]  # fmt: skip
+
+
+def measurements_of_log(log: dict[str, Array]) -> tuple[Array, Array, Array]:
+    """(t, measured q, applied torque) of a ``smc-pin run`` log."""
+    q = log["q_meas"] if "q_meas" in log else log["q"]
+    return np.asarray(log["t"]), np.asarray(q), np.asarray(log["u"])
+
+
+def measurements_of_csv(path: Path, joint_names: Sequence[str]) -> tuple[Array, Array, Array]:
+    """(t, q, τ) from a CSV with a header ``t``, ``q_<joint>``..., ``tau_<joint>``... ."""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise ConfigError(f"--from-log {path}: {exc}") from None
+    if len(rows) < 3:
+        raise ConfigError(f"--from-log {path}: a header and at least two rows are needed")
+    head = [h.strip() for h in rows[0]]
+    need = ["t", *(f"q_{j}" for j in joint_names), *(f"tau_{j}" for j in joint_names)]
+    missing = [h for h in need if h not in head]
+    if missing:
+        raise ConfigError(
+            f"--from-log {path}: the log's columns do not match the robot: missing "
+            f"{', '.join(missing[:6])} (the robot's joints: {', '.join(joint_names)})"
+        )
+    try:
+        data = np.array([[float(r[head.index(h)]) for h in need] for r in rows[1:]])
+    except (ValueError, IndexError) as exc:
+        raise ConfigError(f"--from-log {path}: a row is not numbers ({exc})") from None
+    n = len(joint_names)
+    return data[:, 0], data[:, 1 : 1 + n], data[:, 1 + n :]
+
+
+def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> tuple[Array, Array, Array, Array]:
+    """Filtered q, q̇, q̈ and torque at the samples, the edges dropped (zero-phase filters)."""
+    from scipy.signal import butter, filtfilt
+
+    if len(t) < 10:
+        raise ConfigError("calibration: fewer than 10 samples")
+    T = float(np.median(np.diff(t)))
+    if not np.allclose(np.diff(t), T, rtol=1e-6, atol=1e-9):
+        raise ConfigError("calibration: the samples are not at a fixed rate")
+    nyquist = 0.5 / T
+    if filter_hz >= nyquist:
+        raise ConfigError(f"calibration.filter_hz: {filter_hz:g} Hz is not below {nyquist:g} Hz")
+    b, a = butter(4, filter_hz / nyquist)
+    qf = filtfilt(b, a, q, axis=0)
+    tau = np.vstack([u[:1], 0.5 * (u[:-1] + u[1:])])  # the held torque, at the sample times
+    tf = filtfilt(b, a, tau, axis=0)
+    v = np.gradient(qf, T, axis=0)
+    acc = np.gradient(v, T, axis=0)
+    edge = int(round(EDGE_S / T))
+    keep = slice(edge, len(t) - edge, DECIMATE)
+    if len(range(*keep.indices(len(t)))) < 10:
+        raise ConfigError(f"calibration: the log is too short ({t[-1] - t[0]:.3g} s)")
+    return qf[keep], v[keep], acc[keep], tf[keep]
+
+
+def stack(
+    model: RobotModel, q: Array, v: Array, a: Array, tau: Array, payload_mass: float,
+    armature: bool,
+) -> tuple[Array, Array]:  # fmt: skip
+    """The stacked regressor and the torques of the links (the known payload's taken off)."""
+    rows, taus = [], []
+    for k in range(len(q)):
+        rows.append(regressor(model, q[k], v[k], a[k], armature))
+        payload = model.inverse_dynamics_affine(q[k], v[k], a[k])[1] if payload_mass else 0.0
+        taus.append(tau[k] - payload_mass * payload)
+    return np.vstack(rows), np.concatenate(taus)
+
+
+def residual_rms(Y: Array, tau: Array, params: Array, n: int) -> Array:
+    return np.sqrt(np.mean((tau - Y @ params).reshape(-1, n) ** 2, axis=0))
+
+
+# -- the command ---------------------------------------------------------------------------
+def _simulate(cfg_path: Path, overrides: list[str]) -> dict[str, Array]:
+    from smc_pin.runner import run
+
+    setup = load_setup(cfg_path, overrides)
+    result, summary = run(setup)
+    if summary["diverged"]:
+        raise ConfigError(
+            f"calibration: the excitation run diverged: {summary['divergence_reason']}"
+        )
+    return result.log
+
+
+def plant_parameters(cfg: Config, setup: Any, lay: Layout) -> Array:
+    """The plant's own parameters in the layout (simulation only: the floor)."""
+    robot = setup.robot
+    params = nominal_parameters(robot, lay.armature)
+    n, off = robot.nv, lay.n_inertial
+    plant = setup.plant
+    if cfg.plant.engine == "mujoco":
+        params[off + n : off + 2 * n] = plant.frictionloss
+        if lay.armature:
+            params[off + 2 * n :] = plant.armature
+    elif cfg.plant.coulomb_friction == "off":
+        params[off + n : off + 2 * n] = 0.0
+    return params
+
+
+def calibrate(
+    config: Path,
+    out: str | Path,
+    overrides: Sequence[str] = (),
+    from_log: Path | None = None,
+    echo: Callable[[str], None] = print,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary."""
+    from tqdm import tqdm
+
+    from smc_pin.runner import prepare_out_dir
+
+    cfg, base = load_config(config, list(overrides))
+    if cfg.model.calibration:
+        raise ConfigError("model.calibration: calibrate from the nominal model (set it to null)")
+    setup = build(cfg, base)
+    robot, model = setup.robot, setup.controller_model
+    if not isinstance(model, RobotModel):
+        raise ConfigError(
+            "calibration needs a URDF model (model.dynamics: paper_closed_form is not)"
+        )
+    cc = cfg.calibration
+    lay = layout(model, cc.armature)
+    out_dir = prepare_out_dir(out, config)
+    steps = 4 if from_log is None else 2
+    bar = tqdm(total=steps, desc="calibrating", leave=False, disable=not progress)
+    rng = np.random.default_rng(cc.seed)
+    datasets: dict[str, tuple[Array, Array]] = {}
+    plans: dict[str, tuple[list[str], float]] = {}
+    simulated = from_log is None
+    if simulated:
+        for name in ("fit", "validation"):
+            expressions, cond, c = plan_excitation(cfg, robot, model, setup.q0, rng)
+            if cond > cc.max_condition:
+                raise ConfigError(
+                    f"calibration: the best of {cc.candidates} excitations has a condition "
+                    f"number of {cond:.3g} (at most calibration.max_condition = "
+                    f"{cc.max_condition:g}): raise calibration.candidates or harmonics, or widen "
+                    "the motion (calibration.amplitude)"
+                )
+            plans[name] = (expressions, cond)
+            ref_t = np.zeros(1)
+            from smc_pin.sim.references import ExpressionReference
+
+            y0, dy0, _ = ExpressionReference(expressions).sample(ref_t)
+            log = _simulate(config, [*overrides, *excitation_overrides(cfg, expressions, y0[0],
+                                                                      dy0[0])])  # fmt: skip
+            bar.update(1)
+            q, v, a, tau = prepare(*measurements_of_log(log), cc.filter_hz)
+            datasets[name] = stack(model, q, v, a, tau, cc.payload_mass, cc.armature)
+            bar.update(1)
+    else:
+        path = Path(from_log)
+        if not path.is_file():
+            raise ConfigError(f"--from-log {path}: no such file")
+        if path.suffix == ".npz":
+            with np.load(path) as data:
+                log = {k: data[k] for k in data.files}
+            if log.get("q", np.zeros((0, 0))).shape[1:] != (robot.nv,):
+                raise ConfigError(
+                    f"--from-log {path}: the log's joints do not match the robot "
+                    f"({robot.name}: {robot.nv} joints)"
+                )
+            t, q_m, u = measurements_of_log(log)
+        else:
+            t, q_m, u = measurements_of_csv(path, robot.joint_names)
+        q, v, a, tau = prepare(t, q_m, u, cc.filter_hz)
+        Y, taus = stack(model, q, v, a, tau, cc.payload_mass, cc.armature)
+        half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
+        datasets = {"fit": (Y[:half], taus[:half]), "validation": (Y[half:], taus[half:])}
+        bar.update(1)
+    Y, taus = datasets["fit"]
+    nominal = nominal_parameters(model, cc.armature)
+    result = fit(Y, taus, nominal, robot.nv)
+    result.parameters = make_physical(result, lay)  # within what the data cannot see
+    problems = body_problems(result.parameters, lay)
+    bar.update(1)
+    bar.close()
+    Yv, tv = datasets["validation"]
+    summary: dict[str, Any] = {
+        "robot": robot.name,
+        "joint_names": robot.joint_names,
+        "source": "simulation" if simulated else str(from_log),
+        "condition_number": result.condition_number,
+        "excitation_condition_number": plans["fit"][1] if simulated else None,
+        "n_base_parameters": result.rank,
+        "physically_consistent": not problems,
+        "physical_problems": problems,
+        "residual_rms_nominal": result.residual_rms_nominal.tolist(),
+        "residual_rms_calibrated": result.residual_rms.tolist(),
+        "validation_residual_rms_nominal": residual_rms(Yv, tv, nominal, robot.nv).tolist(),
+        "validation_residual_rms_calibrated": residual_rms(
+            Yv, tv, result.parameters, robot.nv
+        ).tolist(),
+    }
+    if simulated:
+        truth = plant_parameters(cfg, setup, lay)
+        summary["validation_residual_rms_plant"] = residual_rms(Yv, tv, truth, robot.nv).tolist()
+    if problems:
+        write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+        raise ConfigError(
+            "calibration: a fitted body is physically impossible: "
+            + "; ".join(problems)
+            + f" (the data identify {result.rank} combinations; excite more, or calibrate with "
+            "a payload; summary.json was written)"
+        )
+    files = write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
+    files.append(_validation_figure(out_dir, robot, Yv, tv, nominal, result.parameters))
+    echo(format_calibration(summary))
+    echo(f"results: {out_dir}")
+    return summary
+
+
+def format_calibration(summary: dict[str, Any]) -> str:
+    names = summary["joint_names"]
+    width = max(12, *(len(n) for n in names))
+    rows = [
+        ("residual_rms_nominal (N·m)", "residual_rms_nominal"),
+        ("residual_rms_calibrated", "residual_rms_calibrated"),
+        ("validation_rms_nominal", "validation_residual_rms_nominal"),
+        ("validation_rms_calibrated", "validation_residual_rms_calibrated"),
+        ("validation_rms_plant", "validation_residual_rms_plant"),
+    ]
+    lines = [
+        f"{'calibration of ' + summary['robot']:30s}" + "".join(f"{n:>{width + 2}s}" for n in names)
+    ]
+    for label, key in rows:
+        if key in summary:
+            lines.append(f"{label:30s}" + "".join(f"{v:>{width + 2}.4g}" for v in summary[key]))
+    lines.append(f"{'base parameters':30s}{summary['n_base_parameters']}  (condition number "
+                 f"{summary['condition_number']:.3g})")  # fmt: skip
+    lines.append(f"{'physically consistent':30s}{summary['physically_consistent']}")
+    return "\n".join(lines)
+
+
+# -- files -----------------------------------------------------------------------------------------
+def _bodies(params: Array, lay: Layout) -> list[dict[str, Any]]:
+    out = []
+    for b, joint in enumerate(lay.bodies):
+        p = params[10 * b : 10 * b + 10]
+        m = float(p[0])
+        c = (p[1:4] / m) if m > 0 else np.zeros(3)
+        ixx, ixy, iyy, ixz, iyz, izz = p[4:]
+        I_o = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        I_c = I_o - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+        out.append({"joint": joint, "mass": m, "com": c.tolist(),
+                    "inertia": [[float(x) for x in row] for row in I_c]})  # fmt: skip
+    return out
+
+
+def write_calibration(
+    out_dir: Path, cfg: Config, robot: RobotModel, model: RobotModel, result: Fit, lay: Layout,
+    summary: dict[str, Any], plans: dict[str, tuple[list[str], float]],
+) -> list[Path]:  # fmt: skip
+    n, off = robot.nv, lay.n_inertial
+    p = result.parameters
+    arm = armature_of(p, lay)
+    joints = [
+        {"name": j, "viscous": float(p[off + i]), "coulomb": float(p[off + n + i]),
+         "armature": float(arm[i]) if arm is not None else 0.0}
+        for i, j in enumerate(robot.joint_names)
+    ]  # fmt: skip
+    doc = {
+        "robot": robot.name,
+        "computed_from": summary["source"],
+        "nominal": {"model.error": cfg.model.error, "model.seed": cfg.model.seed},
+        "payload_mass_during_calibration": cfg.calibration.payload_mass,
+        "bodies": _bodies(p, lay),
+        "joints": joints,
+        "base_parameters": {
+            "count": result.rank,
+            "values": result.base.tolist(),
+            "std": result.base_std.tolist(),
+            "basis_rows_over": lay.names(),
+        },
+        "excitation": {k: v[0] for k, v in plans.items()},
+    }
+    files = [
+        write_text_atomic(out_dir / "calibration.yaml", yaml.safe_dump(doc, sort_keys=False)),
+        write_text_atomic(out_dir / "calibrated.urdf", calibrated_urdf(robot, p, lay)),
+        write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n"),
+    ]
+    report = [
+        f"# Calibration of {robot.name}", "",
+        f"From {summary['source']}; {result.rank} base parameters, condition number "
+        f"{result.condition_number:.3g}; physically consistent: "
+        f"{summary['physically_consistent']}.",
+        "", "| joint | " + " | ".join(k.replace("_", " ") for k in summary if k.startswith(
+            ("residual", "validation"))) + " |",
+    ]  # fmt: skip
+    keys = [k for k in summary if k.startswith(("residual", "validation"))]
+    report.append("|---|" + "---|" * len(keys))
+    for i, j in enumerate(robot.joint_names):
+        report.append(f"| {j} | " + " | ".join(f"{summary[k][i]:.4g}" for k in keys) + " |")
+    report += [
+        "",
+        "Torque residuals in N·m rms; *validation*: a second excitation not used for fitting; "
+        "*plant*: the plant's own parameters on it (the noise floor).",
+        "",
+    ]
+    files.append(write_text_atomic(out_dir / "report.md", "\n".join(report)))
+    return files
+
+
+def calibrated_urdf(robot: RobotModel, params: Array, lay: Layout) -> str:
+    """The nominal URDF with each moving joint's child link carrying its fitted body (links
+    whose inertia Pinocchio merged into it, by fixed or locked joints, lose theirs) and each
+    joint's ``<dynamics damping friction>`` the fitted friction."""
+    from lxml import etree
+
+    root = etree.fromstring(robot.urdf_xml.encode("utf-8"))
+    joints = {j.get("name"): j for j in root.iter("joint") if j.getparent() is root}
+    children: dict[str, list[Any]] = {}
+    for j in joints.values():
+        children.setdefault(j.find("parent").get("link"), []).append(j)
+    links = {link.get("name"): link for link in root.iter("link")}
+    moving = set(lay.joints)
+    n, off = len(lay.joints), lay.n_inertial
+    for body in _bodies(params, lay):
+        joint = joints[body["joint"]]
+        child = joint.find("child").get("link")
+        merged, todo = [], [child]
+        while todo:  # the links rigidly attached to this body
+            name = todo.pop()
+            merged.append(name)
+            todo += [j.find("child").get("link") for j in children.get(name, [])
+                     if j.get("name") not in moving]  # fmt: skip
+        for name in merged:
+            for inertial in links[name].findall("inertial"):
+                links[name].remove(inertial)
+        inertial = etree.SubElement(links[child], "inertial")
+        etree.SubElement(inertial, "origin", xyz=" ".join(f"{x:.12g}" for x in body["com"]),
+                         rpy="0 0 0")  # fmt: skip
+        etree.SubElement(inertial, "mass", value=f"{body['mass']:.12g}")
+        I = body["inertia"]
+        etree.SubElement(inertial, "inertia", ixx=f"{I[0][0]:.12g}", ixy=f"{I[0][1]:.12g}",
+                         ixz=f"{I[0][2]:.12g}", iyy=f"{I[1][1]:.12g}", iyz=f"{I[1][2]:.12g}",
+                         izz=f"{I[2][2]:.12g}")  # fmt: skip
+        links[child].insert(0, inertial)
+        i = lay.joints.index(body["joint"])
+        dyn = joint.find("dynamics")
+        if dyn is None:
+            dyn = etree.SubElement(joint, "dynamics")
+        dyn.set("damping", f"{params[off + i]:.12g}")
+        dyn.set("friction", f"{params[off + n + i]:.12g}")
+    comment = etree.Comment(" calibrated by smc-pin calibrate: inertials and <dynamics> fitted ")
+    root.insert(0, comment)
+    return etree.tostring(root, encoding="unicode", pretty_print=True)
+
+
+def _validation_figure(out_dir: Path, robot: RobotModel, Y: Array, tau: Array,
+                       nominal: Array, params: Array) -> Path:  # fmt: skip
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    n = robot.nv
+    measured = tau.reshape(-1, n)
+    fig = Figure(figsize=(10, 2.0 * n))
+    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
+    k = np.arange(len(measured))
+    for j, ax in enumerate(axes):
+        ax.plot(k, measured[:, j], "k", lw=1.0, label="measured")
+        ax.plot(k, (Y @ nominal).reshape(-1, n)[:, j], "C3", lw=0.8, label="nominal model")
+        ax.plot(k, (Y @ params).reshape(-1, n)[:, j], "C0", lw=0.8, ls="--", label="calibrated")
+        ax.set_ylabel(f"{robot.joint_names[j]} (N·m)", fontsize=8)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("validation sample")
+    fig.suptitle(f"{robot.name}: torque on the validation excitation")
+    return write_atomic(
+        out_dir / "validation.png", lambda fh: fig.savefig(fh, format="png", dpi=90)
+    )
