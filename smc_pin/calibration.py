@@ -39,6 +39,7 @@ from smc_pin.dynamics.parameters import (
     Layout,
     armature_of,
     body_problems,
+    clip_noise,
     fit,
     layout,
     make_physical,
@@ -130,7 +131,8 @@ def _condition(Y: Array, lay: Layout) -> float:
 def excitation_overrides(cfg: Config, expressions: list[str], q0: Array, dq0: Array) -> list[str]:
     k = len(cfg.plant.disturbance)
     return [
-        f"reference.q={json.dumps(expressions)}", "reference.check_limits=true",
+        f"reference.q={json.dumps(expressions)}", "reference.sinusoid=null",
+        "reference.waypoints=null", "reference.check_limits=true",
         "controller.type=computed_torque", "controller.residual_compensation=false",
         "identifier.enabled=false", "identifier.events.enabled=false",
         f"plant.payload_mass={cfg.calibration.payload_mass}",
@@ -318,7 +320,7 @@ def calibrate(
     Y, taus = datasets["fit"]
     nominal = nominal_parameters(model, cc.armature)
     result = fit(Y, taus, nominal, robot.nv)
-    result.parameters = make_physical(result, lay)  # within what the data cannot see
+    result.parameters = clip_noise(make_physical(result, lay), lay)  # within what data can't see
     problems = body_problems(result.parameters, lay)
     bar.update(1)
     bar.close()

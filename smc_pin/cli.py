@@ -173,8 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
     cal.add_argument(
         "--from-log", metavar="FILE",
-        help="identify from recorded data: a log.npz of smc-pin run, or a CSV with t, q_<joint>..., "
-        "tau_<joint>... (no simulation)",
+        help="identify from recorded data: a log.npz of smc-pin run, or a CSV with t, "
+        "q_<joint>..., tau_<joint>... (no simulation)",
     )  # fmt: skip
     cal.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     cal.set_defaults(func=_cmd_calibrate)

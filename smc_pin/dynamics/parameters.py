@@ -140,10 +140,27 @@ def fit(Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8
     )  # fmt: skip
 
 
+#: a fitted friction or armature below minus this is impossible; above it, noise around 0
+FRICTION_TOLERANCE = 1e-3
+
+
+def clip_noise(params: Array, lay: Layout) -> Array:
+    """Friction and armature fitted slightly below zero (noise around a true 0) set to 0."""
+    out = params.copy()
+    tail = out[lay.n_inertial :]
+    tail[(tail < 0) & (tail > -FRICTION_TOLERANCE)] = 0.0
+    return out
+
+
 def body_problems(params: Array, lay: Layout) -> list[str]:
     """Why each body of ``params`` is not physical (negative mass, an inertia about its COM that
-    is not positive semi-definite or breaks the triangle inequality), or an empty list."""
+    is not positive semi-definite or breaks the triangle inequality), and each negative friction
+    or armature; an empty list when all are physical."""
     problems = []
+    names = lay.names()
+    for i in range(lay.n_inertial, lay.size):
+        if params[i] < -FRICTION_TOLERANCE:
+            problems.append(f"{names[i]} = {params[i]:.4g} (negative)")
     for b, name in enumerate(lay.bodies):
         p = params[10 * b : 10 * b + 10]
         m = p[0]
@@ -186,15 +203,14 @@ def _slack(params: Array, lay: Layout) -> Array:
 
 def make_physical(result: Fit, lay: Layout, margin: float = 1e-9) -> Array:
     """The fitted parameters moved, within what the data cannot see (the null space of the
-    stacked regressor: the base parameters, and every prediction on the data, stay the same), as
-    little as possible until every body is physical (mass ≥ 0, inertia about the COM positive
-    semi-definite, the triangle inequality). The minimum-norm correction alone can break a body
-    that the nominal had at its limit (a thin rod: I_xx + I_zz ≈ I_yy). Returns the parameters,
-    the fitted ones unchanged when they already are physical or no such move is found."""
-    from scipy.optimize import minimize
-
+    stacked regressor: the base parameters, and every prediction on the data, stay the same),
+    until every body is physical (mass ≥ 0, inertia about the COM positive semi-definite, the
+    triangle inequality). The minimum-norm correction alone can break a body that the nominal
+    had near its limit (a thin rod: I_xx + I_zz ≈ I_yy; a base link whose inertia about the axis
+    is all the data see). The smallest move in those directions (SLSQP); the fitted parameters
+    unchanged when none is found."""
     params = result.parameters
-    if np.all(_slack(params, lay) >= -margin) and not body_problems(params, lay):
+    if np.all(_slack(params, lay) >= margin):
         return params
     # an orthonormal basis of the directions the data cannot see and that leave friction and
     # armature as fitted: the null space of [basis; the friction and armature rows]
@@ -203,17 +219,24 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-9) -> Array:
     N = Vt[int(np.sum(s > 1e-9 * s[0])) :].T
     if N.shape[1] == 0:
         return params
-    scale = max(1e-12, float(np.max(np.abs(params[: lay.n_inertial]))))
 
-    def constraints(z: Array) -> Array:
-        return _slack(params + N @ z * scale, lay) - margin
+    from scipy.optimize import minimize
+
+    def slacks(z: Array) -> Array:  # per body: m, λ_min, λ1 + λ2 − λ3 (each ≥ 0 if physical)
+        p = params + N @ z
+        out = []
+        for b in range(len(lay.bodies)):
+            m, I_c = _com_inertia(p[10 * b : 10 * b + 10])
+            e = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
+            out += [m, e[0], e[0] + e[1] - e[2]]
+        return np.array(out) - 2 * margin
 
     solution = minimize(
         lambda z: float(z @ z), np.zeros(N.shape[1]), jac=lambda z: 2 * z, method="SLSQP",
-        constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 200},
+        constraints=[{"type": "ineq", "fun": slacks}], options={"maxiter": 500, "ftol": 1e-14},
     )  # fmt: skip
-    moved = params + N @ solution.x * scale
-    if np.all(_slack(moved, lay) >= -10 * margin) and not body_problems(moved, lay):
+    moved = params + N @ solution.x
+    if np.all(_slack(moved, lay) >= 0):
         return moved
     return params
 
