@@ -201,7 +201,7 @@ def _slack(params: Array, lay: Layout) -> Array:
     return np.array(out)
 
 
-def make_physical(result: Fit, lay: Layout, margin: float = 1e-9) -> Array:
+def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
     """The fitted parameters moved, within what the data cannot see (the null space of the
     stacked regressor: the base parameters, and every prediction on the data, stay the same),
     until every body is physical (mass ≥ 0, inertia about the COM positive semi-definite, the
@@ -236,7 +236,7 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-9) -> Array:
         constraints=[{"type": "ineq", "fun": slacks}], options={"maxiter": 500, "ftol": 1e-14},
     )  # fmt: skip
     moved = params + N @ solution.x
-    if np.all(_slack(moved, lay) >= 0):
+    if not body_problems(moved, lay):
         return moved
     return params
 
