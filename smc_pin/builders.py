@@ -204,6 +204,26 @@ def calibrated_model(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotMod
     return model
 
 
+def other_urdf(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotModel:
+    """``model.urdf``: the controller's nominal from another URDF of the same robot."""
+    rc = cfg.robot
+    try:
+        model = load_robot(
+            _resolve_path(str(cfg.model.urdf), base_dir), payload_frame=rc.payload_frame,
+            payload_com=rc.payload_com, payload_inertia=rc.payload_inertia,
+            package_dirs=robot.package_dirs, locked_joints=rc.locked_joints,
+            friction=rc.friction, torque_limit=rc.torque_limit,
+        )  # fmt: skip
+    except (RobotLoadError, FrameError) as exc:
+        raise ConfigError(f"model.urdf: {exc}") from None
+    if model.joint_names != robot.joint_names:
+        raise ConfigError(
+            f"model.urdf: its joints ({', '.join(model.joint_names)}) are not the robot's "
+            f"({', '.join(robot.joint_names)})"
+        )
+    return model
+
+
 def build_models(
     cfg: Config, robot: RobotModel, base_dir: Path = Path(".")
 ) -> tuple[DynamicsModel, DynamicsModel]:
@@ -234,6 +254,8 @@ def build_models(
     if cfg.model.calibration:
         model: DynamicsModel = calibrated_model(cfg, robot, base_dir)
     else:
+        if cfg.model.urdf:
+            base = other_urdf(cfg, robot, base_dir)
         model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
     problems = model.physical_problems() if isinstance(model, RobotModel) else []
     if problems:

@@ -101,6 +101,9 @@ class ModelConfig(_Section):
     #: a folder written by ``smc-pin calibrate`` (or its calibration.yaml): the controller's,
     #: observer's and identifier's model take its parameters; model.error is not applied on top
     calibration: str | None = None
+    #: a nominal URDF other than the plant's (a CAD model against the "real" robot), relative to
+    #: the config; model.error applies on top of it
+    urdf: str | None = None
 
 
 class CalibrationConfig(_Section):

@@ -88,6 +88,7 @@ def run(
             else []
         ),
         plant_engine=setup.config.plant.engine,
+        model=describe_model(setup),
         plant=describe_plant(setup),
         diverged=result.diverged,
         divergence_reason=result.reason if result.diverged else "",
@@ -149,6 +150,20 @@ def limit_excursions(log: dict[str, Array], setup: Setup) -> list[dict[str, Any]
         out.append({"joint": robot.joint_names[j], "t": float(t[k]),
                     "by": float(excess[:, j].max())})  # fmt: skip
     return out
+
+
+def describe_model(setup: Setup) -> str:
+    """One line on the controller's model: nominal (with its error), another URDF, or a
+    calibration."""
+    mc = setup.config.model
+    calibration = getattr(setup.controller_model, "calibration", None)
+    if calibration:
+        return (
+            f"calibrated ({calibration}; model.error {mc.error:g} is the nominal it started from)"
+        )
+    where = f"URDF {mc.urdf}" if mc.urdf else mc.dynamics
+    seed = f", seed {mc.seed}" if mc.seed is not None else ""
+    return f"{where}, model.error {mc.error:g}{seed}"
 
 
 def describe_plant(setup: Setup) -> str:
@@ -270,6 +285,8 @@ def format_summary(summary: dict[str, Any]) -> str:
         for e in events
     )
     lines.append(f"{'payload_events':30s}{len(events)}" + (f"  ({shown})" if events else ""))
+    if summary.get("model"):
+        lines.append(f"{'model':30s}{summary['model']}")
     if summary.get("plant"):
         lines.append(f"{'plant':30s}{summary['plant']}")
     lines.append(

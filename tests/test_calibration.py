@@ -1,0 +1,112 @@
+"""smc-pin calibrate: the robot's own dynamics identified, then used by the controller."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from smc_pin import ConfigError, load_robot
+from smc_pin.builders import load_setup
+from smc_pin.calibration import calibrate
+from smc_pin.runner import run
+from smc_pin.sim.plants.mujoco import mujoco_urdf
+
+from .conftest import REPO
+
+CONFIG = REPO / "configs" / "two_link.yaml"
+NOISE = ["sensor.noise_std=1e-5", f"sensor.quantization={2 * math.pi / 2**20}"]
+
+
+@pytest.fixture(scope="module")
+def two_link_calibration(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cal") / "two_link"
+    summary = calibrate(CONFIG, out, NOISE, echo=lambda s: None, progress=False)
+    return out, summary
+
+
+def test_the_calibration_files_and_their_keys(two_link_calibration):
+    out, summary = two_link_calibration
+    for name in ("calibration.yaml", "calibrated.urdf", "summary.json", "report.md",
+                 "validation.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "summary.json").read_text())
+    for key in ("condition_number", "n_base_parameters", "physically_consistent",
+                "residual_rms_nominal", "residual_rms_calibrated",
+                "validation_residual_rms_nominal", "validation_residual_rms_calibrated",
+                "validation_residual_rms_plant"):  # fmt: skip
+        assert key in saved, key
+    assert saved["n_base_parameters"] == 10 and saved["physically_consistent"] is True
+    # the calibrated model predicts the validation torques down to the noise floor
+    calibrated = np.array(saved["validation_residual_rms_calibrated"])
+    assert np.all(calibrated <= 1.5 * np.array(saved["validation_residual_rms_plant"]))
+    assert np.all(calibrated < 0.2 * np.array(saved["validation_residual_rms_nominal"]))
+
+
+def test_the_calibrated_urdf_loads_in_pinocchio_and_mujoco(two_link_calibration):
+    out, _ = two_link_calibration
+    robot = load_robot(out / "calibrated.urdf", payload_frame="tip")
+    assert robot.nv == 2 and robot.physical_problems() == []
+    mujoco.MjModel.from_xml_string(mujoco_urdf(robot))
+
+
+def test_a_calibrated_two_link_identifies_its_payload(two_link_calibration):
+    """The issue's target: the two-link as shipped (10% model error), calibrated with noise."""
+    out, _ = two_link_calibration
+    setup = load_setup(CONFIG, [f"model.calibration={out}"])
+    _, s = run(setup)
+    assert s["payload_error_rms"] <= 0.05, s["payload_error_rms"]
+    assert s["disturbance_error_rms"][0] <= 0.3, s["disturbance_error_rms"]
+    assert max(s["tracking_max"]) <= 1e-3, s["tracking_max"]
+    assert s["model"].startswith("calibrated")
+    _, before = run(load_setup(CONFIG))
+    assert before["payload_error_rms"] > 1.0  # the uncalibrated run, for comparison
+
+
+def test_from_a_csv_log(two_link_calibration, tmp_path):
+    """Recorded data (here the excitation of a run, written as a robot would log it)."""
+    setup = load_setup(CONFIG, [*NOISE, "sim.duration=12", "identifier.enabled=false",
+                                "reference.q=['-0.5 + 0.6*sin(1.3*t) + 0.3*sin(3.1*t)', "
+                                "'0.5*sin(1.7*t + 1) + 0.4*sin(4.3*t)']",
+                                "reference.check_limits=false", "plant.payload_mass=0",
+                                "plant.disturbance=['0']"])  # fmt: skip
+    result = setup.closed_loop().run()
+    log = result.log
+    rows = ["t,q_joint1,q_joint2,tau_joint1,tau_joint2"]
+    for k in range(len(log["t"])):
+        q, u = log["q_meas"][k], log["u"][k]
+        rows.append(",".join(repr(float(x)) for x in (log["t"][k], q[0], q[1], u[0], u[1])))
+    path = tmp_path / "robot.csv"
+    path.write_text("\n".join(rows) + "\n")
+    summary = calibrate(CONFIG, tmp_path / "out", from_log=path, echo=lambda s: None,
+                        progress=False)  # fmt: skip
+    assert "validation_residual_rms_plant" not in summary  # no simulation: no floor
+    assert np.all(np.array(summary["validation_residual_rms_calibrated"])
+                  < 0.2 * np.array(summary["validation_residual_rms_nominal"]))  # fmt: skip
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,q_a,q_b,tau_a,tau_b\n0,0,0,0,0\n0.001,0,0,0,0\n0.002,0,0,0,0\n")
+    with pytest.raises(ConfigError, match=r"do not match the robot: missing q_joint1"):
+        calibrate(CONFIG, tmp_path / "out2", from_log=bad, echo=lambda s: None, progress=False)
+
+
+def test_an_excitation_that_cannot_be_well_conditioned_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match=r"condition number of .* calibration\.max_condition"):
+        calibrate(CONFIG, tmp_path / "c", ["calibration.max_condition=1.01",
+                                           "calibration.candidates=2"],
+                  echo=lambda s: None, progress=False)  # fmt: skip
+
+
+def test_a_missing_calibration_folder_is_named(tmp_path):
+    with pytest.raises(ConfigError, match=r"model\.calibration: .* is not a calibration folder"):
+        load_setup(CONFIG, [f"model.calibration={tmp_path}"])
+
+
+def test_another_nominal_urdf(tmp_path):
+    text = (REPO / "urdf" / "two_link.urdf").read_text().replace('value="12.16"', 'value="13"')
+    (tmp_path / "cad.urdf").write_text(text)
+    setup = load_setup(CONFIG, [f"model.urdf={tmp_path / 'cad.urdf'}", "model.error=0"])
+    assert setup.controller_model.model.inertias[1].mass == pytest.approx(13.0)
+    assert setup.plant.model.model.inertias[1].mass == pytest.approx(12.16)
