@@ -255,6 +255,40 @@ def main(out: str = "docs/claims.md") -> None:
         "",
     ]
 
+    # 8 (written after 7). calibration --------------------------------------------------------
+    import tempfile
+
+    from smc_pin.calibration import calibrate
+
+    calibrated_lines = [
+        "## 8. Calibrated first: the same scheme with the robot identified",
+        "",
+        "`smc-pin calibrate` (a 20 s optimised excitation on the plant, the noise below during "
+        "it), then the shipped config with `model.calibration`. *noise*: during the calibration.",
+        "",
+        "| robot | model error | calibration | tracking_max (rad) | payload_error_rms "
+        "| disturbance_error_rms (N·m) |",
+        "|---|---|---|---|---|---|",
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for robot, config, err in (("two-link", "two_link.yaml", 0.1), ("UR5", "ur5.yaml", 0.1)):
+            for cond, extra in CONDITIONS.items():
+                folder = Path(tmp) / f"{robot}-{cond}"
+                calibrate(REPO / "configs" / config, folder, [f"model.error={err}", *extra],
+                          echo=lambda _: None, progress=False)  # fmt: skip
+                for label, over in (("none", []), (cond, [f"model.calibration={folder}"])):
+                    if label == "none" and cond == "noise":
+                        continue
+                    log, s = simulate(config, f"model.error={err}", *over, paper=False)
+                    m_mean = float(np.mean(log["p_true"][log["t"] >= 2.0, 0]))
+                    calibrated_lines.append(
+                        f"| {robot} | {int(err * 100)}% | {label} | {fmt(max(s['tracking_max']))} "
+                        f"| {fmt(100 * s['payload_error_rms'] / m_mean, 2)}% "
+                        f"| {fmt(max(s['disturbance_error_rms']))} |"
+                    )
+    calibrated_lines += ["", "Each config as shipped otherwise (the two-link: eq. (32); the UR5: "
+                         "the momentum identifier with the residual).", ""]  # fmt: skip
+
     # 7. every controller on every shipped config -------------------------------------------
     from smc_pin.compare import compare
     from smc_pin.config import CONTROLLER_TYPES
@@ -287,6 +321,7 @@ def main(out: str = "docs/claims.md") -> None:
         "",
     ]
 
+    lines += calibrated_lines
     lines += [
         f"_Run on {platform.machine()}, Python {platform.python_version()}, in "
         f"{time.perf_counter() - start:.0f} s._",
