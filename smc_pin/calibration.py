@@ -40,6 +40,7 @@ from smc_pin.dynamics.parameters import (
     armature_of,
     body_problems,
     clip_noise,
+    com_inertia,
     fit,
     layout,
     make_physical,
@@ -386,11 +387,8 @@ def _bodies(params: Array, lay: Layout) -> list[dict[str, Any]]:
     out = []
     for b, joint in enumerate(lay.bodies):
         p = params[10 * b : 10 * b + 10]
-        m = float(p[0])
+        m, I_c = com_inertia(p)
         c = (p[1:4] / m) if m > 0 else np.zeros(3)
-        ixx, ixy, iyy, ixz, iyz, izz = p[4:]
-        I_o = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        I_c = I_o - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
         out.append({"joint": joint, "mass": m, "com": c.tolist(),
                     "inertia": [[float(x) for x in row] for row in I_c]})  # fmt: skip
     return out

@@ -163,23 +163,20 @@ def body_problems(params: Array, lay: Layout) -> list[str]:
             problems.append(f"{names[i]} = {params[i]:.4g} (negative)")
     for b, name in enumerate(lay.bodies):
         p = params[10 * b : 10 * b + 10]
-        m = p[0]
+        m, I_com = com_inertia(p)
         if m < 0:
             problems.append(f"the body of joint {name!r}: mass {m:.4g} kg")
             continue
         if m == 0:
             continue
-        c = p[1:4] / m
-        ixx, ixy, iyy, ixz, iyz, izz = p[4:]
-        I_origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        I_com = I_origin - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
         problem = inertia_problem(I_com)
         if problem:
             problems.append(f"the body of joint {name!r}: its inertia {problem}")
     return problems
 
 
-def _com_inertia(p: Array) -> tuple[float, Array]:
+def com_inertia(p: Array) -> tuple[float, Array]:
+    """A body's mass and its rotational inertia about its COM, from its ten parameters."""
     m = float(p[0])
     c = p[1:4] / m if m > 0 else np.zeros(3)
     ixx, ixy, iyy, ixz, iyz, izz = p[4:]
@@ -192,7 +189,7 @@ def _slack(params: Array, lay: Layout) -> Array:
     triangle slacks a + b − c (≥ 0 for a physical body)."""
     out = []
     for b in range(len(lay.bodies)):
-        m, I_c = _com_inertia(params[10 * b : 10 * b + 10])
+        m, I_c = com_inertia(params[10 * b : 10 * b + 10])
         if m <= 0:
             out.append(m)
             continue
@@ -226,7 +223,7 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
         p = params + N @ z
         out = []
         for b in range(len(lay.bodies)):
-            m, I_c = _com_inertia(p[10 * b : 10 * b + 10])
+            m, I_c = com_inertia(p[10 * b : 10 * b + 10])
             e = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
             out += [m, e[0], e[0] + e[1] - e[2]]
         return np.array(out) - 2 * margin
