@@ -333,9 +333,13 @@ class RobotModel:
             raise ValueError(
                 f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
             )
-        self.model.inertias[self._payload_joint] = inertia_from_parameters(
-            self._base_params + m_p * self._unit_params
-        )
+        params = self._base_params + m_p * self._unit_params
+        # a massless body (no payload on a massless link) has no COM: Pinocchio's conversion
+        # would give NaN; inertia_from_parameters handles it (the common case without its call)
+        self.model.inertias[self._payload_joint] = (
+            pin.Inertia.FromDynamicParameters(params) if params[0] > 0
+            else inertia_from_parameters(params)
+        )  # fmt: skip
         self._m_p = m_p
 
     # -- dynamics ----------------------------------------------------------------------------
