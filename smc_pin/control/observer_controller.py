@@ -165,6 +165,7 @@ class ObserverController:
         "events",
         "residual_torque",
         "_momentum",
+        "_momentum_path",
         "_applied_prev",
         "event",
     )
@@ -238,6 +239,7 @@ class ObserverController:
         )  # fmt: skip
         self.residual_torque = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
+        self._momentum_path = self._momentum or residual is not None
         self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self._applied_prev = np.zeros(n)
         self.t0 = 0.0
@@ -401,20 +403,22 @@ class ObserverController:
             if velocity is None:
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
-        u_prev = self._applied_prev  # the torque held over [t_{k−1}, t_k]
-        if self._momentum:  # sample k's velocity and u[k−1]: known before u[k], which uses them
-            p_hat = identifier.step(q, v_c, None, u_prev)  # type: ignore[union-attr]
-            self.well_conditioned = identifier.last_well_conditioned  # type: ignore[union-attr]
-            self.feedback.step(p_hat, T)
-            self.observer_feedback.step(p_hat, T)
-        p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         r = self.residual_torque
-        if self.residual is not None:
-            # what the identifier's estimate leaves unexplained (beside a self-adapting
-            # controller too: measured against its own estimate, the residual and the
-            # adaptation integrate the same error and drift apart)
-            p_res = p_ctrl if self.identifier is not None or not self._adaptive else self.p_hat
-            r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res).copy()
+        if self._momentum_path:  # sample k's velocity and u[k−1]: known before u[k]
+            u_prev = self._applied_prev  # the torque held over [t_{k−1}, t_k]
+            if self._momentum:
+                p_hat = identifier.step(q, v_c, None, u_prev)  # type: ignore[union-attr]
+                self.well_conditioned = identifier.last_well_conditioned  # type: ignore[union-attr]
+                self.feedback.step(p_hat, T)
+                self.observer_feedback.step(p_hat, T)
+            if self.residual is not None:
+                # what the identifier's estimate leaves unexplained (beside a self-adapting
+                # controller too: measured against its own estimate, the residual and the
+                # adaptation integrate the same error and drift apart)
+                p_res = (self.feedback.value if identifier is not None or not self._adaptive
+                         else self.p_hat)  # fmt: skip
+                r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res).copy()
+        p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
             y, dy, ddy = self._ref

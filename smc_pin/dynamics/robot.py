@@ -335,10 +335,11 @@ class RobotModel:
             )
         params = self._base_params + m_p * self._unit_params
         # a massless body (no payload on a massless link) has no COM: Pinocchio's conversion
-        # would give NaN; inertia_from_parameters handles it (the common case without its call)
+        # would give NaN; inertia_from_parameters handles it, needed at m_p = 0 only (a
+        # payload of positive mass makes the body massive; the common case needs no test)
         self.model.inertias[self._payload_joint] = (
-            pin.Inertia.FromDynamicParameters(params) if params[0] > 0
-            else inertia_from_parameters(params)
+            inertia_from_parameters(params) if m_p == 0.0
+            else pin.Inertia.FromDynamicParameters(params)
         )  # fmt: skip
         self._m_p = m_p
 

@@ -23,7 +23,6 @@ from smc_pin.sim.plants import Scenario, StageSignals
 def rk4_step(
     fd: Callable[[Array, Array, Array, float], Array],
     F: Array,
-    dry: Callable[[Array], Array] | None,
     q: Array,
     v: Array,
     tau: Array,
@@ -31,7 +30,7 @@ def rk4_step(
     m_p: tuple[float, float, float],
     ext: tuple[Array, Array, Array],
 ) -> tuple[Array, Array]:
-    """One RK4 step of q̈ = fd(q, q̇, τ + B_d d − F q̇ − dry(q̇), m_p); m_p/ext at t, t + h/2, t + h.
+    """One RK4 step of q̈ = fd(q, q̇, τ + B_d d − F q̇, m_p); m_p/ext at t, t + h/2, t + h.
 
     The increments are taken on the velocity alone (k_q of a stage is the v of the stage before),
     which is the same RK4 with half the array arithmetic; and since v2 + v3 = 2v + (h/2)(a1 + a2)
@@ -39,20 +38,30 @@ def rk4_step(
     """
     u1 = tau + ext[1]
     half = 0.5 * h
-    t1, t4 = tau + ext[0] - F * v, tau + ext[2]
-    if dry is not None:
-        t1 = t1 - dry(v)
-    a1 = fd(q, v, t1, m_p[0])
+    a1 = fd(q, v, tau + ext[0] - F * v, m_p[0])
     v2 = v + half * a1
-    a2 = fd(q + half * v, v2, u1 - F * v2 if dry is None else u1 - F * v2 - dry(v2), m_p[1])
+    a2 = fd(q + half * v, v2, u1 - F * v2, m_p[1])
     v3 = v + half * a2
-    a3 = fd(q + half * v2, v3, u1 - F * v3 if dry is None else u1 - F * v3 - dry(v3), m_p[1])
+    a3 = fd(q + half * v2, v3, u1 - F * v3, m_p[1])
     v4 = v + h * a3
-    a4 = fd(q + h * v3, v4, t4 - F * v4 if dry is None else t4 - F * v4 - dry(v4), m_p[2])
+    a4 = fd(q + h * v3, v4, tau + ext[2] - F * v4, m_p[2])
     a23 = a2 + a3
     q_next = q + h * (v + (h / 6.0) * (a1 + a23))
     v_next = v + (h / 6.0) * (a1 + 2.0 * a23 + a4)
     return q_next, v_next
+
+
+def with_dry_friction(
+    fd: Callable[[Array, Array, Array, float], Array], dry: Callable[[Array], Array]
+) -> Callable[[Array, Array, Array, float], Array]:
+    """``fd`` with the dry friction torque taken off the torque: the RK4 step above then
+    integrates it too (a separate wrapper, so that the plant without dry friction, the
+    common case, pays nothing for it)."""
+
+    def forward(q: Array, v: Array, tau: Array, m_p: float) -> Array:
+        return fd(q, v, tau - dry(v), m_p)
+
+    return forward
 
 
 class PinocchioPlant:
@@ -96,6 +105,9 @@ class PinocchioPlant:
         self.dry: Callable[[Array], Array] | None = (
             (lambda v: Fc * np.tanh(v / vs)) if self.coulomb.any() else None
         )
+        self._forward = (
+            with_dry_friction(model.forward_dynamics, self.dry) if self.dry is not None else None
+        )
         self.q = np.zeros(self.nv)
         self.v = np.zeros(self.nv)
         self.t0, self.k = 0.0, 0
@@ -121,12 +133,16 @@ class PinocchioPlant:
         else:
             off = stages.load(base, base + 2 * sub)
         m, ext, h = stages.mass, stages.torque, self.h
-        fd, F, dry = self.model.forward_dynamics, self.model.friction, self.dry
+        # the model's method looked up here (not kept): a wrapper on it (the bench counts the
+        # calls) must see them
+        model = self.model
+        fd = model.forward_dynamics if self.dry is None else self._forward
+        F = model.friction
         q, v = self.q, self.v
         for j in range(sub):
             i = off + 2 * j
             q, v = rk4_step(
-                fd, F, dry, q, v, u, h, (m[i], m[i + 1], m[i + 2]),
+                fd, F, q, v, u, h, (m[i], m[i + 1], m[i + 2]),
                 (ext[i], ext[i + 1], ext[i + 2]),
             )  # fmt: skip
         self.q, self.v = q, v
