@@ -9,6 +9,7 @@ import pytest
 from smc_pin.builders import load_setup
 from smc_pin.dynamics import load_robot
 from smc_pin.errors import ConfigError
+from smc_pin.runner import run
 from smc_pin.sim.plants import Plant, Scenario
 from smc_pin.sim.plants.mujoco import MuJoCoPlant, compile_robot
 from smc_pin.sim.plants.pinocchio import PinocchioPlant
@@ -176,3 +177,22 @@ def test_shipped_mujoco_config_has_its_unmodelled_effects():
     plant = setup.plant
     assert np.all(plant.armature > 0) and np.all(plant.frictionloss > 0) and plant.joint_limits
     assert not np.any(setup.controller_model.coulomb_friction)  # the model knows none of it
+
+
+def test_the_models_dry_friction_is_compensated(tmp_path):
+    """A URDF with dry friction: the plant applies it and the controller's model (the same
+    URDF) compensates it; a nominal URDF without it tracks worse."""
+    with_friction = ROTATED.replace('<axis xyz="0 1 0"/>',
+                                    '<axis xyz="0 1 0"/><dynamics friction="2.0"/>')  # fmt: skip
+    (tmp_path / "arm.urdf").write_text(with_friction)
+    (tmp_path / "nominal.urdf").write_text(ROTATED)
+    data = {
+        "robot": {"urdf": str(tmp_path / "arm.urdf"), "payload_frame": "tool"},
+        "reference": {"q": ["0.3*sin(2*t)", "0.2*sin(3*t)"]},
+        "identifier": {"enabled": False},
+        "sim": {"duration": 3.0},
+        "metrics": {"after": 1.0},
+    }
+    compensated = run(load_setup(data))[1]
+    blind = run(load_setup({**data, "model": {"urdf": str(tmp_path / "nominal.urdf")}}))[1]
+    assert max(compensated["tracking_max"]) < 0.5 * max(blind["tracking_max"])

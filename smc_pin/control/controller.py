@@ -20,7 +20,12 @@ from __future__ import annotations
 import numpy as np
 
 from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import (
+    Array,
+    DynamicsModel,
+    dry_friction_of,
+    dry_friction_torque,
+)
 
 
 class SlidingModeController:
@@ -66,6 +71,7 @@ class SlidingModeController:
         )
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.disturbance_feedforward = disturbance_feedforward
+        self._dry = dry_friction_of(model)
         self.eta0 = np.zeros(n)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
@@ -107,6 +113,8 @@ class SlidingModeController:
         """
         a_des = self.desired_acceleration(q, dq_hat, y_r, dy_r, ddy_r)
         u = self.model.inverse_dynamics(q, dq_hat, a_des, m_p) + self.model.friction * dq_hat
+        if self._dry is not None:  # the model's dry friction, compensated (smooth)
+            u = u + dry_friction_torque(self._dry, dq_hat)
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input @ d
         if self.adaptive:  # eq. (15)

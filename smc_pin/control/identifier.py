@@ -36,7 +36,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.small_linalg import cholesky_solve, equilibrated_rcond
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import (
+    Array,
+    DynamicsModel,
+    dry_friction_of,
+    dry_friction_torque,
+)
 
 
 class ProjectedEstimate:
@@ -93,6 +98,7 @@ class ProjectedIdentifier(ProjectedEstimate):
         self.p_hat = self.p0.copy()
         self.min_rcond = float(min_rcond)
         self.min_column_norm = float(min_column_norm)
+        self._dry = dry_friction_of(model)
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
         # [Φ | ω] in one column-major buffer: the columns written each sample are contiguous, the
@@ -118,6 +124,8 @@ class ProjectedIdentifier(ProjectedEstimate):
         # ω = u − τ(0) − F x̂2
         np.subtract(u, tau0, out=omega)
         omega -= self.model.friction * dq_hat
+        if self._dry is not None:
+            omega -= dry_friction_torque(self._dry, dq_hat)
         return phi, omega
 
     def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:

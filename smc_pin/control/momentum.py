@@ -34,7 +34,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.identifier import ProjectedEstimate, estimate_layout
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import (
+    Array,
+    DynamicsModel,
+    dry_friction_of,
+    dry_friction_torque,
+)
 
 
 class MomentumRegression:
@@ -51,6 +56,7 @@ class MomentumRegression:
         self.period = float(period)
         self.tau = float(tau)
         self.alpha = 1.0 - math.exp(-self.period / self.tau)
+        self._dry = dry_friction_of(model)
         self.n = model.nv
         self.reset()
 
@@ -66,6 +72,8 @@ class MomentumRegression:
         """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
         p1, p2, f1, f2 = self.model.momentum_affine(q, v)
         f1 = f1 - self.model.friction * v
+        if self._dry is not None:
+            f1 = f1 - dry_friction_torque(self._dry, v)
         prev, self._prev = self._prev, (p1, p2, f1, f2)
         if prev is None:
             return False

@@ -24,7 +24,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import (
+    Array,
+    DynamicsModel,
+    dry_friction_of,
+    dry_friction_torque,
+)
 
 
 class SlidingObserver:
@@ -71,6 +76,7 @@ class SlidingObserver:
         )
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.use_disturbance = use_disturbance
+        self._dry = dry_friction_of(model)
         self.x_hat = np.zeros((2, n))
         self.theta = np.zeros((2, n))
 
@@ -116,6 +122,8 @@ class SlidingObserver:
         s_o = q - x_hat[0]  # = −S_o: the gains below enter with their signs folded in
         switch = np.tanh(self.k * s_o)  # = −tanh(k_o S_o)
         tau = u - self.model.friction * dq_hat
+        if self._dry is not None:
+            tau = tau - dry_friction_torque(self._dry, dq_hat)
         if self.use_disturbance:
             tau = tau + self.disturbance_input @ d
         model_acc = self.model.forward_dynamics(q, dq_hat, tau, m_p)

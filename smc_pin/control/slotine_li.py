@@ -17,7 +17,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.gains import GainLike, diag_gain
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import (
+    Array,
+    DynamicsModel,
+    dry_friction_of,
+    dry_friction_torque,
+)
 
 
 class SlotineLi:
@@ -55,6 +60,7 @@ class SlotineLi:
         self.p_hat = self.p0.copy()
         self.p_min = np.asarray(p_min, dtype=np.float64)
         self.p_max = np.asarray(p_max, dtype=np.float64)
+        self._dry = dry_friction_of(model)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
 
@@ -91,6 +97,8 @@ class SlotineLi:
         tau_1 = tau_1 + model.coriolis(q, dq, m_hat + 1.0) @ v_r
         y_m = tau_1 - tau_m  # H2 a_r + C2 v_r + G2 (affine in m_p)
         u = tau_m + model.friction * dq - self.disturbance_input @ d_hat - self.kd * s
+        if self._dry is not None:
+            u = u + dry_friction_torque(self._dry, dq)
         regressor = np.column_stack([y_m, -self.disturbance_input])
         p = self.p_hat - dt * self.gamma * (regressor.T @ s)
         self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)

@@ -77,3 +77,23 @@ class DynamicsModel(Protocol):
     def payload_split(self, q: Array, v: Array) -> PayloadSplit: ...
 
     def perturbed(self, error: float, seed: int | None = None) -> DynamicsModel: ...
+
+
+#: rad/s (or m/s): the velocity scale of the smooth dry friction F_c tanh(q̇ / v_s) that the
+#: algorithms compensate when a model has dry friction (a calibrated one, or a URDF's
+#: ``friction``)
+DRY_FRICTION_VELOCITY = 0.01
+
+
+def dry_friction_of(model: object) -> Array | None:
+    """The model's dry (Coulomb) friction per joint, or None when it has none (the algorithms
+    then skip the term: the common case pays one test)."""
+    fc = getattr(model, "coulomb_friction", None)
+    if fc is None or not np.any(fc):
+        return None
+    return np.asarray(fc, dtype=np.float64)
+
+
+def dry_friction_torque(fc: Array, v: Array) -> Array:
+    """F_c tanh(q̇ / v_s): the smooth dry friction torque at the velocity ``v``."""
+    return fc * np.tanh(v / DRY_FRICTION_VELOCITY)
