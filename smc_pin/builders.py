@@ -161,8 +161,7 @@ def resolved_urdf(cfg: Config, base_dir: Path) -> str:
 
 def calibration_folder(value: str, base_dir: Path) -> Path:
     """The folder ``model.calibration`` names (it may name its calibration.yaml)."""
-    path = _expand_user(Path(value))
-    path = path if path.is_absolute() else base_dir / path
+    path = Path(_resolve_path(value, base_dir))
     folder = path.parent if path.suffix in (".yaml", ".yml") else path
     for name in ("calibration.yaml", "calibrated.urdf"):
         if not (folder / name).is_file():
@@ -189,39 +188,40 @@ def calibrated_model(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotMod
             f"model.calibration: {folder} calibrates the joints {', '.join(joints)}, not "
             f"{robot.name}'s ({', '.join(robot.joint_names)})"
         )
-    rc = cfg.robot
-    try:
-        model = load_robot(
-            folder / "calibrated.urdf", payload_frame=rc.payload_frame, payload_com=rc.payload_com,
-            payload_inertia=rc.payload_inertia, package_dirs=robot.package_dirs,
-            locked_joints=rc.locked_joints, torque_limit=rc.torque_limit,
-        )  # fmt: skip
-    except (RobotLoadError, FrameError) as exc:
-        raise ConfigError(f"model.calibration: {exc}") from None
+    # its friction is the fitted one (the URDF's <dynamics>), not robot.friction
+    model = _twin_robot(cfg, robot, folder / "calibrated.urdf", "model.calibration", None)
     for i, name in enumerate(model.joint_names):
         model.model.armature[model.model.joints[i + 1].idx_v] = float(joints[name]["armature"])
     model.calibration = str(folder)  # type: ignore[attr-defined]
     return model
 
 
-def other_urdf(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotModel:
-    """``model.urdf``: the controller's nominal from another URDF of the same robot."""
+def _twin_robot(
+    cfg: Config, robot: RobotModel, source: str | Path, key: str, friction: Any
+) -> RobotModel:
+    """Another URDF of the config's robot, loaded with its payload, locked joints and torque
+    limits; errors name ``key``, and its joints must be the robot's."""
     rc = cfg.robot
     try:
         model = load_robot(
-            _resolve_path(str(cfg.model.urdf), base_dir), payload_frame=rc.payload_frame,
-            payload_com=rc.payload_com, payload_inertia=rc.payload_inertia,
-            package_dirs=robot.package_dirs, locked_joints=rc.locked_joints,
-            friction=rc.friction, torque_limit=rc.torque_limit,
+            source, payload_frame=rc.payload_frame, payload_com=rc.payload_com,
+            payload_inertia=rc.payload_inertia, package_dirs=robot.package_dirs,
+            locked_joints=rc.locked_joints, friction=friction, torque_limit=rc.torque_limit,
         )  # fmt: skip
     except (RobotLoadError, FrameError) as exc:
-        raise ConfigError(f"model.urdf: {exc}") from None
+        raise ConfigError(f"{key}: {exc}") from None
     if model.joint_names != robot.joint_names:
         raise ConfigError(
-            f"model.urdf: its joints ({', '.join(model.joint_names)}) are not the robot's "
+            f"{key}: its joints ({', '.join(model.joint_names)}) are not the robot's "
             f"({', '.join(robot.joint_names)})"
         )
     return model
+
+
+def other_urdf(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotModel:
+    """``model.urdf``: the controller's nominal from another URDF of the same robot."""
+    source = _resolve_path(str(cfg.model.urdf), base_dir)
+    return _twin_robot(cfg, robot, source, "model.urdf", cfg.robot.friction)
 
 
 def build_models(

@@ -49,7 +49,10 @@ class MomentumRegression:
     first sample after a reset (there is no previous one yet).
     """
 
-    def __init__(self, model: DynamicsModel, *, period: float, tau: float) -> None:
+    def __init__(
+        self, model: DynamicsModel, *, period: float, tau: float, filtered: bool = True
+    ) -> None:
+        self.filtered = filtered  # False: the raw y, φ only (the residual needs no filter)
         if not tau > 0:
             raise ValueError(f"momentum tau must be positive, got {tau}")
         self.model = model
@@ -82,6 +85,8 @@ class MomentumRegression:
         self.y = (p1 - q1) / T - u_prev - 0.5 * (g1 + f1)
         self.phi_m = (q2 - p2) / T + 0.5 * (g2 + f2)
         self.valid = True
+        if not self.filtered:
+            return True
         if self.y_f is None or self.phi_m_f is None:  # start the filters on the first values
             self.y_f, self.phi_m_f = self.y.copy(), self.phi_m.copy()
         else:
@@ -175,7 +180,9 @@ class MomentumResidual:
         self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
         # shared with a MomentumIdentifier when there is one (its step advances it)
         self.shared = regression is not None
-        self.regression = regression or MomentumRegression(model, period=period, tau=1.0)
+        self.regression = regression or MomentumRegression(
+            model, period=period, tau=1.0, filtered=False
+        )
         self.r = np.zeros(model.nv)
 
     def reset(self) -> None:

@@ -94,6 +94,6 @@ def dry_friction_of(model: object) -> Array | None:
     return np.asarray(fc, dtype=np.float64)
 
 
-def dry_friction_torque(fc: Array, v: Array) -> Array:
+def dry_friction_torque(fc: Array, v: Array, v_s: float = DRY_FRICTION_VELOCITY) -> Array:
     """F_c tanh(q̇ / v_s): the smooth dry friction torque at the velocity ``v``."""
-    return fc * np.tanh(v / DRY_FRICTION_VELOCITY)
+    return fc * np.tanh(v / v_s)

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.dynamics.interface import Array, DynamicsModel, dry_friction_torque
 from smc_pin.sim.plants import Scenario, StageSignals
 
 
@@ -103,7 +103,7 @@ class PinocchioPlant:
         self.coulomb_velocity = float(coulomb_velocity)
         Fc, vs = self.coulomb, self.coulomb_velocity
         self.dry: Callable[[Array], Array] | None = (
-            (lambda v: Fc * np.tanh(v / vs)) if self.coulomb.any() else None
+            (lambda v: dry_friction_torque(Fc, v, vs)) if self.coulomb.any() else None
         )
         self._forward = (
             with_dry_friction(model.forward_dynamics, self.dry) if self.dry is not None else None
