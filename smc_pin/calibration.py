@@ -8,13 +8,17 @@ unbiased.
 2. Run it on the config's plant (any engine) with the payload fixed at
    ``calibration.payload_mass`` and no disturbance, tracked by computed torque on the nominal
    model, with the config's sensor (noise, quantisation): or read a recorded log instead.
-3. From what a robot gives, measured q and applied torque: a zero-phase low-pass of both,
-   velocities and accelerations by central differences, the edges dropped; the held torque
-   u[k] (over [t_k, t_{k+1}]) taken at t_k as (u[k−1] + u[k]) / 2; the known payload's torque
+3. From what a robot gives, measured q and applied torque: a zero-phase low-pass of q,
+   velocities and accelerations at the sample instants (differences corrected to O(T⁴)), the
+   regressor at every sample, then the same low-pass on both sides of τ = Y π (the held torque
+   u[k] over [t_k, t_{k+1}] is exactly (u[k−1] + u[k]) / 2 as a triangle average around t_k,
+   and the regressor is turned into that average too); the edges dropped, a joint's equations
+   near rest left out (dry friction there is not F_c sign(q̇)), the known payload's torque
    subtracted.
 4. Fit the parameters (:mod:`smc_pin.dynamics.parameters`): inertial, viscous and dry friction,
    armature when asked; the minimum-norm correction of the nominal within what the data
-   identify; each fitted body checked for physical consistency.
+   identify, each joint's equations weighted by its residual; each fitted body checked for
+   physical consistency.
 5. Validate on a second excitation (another draw) not used for fitting: the torque residual of
    the nominal, the calibrated and (in simulation) the plant's own parameters, the last being the
    floor that the sensor noise sets.
@@ -25,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +50,7 @@ from smc_pin.dynamics.parameters import (
     layout,
     make_physical,
     nominal_parameters,
+    per_joint_rms,
     regressor,
 )
 from smc_pin.dynamics.robot import RobotModel
@@ -53,6 +59,7 @@ from smc_pin.output.files import write_atomic, write_text_atomic
 
 EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
 DECIMATE = 2  # every second sample into the regression
+REST_WINDOW = 1.5  # filter time constants (1 / filter_hz) around a near-rest moment left out
 
 
 # -- the excitation -------------------------------------------------------------------------------
@@ -176,8 +183,41 @@ def measurements_of_csv(path: Path, joint_names: Sequence[str]) -> tuple[Array, 
     return data[:, 0], data[:, 1 : 1 + n], data[:, 1 + n :]
 
 
-def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> tuple[Array, Array, Array, Array]:
-    """Filtered q, q̇, q̈ and torque at the samples, the edges dropped (zero-phase filters)."""
+@dataclass(frozen=True)
+class Samples:
+    """Measurements at every sample, ready for the regressor (see :func:`prepare`)."""
+
+    q: Array  # (N, n) low-passed positions
+    v: Array  # (N, n) velocities at the sample instants
+    a: Array  # (N, n) accelerations at the sample instants
+    tau: Array  # (N, n) the triangle average of the held torque around each sample
+    period: float
+    filter_hz: float
+    lowpass: tuple[Array, Array]  # the zero-phase filter's (b, a)
+
+
+def second_difference(x: Array, T: float) -> Array:
+    """(x[k+1] − 2 x[k] + x[k−1]) / T² along axis 0, the end values repeated."""
+    out = np.empty_like(x)
+    out[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / T**2
+    out[0], out[-1] = out[1], out[-2]
+    return out
+
+
+def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> Samples:
+    """Velocities, accelerations and torques at the sample instants, from measured q and the
+    torque u[k] held over [t_k, t_{k+1}].
+
+    With a held torque, what the samples give exactly are averages over the two periods
+    around t_k with triangular weights: (u[k−1] + u[k]) / 2 of the applied torque, and the
+    second difference of q of the acceleration. Central differences, the usual choice, are off
+    by O(T²) (q̇ by T²/6 q⃛, the triangle by T²/12 of each signal's second derivative); the error
+    is tiny (1e-7 of a UR5 shoulder's torque at 1 kHz) but systematic, and least squares
+    absorbs it into the parameters, where a light wrist pays for it on any other trajectory. So
+    q̇ and q̈ are corrected here to the sample instants (to O(T⁴), the corrections taken on the
+    low-passed signals), and :func:`stack` turns the regressor into the matching triangle
+    average.
+    """
     from scipy.signal import butter, filtfilt
 
     if len(t) < 10:
@@ -190,32 +230,68 @@ def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> tuple[Array, Arra
         raise ConfigError(f"calibration.filter_hz: {filter_hz:g} Hz is not below {nyquist:g} Hz")
     b, a = butter(4, filter_hz / nyquist)
     qf = filtfilt(b, a, q, axis=0)
-    tau = np.vstack([u[:1], 0.5 * (u[:-1] + u[1:])])  # the held torque, at the sample times
-    tf = filtfilt(b, a, tau, axis=0)
-    v = np.gradient(qf, T, axis=0)
-    acc = np.gradient(v, T, axis=0)
-    edge = int(round(EDGE_S / T))
-    keep = slice(edge, len(t) - edge, DECIMATE)
-    if len(range(*keep.indices(len(t)))) < 10:
-        raise ConfigError(f"calibration: the log is too short ({t[-1] - t[0]:.3g} s)")
-    return qf[keep], v[keep], acc[keep], tf[keep]
+    v = np.gradient(qf, T, axis=0)  # the mean of q̇ over [t_k − T, t_k + T]: q̇ + T²/6 q⃛
+    v -= T**2 / 6.0 * second_difference(filtfilt(b, a, v, axis=0), T)
+    acc = second_difference(qf, T)  # the triangle average of q̈: q̈ + T²/12 q⁗
+    acc -= T**2 / 12.0 * second_difference(filtfilt(b, a, acc, axis=0), T)
+    tau = np.vstack([u[:1], 0.5 * (u[:-1] + u[1:])])  # exactly the triangle average
+    return Samples(qf, v, acc, tau, T, filter_hz, (b, a))
+
+
+def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 512) -> Array:
+    """The zero-phase low-pass of every column of ``x`` (N × m, in place, a chunk of columns at
+    a time); ``triangle``: then turned into the triangle average around each sample,
+    x + T²/12 ẍ."""
+    from scipy.signal import filtfilt
+
+    b, a = s.lowpass
+    for j in range(0, x.shape[1], chunk):
+        block = filtfilt(b, a, x[:, j : j + chunk], axis=0)
+        if triangle:
+            block += s.period**2 / 12.0 * second_difference(block, s.period)
+        x[:, j : j + chunk] = block
+    return x
 
 
 def stack(
-    model: RobotModel, q: Array, v: Array, a: Array, tau: Array, payload_mass: float,
-    armature: bool,
-) -> tuple[Array, Array]:  # fmt: skip
-    """The stacked regressor and the torques of the links (the known payload's taken off)."""
-    rows, taus = [], []
-    for k in range(len(q)):
-        rows.append(regressor(model, q[k], v[k], a[k], armature))
-        payload = model.inverse_dynamics_affine(q[k], v[k], a[k])[1] if payload_mass else 0.0
-        taus.append(tau[k] - payload_mass * payload)
-    return np.vstack(rows), np.concatenate(taus)
+    model: RobotModel, s: Samples, payload_mass: float, armature: bool, min_velocity: float = 0.0
+) -> tuple[Array, Array, Array]:
+    """The stacked regressor, the torques of the links (the known payload's taken off) and
+    which equations to fit.
+
+    The regressor is computed at every sample and filtered like the torque (both sides of
+    τ = Y π through the same linear filter: the equation survives), then the edges are dropped
+    and every ``DECIMATE``-th sample kept. A joint's equation is left out of the fit
+    (``used`` False) within ``REST_WINDOW`` filter time constants of a moment it moves slower
+    than ``min_velocity``: near rest, dry friction is not F_c sign(q̇) (it sticks, or a plant
+    smooths it) and the filter spreads the difference over its window."""
+    N, n = s.q.shape
+    size = regressor(model, s.q[0], s.v[0], s.a[0], armature).shape[1]
+    Y = np.empty((N, n * size + (n if payload_mass else 0)))
+    for k in range(N):
+        Y[k, : n * size] = regressor(model, s.q[k], s.v[k], s.a[k], armature).ravel()
+        if payload_mass:
+            Y[k, n * size :] = model.inverse_dynamics_affine(s.q[k], s.v[k], s.a[k])[1]
+    _lowpass(Y, s, triangle=True)  # Y at the instants → the triangle average, as the torque is
+    tau = _lowpass(s.tau.copy(), s)
+    if payload_mass:
+        tau -= payload_mass * Y[:, n * size :]
+    slow = (np.abs(s.v) < min_velocity).astype(np.uint8)
+    if min_velocity > 0:
+        from scipy.ndimage import maximum_filter1d
+
+        width = 2 * int(round(REST_WINDOW / (s.filter_hz * s.period))) + 1
+        slow = maximum_filter1d(slow, size=width, axis=0)
+    edge = int(round(EDGE_S / s.period))
+    keep = slice(edge, N - edge, DECIMATE)
+    if len(range(*keep.indices(N))) < 10:
+        raise ConfigError(f"calibration: the log is too short ({(N - 1) * s.period:.3g} s)")
+    return Y[keep, : n * size].reshape(-1, size), tau[keep].ravel(), slow[keep].ravel() == 0
 
 
-def residual_rms(Y: Array, tau: Array, params: Array, n: int) -> Array:
-    return np.sqrt(np.mean((tau - Y @ params).reshape(-1, n) ** 2, axis=0))
+def residual_rms(data: tuple[Array, Array, Array], params: Array, n: int) -> Array:
+    Y, tau, used = data
+    return per_joint_rms(tau - Y @ params, n, used)
 
 
 # -- the command ---------------------------------------------------------------------------
@@ -295,8 +371,9 @@ def calibrate(
             log = _simulate(config, [*overrides, *excitation_overrides(cfg, expressions, y0[0],
                                                                       dy0[0])])  # fmt: skip
             bar.update(1)
-            q, v, a, tau = prepare(*measurements_of_log(log), cc.filter_hz)
-            datasets[name] = stack(model, q, v, a, tau, cc.payload_mass, cc.armature)
+            samples = prepare(*measurements_of_log(log), cc.filter_hz)
+            datasets[name] = stack(model, samples, cc.payload_mass, cc.armature,
+                                   cc.min_velocity)  # fmt: skip
             bar.update(1)
     else:
         path = Path(from_log)
@@ -313,19 +390,29 @@ def calibrate(
             t, q_m, u = measurements_of_log(log)
         else:
             t, q_m, u = measurements_of_csv(path, robot.joint_names)
-        q, v, a, tau = prepare(t, q_m, u, cc.filter_hz)
-        Y, taus = stack(model, q, v, a, tau, cc.payload_mass, cc.armature)
+        Y, taus, used = stack(model, prepare(t, q_m, u, cc.filter_hz), cc.payload_mass,
+                              cc.armature, cc.min_velocity)  # fmt: skip
         half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
-        datasets = {"fit": (Y[:half], taus[:half]), "validation": (Y[half:], taus[half:])}
+        datasets = {"fit": (Y[:half], taus[:half], used[:half]),
+                    "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
         bar.update(1)
-    Y, taus = datasets["fit"]
+    for name, (_, _, used) in datasets.items():
+        share = used.reshape(-1, robot.nv).mean(axis=0)
+        if np.any(share < 0.1):
+            j = int(np.argmin(share))
+            raise ConfigError(
+                f"calibration: joint {robot.joint_names[j]!r} moves faster than "
+                f"calibration.min_velocity = {cc.min_velocity:g} rad/s in only "
+                f"{100 * share[j]:.0f}% of the {name} data: lower it, or widen the motion"
+            )
+    Y, taus, used = datasets["fit"]
     nominal = nominal_parameters(model, cc.armature)
-    result = fit(Y, taus, nominal, robot.nv)
+    result = fit(Y, taus, nominal, robot.nv, used=used)
     result.parameters = clip_noise(make_physical(result, lay), lay)  # within what data can't see
     problems = body_problems(result.parameters, lay)
     bar.update(1)
     bar.close()
-    Yv, tv = datasets["validation"]
+    validation = datasets["validation"]
     summary: dict[str, Any] = {
         "robot": robot.name,
         "joint_names": robot.joint_names,
@@ -337,14 +424,19 @@ def calibrate(
         "physical_problems": problems,
         "residual_rms_nominal": result.residual_rms_nominal.tolist(),
         "residual_rms_calibrated": result.residual_rms.tolist(),
-        "validation_residual_rms_nominal": residual_rms(Yv, tv, nominal, robot.nv).tolist(),
+        "validation_residual_rms_nominal": residual_rms(validation, nominal, robot.nv).tolist(),
         "validation_residual_rms_calibrated": residual_rms(
-            Yv, tv, result.parameters, robot.nv
+            validation, result.parameters, robot.nv
         ).tolist(),
+        "share_fitted": used.reshape(-1, robot.nv).mean(axis=0).tolist(),
+        "min_velocity": cc.min_velocity,
+        "filter_hz": cc.filter_hz,
     }
     if simulated:
         truth = plant_parameters(cfg, setup, lay)
-        summary["validation_residual_rms_plant"] = residual_rms(Yv, tv, truth, robot.nv).tolist()
+        summary["validation_residual_rms_plant"] = residual_rms(
+            validation, truth, robot.nv
+        ).tolist()
     if problems:
         write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         raise ConfigError(
@@ -354,7 +446,7 @@ def calibrate(
             "a payload; summary.json was written)"
         )
     files = write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
-    files.append(_validation_figure(out_dir, robot, Yv, tv, nominal, result.parameters))
+    files.append(_validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters))
     echo(format_calibration(summary))
     echo(f"results: {out_dir}")
     return summary
@@ -369,6 +461,7 @@ def format_calibration(summary: dict[str, Any]) -> str:
         ("validation_rms_nominal", "validation_residual_rms_nominal"),
         ("validation_rms_calibrated", "validation_residual_rms_calibrated"),
         ("validation_rms_plant", "validation_residual_rms_plant"),
+        ("share_fitted", "share_fitted"),
     ]
     lines = [
         f"{'calibration of ' + summary['robot']:30s}" + "".join(f"{n:>{width + 2}s}" for n in names)
@@ -432,16 +525,19 @@ def write_calibration(
         f"{result.condition_number:.3g}; physically consistent: "
         f"{summary['physically_consistent']}.",
         "", "| joint | " + " | ".join(k.replace("_", " ") for k in summary if k.startswith(
-            ("residual", "validation"))) + " |",
+            ("residual", "validation", "share"))) + " |",
     ]  # fmt: skip
-    keys = [k for k in summary if k.startswith(("residual", "validation"))]
+    keys = [k for k in summary if k.startswith(("residual", "validation", "share"))]
     report.append("|---|" + "---|" * len(keys))
     for i, j in enumerate(robot.joint_names):
         report.append(f"| {j} | " + " | ".join(f"{summary[k][i]:.4g}" for k in keys) + " |")
     report += [
         "",
         "Torque residuals in N·m rms; *validation*: a second excitation not used for fitting; "
-        "*plant*: the plant's own parameters on it (the noise floor).",
+        "*plant*: the plant's own parameters on it (the noise floor); over the equations "
+        "fitted: *share fitted* of each joint's (the rest within "
+        f"{REST_WINDOW / summary['filter_hz']:.3g} s of moving slower than "
+        f"{summary['min_velocity']:g} rad/s).",
         "",
     ]
     files.append(write_text_atomic(out_dir / "report.md", "\n".join(report)))

@@ -118,6 +118,9 @@ class CalibrationConfig(_Section):
     candidates: int = Field(40, ge=1, le=10000)
     seed: int = 0
     filter_hz: float = Field(15.0, gt=0, description="zero-phase low-pass of the measurements")
+    #: rad/s: a joint's equations near a moment it moves slower than this are not fitted (dry
+    #: friction near rest is not F_c sign(q̇)); 0 fits every sample
+    min_velocity: float = Field(0.05, ge=0, description="rad/s")
     max_condition: float = Field(1e4, gt=1)
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from smc_pin import ConfigError, load_robot
 from smc_pin.builders import load_setup
-from smc_pin.calibration import calibrate
+from smc_pin.calibration import calibrate, prepare
 from smc_pin.runner import run
 from smc_pin.sim.plants.mujoco import mujoco_urdf
 
@@ -110,3 +110,47 @@ def test_another_nominal_urdf(tmp_path):
     setup = load_setup(CONFIG, [f"model.urdf={tmp_path / 'cad.urdf'}", "model.error=0"])
     assert setup.controller_model.model.inertias[1].mass == pytest.approx(13.0)
     assert setup.plant.model.model.inertias[1].mass == pytest.approx(12.16)
+
+
+def test_velocity_and_acceleration_at_the_sample_instants():
+    """Central differences are off by O(T²) (q̇ by T²/6 q⃛): corrected to the instants."""
+    T, w = 1e-3, 2 * math.pi * 1.3
+    t = np.arange(0, 6, T)
+    q = np.column_stack([np.sin(w * t), 0.5 * np.cos(0.7 * w * t)])
+    s = prepare(t, q, np.zeros_like(q), filter_hz=15.0)
+    inner = slice(1000, -1000)
+    v = np.column_stack([w * np.cos(w * t), -0.35 * w * np.sin(0.7 * w * t)])
+    a = np.column_stack([-(w**2) * np.sin(w * t), -0.5 * (0.7 * w) ** 2 * np.cos(0.7 * w * t)])
+    np.testing.assert_allclose(s.v[inner], v[inner], atol=1e-7 * w)
+    np.testing.assert_allclose(s.a[inner], a[inner], atol=1e-7 * w**2)
+    plain = np.gradient(q, T, axis=0)  # what the correction removes: ~T²/6 w³ = 9e-5 rad/s
+    assert np.max(np.abs(plain[inner] - v[inner])) > 100 * np.max(np.abs(s.v[inner] - v[inner]))
+
+
+def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(tmp_path):
+    """Without sensor noise the floor is the discretisation; a systematic O(T²) error there
+    was absorbed by least squares and cost the UR5's wrist several times its floor."""
+    s = calibrate(REPO / "configs" / "ur5.yaml", tmp_path / "ur5", ["model.error=0.1"],
+                  echo=lambda s: None, progress=False)  # fmt: skip
+    plant = np.array(s["validation_residual_rms_plant"])
+    calibrated = np.array(s["validation_residual_rms_calibrated"])
+    assert np.all(calibrated <= 1.5 * plant), calibrated / plant
+    assert np.all(plant < 1e-6), plant  # N·m, against joint torques of up to ~40 N·m
+
+
+def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
+    """MuJoCo's dry friction is a constraint that sticks near rest, not F_c sign(q̇): the
+    equations near rest are left out, and the shipped 'robot that is not its model' calibrates
+    to its plant's floor, physically, and then identifies its payload."""
+    config = REPO / "configs" / "ur5_mujoco.yaml"
+    s = calibrate(config, tmp_path / "c", ["calibration.armature=true"], echo=lambda s: None,
+                  progress=False)  # fmt: skip
+    assert s["physically_consistent"] is True
+    assert np.all(np.array(s["share_fitted"]) < 0.95)  # some equations were left out
+    plant = np.array(s["validation_residual_rms_plant"])
+    assert np.all(np.array(s["validation_residual_rms_calibrated"]) <= 1.5 * plant)
+    _, after = run(load_setup(config, [f"model.calibration={tmp_path / 'c'}"]))
+    assert after["payload_error_rms"] < 0.02, after["payload_error_rms"]  # 0.39 kg uncalibrated
+    with pytest.raises(ConfigError, match=r"calibration\.min_velocity = 100 rad/s"):
+        calibrate(config, tmp_path / "d", ["calibration.min_velocity=100"], echo=lambda s: None,
+                  progress=False)  # fmt: skip

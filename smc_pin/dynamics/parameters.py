@@ -104,9 +104,30 @@ class Fit:
     residual_rms_nominal: Array  # the same for the nominal parameters
 
 
-def fit(Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8) -> Fit:
+def per_joint_rms(residual: Array, n_joints: int, used: Array | None = None) -> Array:
+    """The RMS of a stacked residual (samples·n, joint-major within a sample) per joint, over
+    the rows in ``used`` (all when None); NaN for a joint without a row."""
+    joint = np.tile(np.arange(n_joints), residual.size // n_joints)
+    if used is not None:
+        joint, residual = joint[used], residual[used]
+    count = np.bincount(joint, minlength=n_joints)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(np.bincount(joint, residual**2, minlength=n_joints) / count)
+
+
+def fit(
+    Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8,
+    weighted: bool = True, used: Array | None = None,
+) -> Fit:  # fmt: skip
     """Least squares of ``Y π = tau`` (Y stacked over samples: (samples·n) × size, tau the
-    matching torques) within the identifiable subspace, starting from ``nominal``.
+    matching torques) within the identifiable subspace, starting from ``nominal``; only the
+    rows in ``used`` (a boolean per row; all when None) enter the fit and its residuals.
+
+    ``weighted``: each joint's equations are weighted by the inverse of that joint's residual
+    RMS after an unweighted first pass (weighted least squares, as in Gautier's base-parameter
+    identification): a wrist whose torques are known to a few 1e-3 N·m is then not traded for
+    the larger errors of a shoulder that shares its parameters. Every joint needs a row in
+    ``used``.
 
     Raises:
         ValueError: no identifiable direction, or fewer equations than identifiable
@@ -117,26 +138,33 @@ def fit(Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8
     if Y.shape[0] != tau.size or Y.shape[1] != nominal.size:
         raise ValueError(f"regressor {Y.shape} does not match {tau.size} torques, "
                          f"{nominal.size} parameters")  # fmt: skip
-    U, s, Vt = np.linalg.svd(Y, full_matrices=False)
+    used = np.ones(tau.size, dtype=bool) if used is None else np.asarray(used, dtype=bool)
+    joint = np.tile(np.arange(n_joints), tau.size // n_joints)[used]
+    Yu, r0 = Y[used], (tau - Y @ nominal)[used]  # the equations fitted; their nominal residual
+    U, s, Vt = np.linalg.svd(Yu, full_matrices=False)
     if s.size == 0 or s[0] == 0:
         raise ValueError("the regressor is zero: the data excite no parameter")
     rank = int(np.sum(s > rcond * s[0]))
-    if Y.shape[0] <= rank:
-        raise ValueError(f"{Y.shape[0]} equations for {rank} identifiable parameters")
+    if Yu.shape[0] <= rank:
+        raise ValueError(f"{Yu.shape[0]} equations for {rank} identifiable parameters")
+    condition = float(s[0] / s[rank - 1])
+    weights = np.ones(Yu.shape[0])
+    # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ W r0 (W Y = U S Vᵀ; W Y and Y share a row space)
+    params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ r0) / s[:rank])
+    if weighted:
+        sigma = per_joint_rms(tau - Y @ params, n_joints, used)
+        sigma = np.maximum(sigma, 1e-9 * float(sigma.max()) + 1e-300)
+        weights = 1.0 / sigma[joint]
+        U, s, Vt = np.linalg.svd(Yu * weights[:, None], full_matrices=False)
+        params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ (weights * r0)) / s[:rank])
     basis = Vt[:rank]
-    r0 = tau - Y @ nominal
-    # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ r0
-    delta = basis.T @ ((U[:, :rank].T @ r0) / s[:rank])
-    params = nominal + delta
-    residual = tau - Y @ params
-    dof = max(Y.shape[0] - rank, 1)
-    sigma2 = float(residual @ residual) / dof
-    base_std = np.sqrt(sigma2) / s[:rank]
-    per_joint = lambda r: np.sqrt(np.mean(r.reshape(-1, n_joints) ** 2, axis=0))  # noqa: E731
+    weighted_residual = weights * (r0 - Yu @ (params - nominal))
+    sigma2 = float(weighted_residual @ weighted_residual) / max(Yu.shape[0] - rank, 1)
     return Fit(
-        parameters=params, nominal=nominal.copy(), rank=rank,
-        condition_number=float(s[0] / s[rank - 1]), basis=basis, base=basis @ params,
-        base_std=base_std, residual_rms=per_joint(residual), residual_rms_nominal=per_joint(r0),
+        parameters=params, nominal=nominal.copy(), rank=rank, condition_number=condition,
+        basis=basis, base=basis @ params, base_std=np.sqrt(sigma2) / s[:rank],
+        residual_rms=per_joint_rms(tau - Y @ params, n_joints, used),
+        residual_rms_nominal=per_joint_rms(tau - Y @ nominal, n_joints, used),
     )  # fmt: skip
 
 
