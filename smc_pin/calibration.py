@@ -238,7 +238,7 @@ def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> Samples:
     return Samples(qf, v, acc, tau, T, filter_hz, (b, a))
 
 
-def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 512) -> Array:
+def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> Array:
     """The zero-phase low-pass of every column of ``x`` (N × m, in place, a chunk of columns at
     a time); ``triangle``: then turned into the triangle average around each sample,
     x + T²/12 ẍ."""
