@@ -23,6 +23,7 @@ data are all clients of it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,6 +159,7 @@ class ObserverController:
         "_ref_len",
         "_ref",
         "_started",
+        "_t_tol",
         "p_hat",
         "p_fed",
         "residual",
@@ -166,6 +168,7 @@ class ObserverController:
         "residual_torque",
         "_momentum",
         "_momentum_path",
+        "_eq32_on_observer",
         "_applied_prev",
         "event",
     )
@@ -230,6 +233,7 @@ class ObserverController:
         self.consistent = pairing == "consistent"
         self.observer_start = observer_start if observer_start is not None else ObserverStart()
         self.time_tolerance = float(time_tolerance)
+        self._t_tol = self.time_tolerance * self.period
         self._from_observer = velocity_source == "observer"
         self._adaptive = bool(controller.adapts_estimate)
         if compensate_residual and residual is None:
@@ -240,9 +244,12 @@ class ObserverController:
         self.residual_torque = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
         self._momentum_path = self._momentum or residual is not None
+        self._eq32_on_observer = (
+            identifier is not None and not self._momentum and velocity_source == "observer"
+        )
         self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self._applied_prev = np.zeros(n)
-        self.t0 = 0.0
+        self.t0 = math.nan  # the time of sample 0: none before reset
         self.k = 0
         self.u = np.zeros(n)
         self.u_cmd = np.zeros(n)
@@ -384,17 +391,11 @@ class ObserverController:
         Raises:
             ValueError: before :meth:`reset`, or when ``t`` is not one period after the last call.
         """
-        if not self._started:
-            raise ValueError("ObserverController.update before reset(q0): the state is not set")
         k, T = self.k, self.period
-        expected = self.t0 + k * T
-        if abs(t - expected) > self.time_tolerance * T:
-            raise ValueError(
-                f"update at t = {t:.9g} s, expected t = {expected:.9g} s: calls must be one "
-                f"period T = {T:g} s apart, starting at t0 = {self.t0:g} s (sample {k})"
-            )
+        if not abs(t - (self.t0 + k * T)) <= self._t_tol:  # also before reset: t0 is NaN
+            self._refuse(t)
         observer, controller, identifier = self.observer, self.controller, self.identifier
-        dq_hat_k = observer.dq_hat  # x̂2[k]: the observer's step below replaces its state
+        dq_hat_k = observer.x_hat[1]  # x̂2[k] (the row: the property costs a call); step replaces it
         if self._from_observer:
             v_c = dq_hat_k
         elif self._velocity_filter is not None:
@@ -437,29 +438,30 @@ class ObserverController:
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
         observer.step(q, applied + r if self.compensate_residual else applied, T,
                       p_obs[0], p_obs[1:])  # fmt: skip
-        if not self._momentum:
+        if self._eq32_on_observer:  # eq. (32) on x̂2, the common case first
+            if self.consistent or k > 0:
+                if self.consistent:
+                    a = (observer.x_hat[1] - dq_hat_k) / T
+                else:
+                    a = (dq_hat_k - self._dq_hat_prev) / T
+                p_hat = identifier.step(q, dq_hat_k, a, applied)  # (_identify, inline)
+                self.well_conditioned = identifier.last_well_conditioned
+                self.feedback.step(p_hat, T)
+                self.observer_feedback.step(p_hat, T)
+            else:
+                self.well_conditioned = True
+        elif identifier is None:
             self.well_conditioned = True
-        if identifier is None:
             if self._adaptive:  # the observer is fed the controller's own estimate
                 self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
-        elif self._momentum:
-            pass
-        elif not self._from_observer:
+        elif not self._momentum:
             # identification on the velocity the controller uses: the backward difference at k
             # paired with the sample it was taken from, k − 1 (the "consistent" pairing)
+            self.well_conditioned = True
             if self._previous is not None:
                 q_prev, v_prev, u_old = self._previous
                 self._identify(q_prev, v_prev, (v_c - v_prev) / T, u_old)
             self._previous = (q, v_c.copy(), applied)
-        elif self.consistent or k > 0:
-            if self.consistent:
-                a = (observer.dq_hat - dq_hat_k) / T
-            else:
-                a = (dq_hat_k - self._dq_hat_prev) / T
-            p_hat = identifier.step(q, dq_hat_k, a, applied)  # (_identify, without the call)
-            self.well_conditioned = identifier.last_well_conditioned
-            self.feedback.step(p_hat, T)
-            self.observer_feedback.step(p_hat, T)
         self._dq_hat_prev = dq_hat_k
         self._applied_prev = applied
         self.k = k + 1
@@ -470,6 +472,16 @@ class ObserverController:
         if self.events is not None:
             self.event = self.events.step(t, float(self.p_hat[0]))
         return u
+
+    def _refuse(self, t: float) -> None:
+        if not self._started:
+            raise ValueError("ObserverController.update before reset(q0): the state is not set")
+        expected = self.t0 + self.k * self.period
+        raise ValueError(
+            f"update at t = {t:.9g} s, expected t = {expected:.9g} s: calls must be one "
+            f"period T = {self.period:g} s apart, starting at t0 = {self.t0:g} s "
+            f"(sample {self.k})"
+        )
 
     def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:
         identifier, T = self.identifier, self.period

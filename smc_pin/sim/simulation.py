@@ -97,7 +97,12 @@ class ClosedLoop:
             "p_true": plant.scenario.parameters(tk),
             "well_conditioned": np.ones(N, dtype=bool),
         }
-        for name in ("q", "dq", "q_hat", "dq_hat", "u", "u_cmd", "theta1", "theta2", "eta", "s_c"):
+        # x̂ and Θ are logged as they are held, (2, n) a sample: one copy each; q_hat, dq_hat,
+        # theta1, theta2 are views of those
+        self._x_hat_log, self._theta_log = np.full((N, 2, n), np.nan), np.full((N, 2, n), np.nan)
+        self.log["q_hat"], self.log["dq_hat"] = self._x_hat_log[:, 0], self._x_hat_log[:, 1]
+        self.log["theta1"], self.log["theta2"] = self._theta_log[:, 0], self._theta_log[:, 1]
+        for name in ("q", "dq", "u", "u_cmd", "eta", "s_c"):
             self.log[name] = np.full((N, n), np.nan)
         for name in ("p_hat", "p_fb"):
             self.log[name] = np.full((N, n_p), np.nan)
@@ -122,6 +127,13 @@ class ClosedLoop:
         if self.sensor is not None or controller.velocity_source != "observer":
             self.log["q_meas"] = np.full((N, n), np.nan)
             self.log["dq_used"] = np.full((N, n), np.nan)
+        log = self.log
+        # the rows control() writes, looked up once
+        self._rows = tuple(log[name] for name in ("q", "dq", "p_fb", "p_hat", "eta", "s_c", "u",
+                                                   "u_cmd"))  # fmt: skip
+        self._extra_rows = (log.get("q_meas"), log.get("dq_used"), log.get("residual"),
+                            log.get("payload_event"), log["well_conditioned"])  # fmt: skip
+        self._plain = self.sensor is None and not self.oracle and self.delay is None
 
     @property
     def bytes_per_step(self) -> int:
@@ -130,32 +142,38 @@ class ClosedLoop:
 
     def control(self, k: int) -> Array:
         """Control sample k from the measured q(t_k): returns the torque applied over it."""
-        log, oc, plant = self.log, self.controller, self.plant
+        oc, plant = self.controller, self.plant
+        q_log, dq_log, p_fb_log, p_hat_log, eta_log, s_c_log, u_log, u_cmd_log = self._rows
         q_true, v_true = plant.q, plant.v
-        q = q_true if self.sensor is None else self.sensor.measure(q_true)
         # the state the sample starts from (the controller's state after sample k − 1)
-        log["q"][k], log["dq"][k] = q_true, v_true
+        q_log[k], dq_log[k] = q_true, v_true
         observer = oc.observer
-        log["q_hat"][k], log["dq_hat"][k] = observer.x_hat  # the rows x̂1, x̂2
-        log["theta1"][k], log["theta2"][k] = observer.theta
-        log["p_fb"][k], log["p_hat"][k] = oc.p_fed, oc.p_hat
-        delayed = self.delay.next if self.delay is not None else None
-        u = oc.update(
-            k * self.T, q, velocity=v_true if self.oracle else None, applied_torque=delayed
-        )  # t_k as a Python float: the same value as log["t"][k], cheaper arithmetic
-        if self.delay is not None:
-            u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
-        if "q_meas" in log:
-            log["q_meas"][k], log["dq_used"][k] = q, oc.velocity
+        self._x_hat_log[k], self._theta_log[k] = observer.x_hat, observer.theta
+        p_fb_log[k], p_hat_log[k] = oc.p_fed, oc.p_hat
+        # t_k as a Python float: the same value as log["t"][k], cheaper arithmetic
+        if self._plain:
+            q = q_true
+            u = oc.update(k * self.T, q)
+        else:
+            q = q_true if self.sensor is None else self.sensor.measure(q_true)
+            delayed = self.delay.next if self.delay is not None else None
+            u = oc.update(
+                k * self.T, q, velocity=v_true if self.oracle else None, applied_torque=delayed
+            )
+            if self.delay is not None:
+                u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
+        q_meas_log, dq_used_log, residual_log, event_log, conditioned_log = self._extra_rows
+        if q_meas_log is not None:
+            q_meas_log[k], dq_used_log[k] = q, oc.velocity
         controller = oc.controller
-        log["eta"][k], log["s_c"][k] = controller.eta, controller.s_c
-        log["u"][k], log["u_cmd"][k] = u, oc.u_cmd
-        if "residual" in log:
-            log["residual"][k] = oc.residual_torque
+        eta_log[k], s_c_log[k] = controller.eta, controller.s_c
+        u_log[k], u_cmd_log[k] = u, oc.u_cmd
+        if residual_log is not None:
+            residual_log[k] = oc.residual_torque
         if oc.event is not None:
-            log["payload_event"][k] = True
+            event_log[k] = True
         if not oc.well_conditioned:
-            log["well_conditioned"][k] = False
+            conditioned_log[k] = False
         return u
 
     def advance_plant(self, k: int, u: Array) -> None:
