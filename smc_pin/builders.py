@@ -65,6 +65,9 @@ class Setup:
     reference: Reference
     controller: ObserverController
     plant: Plant
+    #: the payload-change detector, run by the simulation on the logged estimate (a robot's
+    #: loop runs it on-line in the ObserverController: observer_controller_from_config)
+    events: PayloadChangeDetector | None
     settings: LoopSettings
     q0: Array
     dq0: Array
@@ -80,7 +83,8 @@ class Setup:
     def closed_loop(self) -> ClosedLoop:
         """The run's closed loop (controller and plant reset, its log preallocated), ready to
         ``run`` or to step by hand."""
-        return ClosedLoop(self.controller, self.plant, self.settings, self.q0, self.dq0)
+        return ClosedLoop(self.controller, self.plant, self.settings, self.q0, self.dq0,
+                          events=self.events)  # fmt: skip
 
 
 def _resolve_path(value: str, base: Path) -> str:
@@ -552,11 +556,24 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
     ]
 
 
+def build_events(cfg: Config) -> PayloadChangeDetector | None:
+    """The payload-change detector (``identifier.events``), None when off or nothing is
+    identified."""
+    ic, ec = cfg.identifier, cfg.identifier.events
+    if not (ec.enabled and ic.enabled):
+        return None
+    return PayloadChangeDetector(
+        period=cfg.sim.control_dt, threshold=ec.threshold, window=ec.window,
+        smoothing=ec.smoothing,
+    )  # fmt: skip
+
+
 def build_observer_controller(
     parts: Parts, reference: Reference
 ) -> tuple[ObserverController, list[str]]:
     """The measurement-driven controller side (``observer``, ``controller``, ``identifier``,
-    ``velocity``), and the warnings its settings deserve."""
+    ``velocity``), and the warnings its settings deserve; without the payload-change detector
+    (:func:`build_events`: the simulation runs it on the log, a robot's loop on-line)."""
     cfg, model = parts.cfg, parts.model
     observer = build_observer(cfg, model, parts.b_d)
     fast = controller_psi_bound(cfg, model.nv)
@@ -577,15 +594,6 @@ def build_observer_controller(
         parts.p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau
     )
     residual, residual_warnings = build_residual(parts, identifier, observer)
-    ec = ic.events
-    events = (
-        PayloadChangeDetector(
-            period=cfg.sim.control_dt, threshold=ec.threshold, window=ec.window,
-            smoothing=ec.smoothing,
-        )
-        if ec.enabled and ic.enabled
-        else None
-    )  # fmt: skip
     source = cfg.velocity.source
     controller_side = _guard(
         "velocity",
@@ -596,7 +604,7 @@ def build_observer_controller(
             velocity_source="measured" if source == "oracle" else source,
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
             observer_start=start, p0=parts.p0, residual=residual,
-            compensate_residual=cfg.controller.residual_compensation, events=events,
+            compensate_residual=cfg.controller.residual_compensation,
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings
@@ -740,8 +748,9 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     resolved["identifier"].update(p0=p0, p_min=p_min, p_max=p_max)
     return Setup(
         config=cfg, robot=robot, controller_model=controller_model, scenario=scenario,
-        reference=reference, controller=controller, plant=plant, settings=settings, q0=q0,
-        dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings, notes=list(robot.notes),
+        reference=reference, controller=controller, plant=plant, events=build_events(cfg),
+        settings=settings, q0=q0, dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
+        notes=list(robot.notes),
     )  # fmt: skip
 
 
@@ -763,5 +772,6 @@ def observer_controller_from_config(
     """The ObserverController of a config, as ``smc-pin run`` builds it, reset at the config's
     q0 (the plant's ``plant.q0``, or the reference at t = 0)."""
     setup = load_setup(path, overrides)
+    setup.controller.events = setup.events  # on-line: a robot's loop has no log to scan
     setup.controller.reset(setup.q0)
     return setup.controller

@@ -69,6 +69,7 @@ def run(
     summary = summarize(
         result.log, after=setup.config.metrics.after, torque_limit=setup.torque_limit
     )
+    events = setup.events if setup.events is not None else setup.controller.events
     warnings = list(setup.warnings)
     warnings += _estimate_warnings(setup, result.log, summary)
     excursions = limit_excursions(result.log, setup)
@@ -82,11 +83,7 @@ def run(
         limit_excursions=excursions,
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
         ill_conditioned_fraction=setup.controller.ill_conditioned_steps / max(result.steps, 1),
-        payload_events=(
-            [e.as_dict() for e in setup.controller.events.events]
-            if setup.controller.events is not None
-            else []
-        ),
+        payload_events=[e.as_dict() for e in events.events] if events is not None else [],
         plant_engine=setup.config.plant.engine,
         model=describe_model(setup),
         plant=describe_plant(setup),

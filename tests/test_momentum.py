@@ -148,3 +148,21 @@ def test_change_detector_on_synthetic_estimates():
     assert len(events) == 1 and 3.0 <= events[0].t <= 3.3
     assert events[0].from_mass == pytest.approx(2.15, abs=0.1)
     assert events[0].to_mass == pytest.approx(3.65, abs=0.1)
+
+
+def test_events_detected_after_the_run_are_the_on_line_ones():
+    """The simulation scans the logged estimate after the loop; a robot's loop (the
+    ObserverController from a config) detects on-line: the same samples, the same events."""
+    overrides = ["model.error=0", "plant.payload_mass='1 + 2*step(t - 3) - 2*step(t - 6)'",
+                 "sim.duration=8", *MOMENTUM]  # fmt: skip
+    offline = load_setup(REPO / "configs" / "two_link.yaml", overrides)
+    log_off = offline.closed_loop().run().log
+    online = load_setup(REPO / "configs" / "two_link.yaml", overrides)
+    online.controller.events, online.events = online.events, None
+    log_on = online.closed_loop().run().log
+    assert offline.events is not None and len(offline.events.events) == 2
+    assert [e.as_dict() for e in offline.events.events] == [
+        e.as_dict() for e in online.controller.events.events
+    ]
+    np.testing.assert_array_equal(log_off["payload_event"], log_on["payload_event"])
+    assert int(log_off["payload_event"].sum()) == 2

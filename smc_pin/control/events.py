@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 
@@ -99,3 +100,10 @@ class PayloadChangeDetector:
         self._crossed, self._persist = None, 0
         self._wander += self._wander_alpha * (abs(change) - self._wander)
         return None
+
+    def scan(self, t: Sequence[float], m_hat: Sequence[float]) -> list[int]:
+        """From the start (:meth:`reset`), :meth:`step` over a recorded estimate: the samples at
+        which an event was detected (``events`` holds them). The same events as on-line."""
+        self.reset()
+        return [k for k, (tk, mk) in enumerate(zip(t, m_hat, strict=True))
+                if self.step(float(tk), float(mk)) is not None]  # fmt: skip

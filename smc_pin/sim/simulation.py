@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.observer_controller import ObserverController
 from smc_pin.dynamics.interface import Array
 from smc_pin.sim.plants import Plant
@@ -59,7 +60,9 @@ class ClosedLoop:
 
     :meth:`control` is one control sample (measure, update the controller, log),
     :meth:`advance_plant` integrates the plant over one period, :meth:`run` loops over both.
-    The benchmark times the first two separately.
+    The benchmark times the first two separately. ``events``: a payload-change detector run
+    on the logged estimate after the loop (the same events as on-line, without their cost in
+    the loop); a controller that detects them on-line is logged as it goes.
     """
 
     def __init__(
@@ -69,6 +72,7 @@ class ClosedLoop:
         settings: LoopSettings,
         q0: Array,
         dq0: Array,
+        events: PayloadChangeDetector | None = None,
     ) -> None:
         if abs(controller.period - settings.control_dt) > 1e-12 * settings.control_dt:
             raise ValueError(
@@ -81,6 +85,9 @@ class ClosedLoop:
                 f"control_dt {settings.control_dt:g} s"
             )
         self.controller, self.plant, self.settings = controller, plant, settings
+        if events is not None and controller.events is not None:
+            raise ValueError("events: the controller detects payload changes on-line already")
+        self.events = events  # run on the logged estimate after the loop
         T = self.T = settings.control_dt
         N = self.N = int(round(settings.duration / T))
         n = plant.nv
@@ -122,7 +129,7 @@ class ClosedLoop:
         self.delay = DelayLine(settings.delay, n) if settings.delay else None
         if controller.residual is not None:
             self.log["residual"] = np.full((N, n), np.nan)
-        if controller.events is not None:
+        if controller.events is not None or events is not None:
             self.log["payload_event"] = np.zeros(N, dtype=bool)  # True where one was detected
         if self.sensor is not None or controller.velocity_source != "observer":
             self.log["q_meas"] = np.full((N, n), np.nan)
@@ -227,7 +234,19 @@ class ClosedLoop:
         if result.steps < self.N:
             for key, arr in self.log.items():
                 self.log[key] = arr[: result.steps]
+        if self.events is not None:
+            self.detect_events(result.steps)
         return result
+
+    def detect_events(self, steps: int) -> None:
+        """The payload-change detector over the first ``steps`` samples: fed, as it is on-line,
+        the estimate after each update (the log holds the one before: the next row, then the
+        controller's last)."""
+        assert self.events is not None
+        m_after = np.append(self.log["p_hat"][1:steps, 0], self.controller.p_hat[0])
+        flags = self.log["payload_event"]
+        flags[:] = False
+        flags[self.events.scan(self.log["t"][:steps], m_after[:steps])] = True
 
 
 def _check(bound: float, t: float, joints: list[str], values: dict[str, Array]) -> str:
