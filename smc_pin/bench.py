@@ -200,13 +200,14 @@ def bench_setup(
         timed[b0 + rewarm : b0 + block] = True
     timed[np.flatnonzero(timed)[steps:]] = False  # exactly ``steps`` timed samples
     gc.disable()  # as in ClosedLoop.run
+    control_sample, advance = loop.control, loop.plant.advance  # as ClosedLoop.run calls them
     for b0 in range(0, total, block):
         ks = range(first + b0, first + min(b0 + block, total))
         for i, k in enumerate(ks, start=b0):
             t0 = time.perf_counter_ns()
-            u = loop.control(k)
+            u = control_sample(k)
             t1 = time.perf_counter_ns()
-            loop.advance_plant(k, u)
+            advance(u)
             t2 = time.perf_counter_ns()
             control[i], step[i] = t1 - t0, t2 - t0
         for i in range(b0, b0 + len(ks)):

@@ -214,11 +214,16 @@ class ClosedLoop:
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
+            control, advance, check, oc = (
+                self.control,
+                self.plant.advance,
+                self.check,
+                self.controller,
+            )
             for k in range(self.N):
-                u = self.control(k)
-                self.advance_plant(k, u)
+                advance(control(k))  # advance_plant(k, ·) without its call
                 result.steps = k + 1
-                reason = self.check(k, self.log["u_cmd"][k])
+                reason = check(k, oc.u_cmd)
                 if reason:
                     result.diverged, result.reason = True, reason
                     break
