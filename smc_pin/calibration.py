@@ -408,7 +408,8 @@ def calibrate(
     Y, taus, used = datasets["fit"]
     nominal = nominal_parameters(model, cc.armature)
     result = fit(Y, taus, nominal, robot.nv, used=used)
-    result.parameters = clip_noise(make_physical(result, lay), lay)  # within what data can't see
+    # moved within what the data cannot see; a friction or armature at noise below 0 is 0
+    result.parameters = clip_noise(make_physical(result, lay), lay, result.parameter_std)
     problems = body_problems(result.parameters, lay)
     bar.update(1)
     bar.close()
@@ -437,19 +438,34 @@ def calibrate(
         summary["validation_residual_rms_plant"] = residual_rms(
             validation, truth, robot.nv
         ).tolist()
+    summary["warnings"] = _plant_warnings(cfg) if simulated else []
     if problems:
         write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         raise ConfigError(
             "calibration: a fitted body is physically impossible: "
             + "; ".join(problems)
             + f" (the data identify {result.rank} combinations; excite more, or calibrate with "
-            "a payload; summary.json was written)"
+            "a payload; summary.json was written)" + "".join(f"; {w}" for w in summary["warnings"])
         )
     files = write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
     files.append(_validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters))
     echo(format_calibration(summary))
+    for warning in summary["warnings"]:
+        echo(f"warning: {warning}")
     echo(f"results: {out_dir}")
     return summary
+
+
+def _plant_warnings(cfg: Config) -> list[str]:
+    """What in the simulated plant the identification cannot match."""
+    mj = cfg.plant.mujoco
+    if cfg.plant.engine == "mujoco" and mj.integrator != "rk4":
+        return [
+            f"plant.mujoco.integrator = {mj.integrator} is first order: its O(timestep) error "
+            "is in the data, and no rigid-body model matches it (calibrate with rk4, or a "
+            "smaller plant.mujoco.timestep)"
+        ]
+    return []
 
 
 def format_calibration(summary: dict[str, Any]) -> str:

@@ -8,6 +8,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+import yaml
 
 from smc_pin import ConfigError, load_robot
 from smc_pin.builders import load_setup
@@ -154,3 +155,22 @@ def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
     with pytest.raises(ConfigError, match=r"calibration\.min_velocity = 100 rad/s"):
         calibrate(config, tmp_path / "d", ["calibration.min_velocity=100"], echo=lambda s: None,
                   progress=False)  # fmt: skip
+
+
+def test_an_armature_the_data_cannot_separate_is_written_back_physical(tmp_path):
+    """The two-link's joint 1: its armature and its link's inertia about the axis act as their
+    sum; the minimum-norm correction split the 10% error between them (armature −0.18)."""
+    s = calibrate(CONFIG, tmp_path / "c", ["calibration.armature=true"], echo=lambda s: None,
+                  progress=False)  # fmt: skip
+    assert s["physically_consistent"] is True
+    doc = yaml.safe_load((tmp_path / "c" / "calibration.yaml").read_text())
+    assert all(j["armature"] >= 0 for j in doc["joints"]), doc["joints"]
+    plant = np.array(s["validation_residual_rms_plant"])
+    assert np.all(np.array(s["validation_residual_rms_calibrated"]) <= 1.5 * plant)
+
+
+def test_a_first_order_mujoco_integrator_is_named_when_the_fit_fails(tmp_path):
+    with pytest.raises(ConfigError, match=r"plant\.mujoco\.integrator = implicitfast is first"):
+        calibrate(CONFIG, tmp_path / "c", ["plant.engine=mujoco",
+                                           "plant.mujoco.integrator=implicitfast"],
+                  echo=lambda s: None, progress=False)  # fmt: skip

@@ -100,6 +100,9 @@ class Fit:
     basis: Array  # rank × size: the identifiable directions (rows, orthonormal)
     base: Array  # basis @ parameters: the identified combinations
     base_std: Array  # their standard deviations, from the residual
+    #: per parameter, the standard deviation of its identifiable part (0 for a parameter the
+    #: data do not see at all)
+    parameter_std: Array
     residual_rms: Array  # per joint, N·m, of the fitted parameters on the fitting data
     residual_rms_nominal: Array  # the same for the nominal parameters
 
@@ -115,6 +118,10 @@ def per_joint_rms(residual: Array, n_joints: int, used: Array | None = None) -> 
         return np.sqrt(np.bincount(joint, residual**2, minlength=n_joints) / count)
 
 
+#: reweighting passes of :func:`fit` (weights from the last pass's residual per joint)
+WEIGHT_PASSES = 3
+
+
 def fit(
     Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8,
     weighted: bool = True, used: Array | None = None,
@@ -124,10 +131,10 @@ def fit(
     rows in ``used`` (a boolean per row; all when None) enter the fit and its residuals.
 
     ``weighted``: each joint's equations are weighted by the inverse of that joint's residual
-    RMS after an unweighted first pass (weighted least squares, as in Gautier's base-parameter
-    identification): a wrist whose torques are known to a few 1e-3 N·m is then not traded for
-    the larger errors of a shoulder that shares its parameters. Every joint needs a row in
-    ``used``.
+    RMS, from an unweighted first pass and then ``WEIGHT_PASSES`` times from the last (weighted
+    least squares, as in Gautier's base-parameter identification): a wrist whose torques are
+    known to a few 1e-3 N·m is then not traded for the larger errors of a shoulder that shares
+    its parameters. Every joint needs a row in ``used``.
 
     Raises:
         ValueError: no identifiable direction, or fewer equations than identifiable
@@ -151,7 +158,7 @@ def fit(
     weights = np.ones(Yu.shape[0])
     # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ W r0 (W Y = U S Vᵀ; W Y and Y share a row space)
     params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ r0) / s[:rank])
-    if weighted:
+    for _ in range(WEIGHT_PASSES if weighted else 0):
         sigma = per_joint_rms(tau - Y @ params, n_joints, used)
         sigma = np.maximum(sigma, 1e-9 * float(sigma.max()) + 1e-300)
         weights = 1.0 / sigma[joint]
@@ -163,6 +170,7 @@ def fit(
     return Fit(
         parameters=params, nominal=nominal.copy(), rank=rank, condition_number=condition,
         basis=basis, base=basis @ params, base_std=np.sqrt(sigma2) / s[:rank],
+        parameter_std=np.sqrt(sigma2 * np.sum((basis / s[:rank, None]) ** 2, axis=0)),
         residual_rms=per_joint_rms(tau - Y @ params, n_joints, used),
         residual_rms_nominal=per_joint_rms(tau - Y @ nominal, n_joints, used),
     )  # fmt: skip
@@ -172,11 +180,15 @@ def fit(
 FRICTION_TOLERANCE = 1e-3
 
 
-def clip_noise(params: Array, lay: Layout) -> Array:
-    """Friction and armature fitted slightly below zero (noise around a true 0) set to 0."""
+def clip_noise(params: Array, lay: Layout, std: Array | None = None) -> Array:
+    """Friction and armature fitted slightly below zero (noise around a true 0: within
+    ``FRICTION_TOLERANCE``, or three of its standard deviations ``std``) set to 0."""
     out = params.copy()
     tail = out[lay.n_inertial :]
-    tail[(tail < 0) & (tail > -FRICTION_TOLERANCE)] = 0.0
+    tolerance = np.full(tail.size, FRICTION_TOLERANCE)
+    if std is not None:
+        tolerance = np.maximum(tolerance, 3.0 * std[lay.n_inertial :])
+    tail[(tail < 0) & (tail > -tolerance)] = 0.0
     return out
 
 
@@ -230,40 +242,72 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
     """The fitted parameters moved, within what the data cannot see (the null space of the
     stacked regressor: the base parameters, and every prediction on the data, stay the same),
     until every body is physical (mass ≥ 0, inertia about the COM positive semi-definite, the
-    triangle inequality). The minimum-norm correction alone can break a body that the nominal
-    had near its limit (a thin rod: I_xx + I_zz ≈ I_yy; a base link whose inertia about the axis
-    is all the data see). The smallest move in those directions (SLSQP); the fitted parameters
-    unchanged when none is found."""
+    triangle inequality) and every armature ≥ 0. The minimum-norm correction alone can break a
+    body that the nominal had near its limit (a thin rod: I_xx + I_zz ≈ I_yy; a base link whose
+    inertia about the axis is all the data see), or share a correction between a joint's
+    armature and its link's inertia about the axis, which the data see only as their sum. The
+    smallest move in those directions (SLSQP); the fitted parameters unchanged when none is
+    found."""
     params = result.parameters
-    if np.all(_slack(params, lay) >= margin):
+    n = len(lay.joints)
+    arm = slice(lay.n_inertial + 2 * n, lay.size)  # empty without armature in the layout
+    if np.all(_slack(params, lay) >= margin) and np.all(params[arm] >= 0):
         return params
-    # an orthonormal basis of the directions the data cannot see and that leave friction and
-    # armature as fitted: the null space of [basis; the friction and armature rows]
-    fixed = np.eye(lay.size)[lay.n_inertial :]
-    _, s, Vt = np.linalg.svd(np.vstack([result.basis, fixed]))
-    N = Vt[int(np.sum(s > 1e-9 * s[0])) :].T
-    if N.shape[1] == 0:
-        return params
+    # the directions the data cannot see and that leave friction as fitted: the null space of
+    # [basis; the friction rows]. An armature is free to move: the data see it only with its
+    # link's inertia about the same axis (a joint near the base). First within the rotational
+    # inertias (masses and first moments kept: the constraints are then smooth in the move),
+    # then, if that finds nothing, in every direction the data cannot see.
+    friction = np.eye(lay.size)[lay.n_inertial : lay.n_inertial + 2 * n]
+    first_moments = np.eye(lay.size)[[10 * b + i for b in range(len(lay.bodies)) for i in range(4)]]
+    for fixed, triangle in ((np.vstack([friction, first_moments]), True), (friction, False),
+                            (friction, True)):  # fmt: skip
+        moved = _physical_in_null_space(params, result.basis, fixed, lay, arm, margin, triangle)
+        if moved is not None:
+            return moved
+    return params
 
+
+def _physical_in_null_space(
+    params: Array, basis: Array, fixed: Array, lay: Layout, arm: slice, margin: float,
+    triangle: bool,
+) -> Array | None:  # fmt: skip
+    """The smallest move of ``params`` in the null space of [basis; fixed] that makes every
+    body physical and every armature ≥ 0 (SLSQP), or None. The bodies' constraints: ``triangle``
+    the least eigenvalue of Σ = ½ tr(I_c) 1 − I_c (Σ ⪰ 0 is the triangle inequality and makes
+    I_c ⪰ 0; concave in the move when m and m c are held), else the least eigenvalue of I_c and
+    the triangle slack λ1 + λ2 − λ3 (what SLSQP handles better when masses move)."""
     from scipy.optimize import minimize
 
-    def slacks(z: Array) -> Array:  # per body: m, λ_min, λ1 + λ2 − λ3 (each ≥ 0 if physical)
+    _, s, Vt = np.linalg.svd(np.vstack([basis, fixed]))
+    N = Vt[int(np.sum(s > 1e-9 * s[0])) :].T
+    if N.shape[1] == 0:
+        return None
+
+    # the armatures the move can change (one the data identify stays as fitted, a −1e-11 of
+    # noise around 0 included: clip_noise takes that)
+    movable = np.flatnonzero(np.linalg.norm(N[arm], axis=1) > 1e-9) + arm.start
+
+    def slacks(z: Array) -> Array:  # per body: m and its inertia's; per armature: itself
         p = params + N @ z
         out = []
         for b in range(len(lay.bodies)):
             m, I_c = com_inertia(p[10 * b : 10 * b + 10])
-            e = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
-            out += [m, e[0], e[0] + e[1] - e[2]]
-        return np.array(out) - 2 * margin
+            I_c = 0.5 * (I_c + I_c.T)
+            if triangle:
+                out += [m, np.linalg.eigvalsh(0.5 * np.trace(I_c) * np.eye(3) - I_c)[0]]
+            else:
+                e = np.linalg.eigvalsh(I_c)
+                out += [m, e[0], e[0] + e[1] - e[2]]
+        return np.concatenate([np.array(out) - 2 * margin, p[movable]])
 
     solution = minimize(
         lambda z: float(z @ z), np.zeros(N.shape[1]), jac=lambda z: 2 * z, method="SLSQP",
         constraints=[{"type": "ineq", "fun": slacks}], options={"maxiter": 500, "ftol": 1e-14},
     )  # fmt: skip
     moved = params + N @ solution.x
-    if not body_problems(moved, lay):
-        return moved
-    return params
+    bodies_physical = np.all(_slack(moved, lay) >= 0) and np.all(moved[movable] >= 0)
+    return moved if bodies_physical else None
 
 
 def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
