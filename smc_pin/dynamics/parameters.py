@@ -306,8 +306,8 @@ def _physical_in_null_space(
         constraints=[{"type": "ineq", "fun": slacks}], options={"maxiter": 500, "ftol": 1e-14},
     )  # fmt: skip
     moved = params + N @ solution.x
-    bodies_physical = np.all(_slack(moved, lay) >= 0) and np.all(moved[movable] >= 0)
-    return moved if bodies_physical else None
+    physical = np.all(_slack(moved, lay) >= 0) and np.all(moved[movable] > -FRICTION_TOLERANCE)
+    return moved if physical else None
 
 
 def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
