@@ -536,14 +536,15 @@ def write_calibration(
         write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n"),
     ]
     report = [
-        f"# Calibration of {robot.name}", "",
+        f"# Calibration of {robot.name}",
+        "",
         f"From {summary['source']}; {result.rank} base parameters, condition number "
         f"{result.condition_number:.3g}; physically consistent: "
         f"{summary['physically_consistent']}.",
-        "", "| joint | " + " | ".join(k.replace("_", " ") for k in summary if k.startswith(
-            ("residual", "validation", "share"))) + " |",
-    ]  # fmt: skip
-    keys = [k for k in summary if k.startswith(("residual", "validation", "share"))]
+    ]
+    keys = [k for prefix in ("residual", "validation", "share") for k in summary
+            if k.startswith(prefix)]  # fmt: skip
+    report += ["", "| joint | " + " | ".join(k.replace("_", " ") for k in keys) + " |"]
     report.append("|---|" + "---|" * len(keys))
     for i, j in enumerate(robot.joint_names):
         report.append(f"| {j} | " + " | ".join(f"{summary[k][i]:.4g}" for k in keys) + " |")
@@ -555,6 +556,7 @@ def write_calibration(
         f"{REST_WINDOW / summary['filter_hz']:.3g} s of moving slower than "
         f"{summary['min_velocity']:g} rad/s).",
         "",
+        *(f"Warning: {w}\n" for w in summary.get("warnings", [])),
     ]
     files.append(write_text_atomic(out_dir / "report.md", "\n".join(report)))
     return files
