@@ -396,8 +396,10 @@ def calibrate(
         datasets = {"fit": (Y[:half], taus[:half], used[:half]),
                     "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
         bar.update(1)
-    for name, (_, _, used) in datasets.items():
-        share = used.reshape(-1, robot.nv).mean(axis=0)
+    shares = {
+        name: used.reshape(-1, robot.nv).mean(axis=0) for name, (*_, used) in datasets.items()
+    }
+    for name, share in shares.items():
         if np.any(share < 0.1):
             j = int(np.argmin(share))
             raise ConfigError(
@@ -429,7 +431,7 @@ def calibrate(
         "validation_residual_rms_calibrated": residual_rms(
             validation, result.parameters, robot.nv
         ).tolist(),
-        "share_fitted": used.reshape(-1, robot.nv).mean(axis=0).tolist(),
+        "share_fitted": shares["fit"].tolist(),
         "min_velocity": cc.min_velocity,
         "filter_hz": cc.filter_hz,
     }

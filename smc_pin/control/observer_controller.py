@@ -158,7 +158,6 @@ class ObserverController:
         "_ref_first",
         "_ref_len",
         "_ref",
-        "_started",
         "_t_tol",
         "p_hat",
         "p_fed",
@@ -260,7 +259,6 @@ class ObserverController:
         self._dq_hat_prev = np.zeros(n)
         self._ref_first, self._ref_len = 0, 0
         self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
-        self._started = False
         self.p_hat: Array = self.p0
         self.p_fed: Array = self.p0
         self._refresh_estimates()
@@ -358,7 +356,6 @@ class ObserverController:
         self._applied_prev = np.zeros(self.n)
         self.event = None
         self._refresh_estimates()
-        self._started = True
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
         """y_r, ẏ_r, ÿ_r at t0 + k T (evaluated ahead in vectorised blocks)."""
@@ -474,7 +471,7 @@ class ObserverController:
         return u
 
     def _refuse(self, t: float) -> None:
-        if not self._started:
+        if math.isnan(self.t0):  # never reset
             raise ValueError("ObserverController.update before reset(q0): the state is not set")
         expected = self.t0 + self.k * self.period
         raise ValueError(
