@@ -132,7 +132,7 @@ class ProjectedIdentifier(ProjectedEstimate):
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
         self.regression(q, dq_hat, a, u)
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
-        return self.accept((self._augmented.T @ self._augmented).tolist())
+        return self.accept(self._augmented.T.dot(self._augmented).tolist())
 
 
 def estimate_layout(

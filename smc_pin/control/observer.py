@@ -125,7 +125,7 @@ class SlidingObserver:
         if self._dry is not None:
             tau = tau - dry_friction_torque(self._dry, dq_hat)
         if self.use_disturbance:
-            tau = tau + self.disturbance_input @ d
+            tau = tau + self.disturbance_input.dot(d)  # .dot: half the call cost of @
         model_acc = self.model.forward_dynamics(q, dq_hat, tau, m_p)
         # x̂1' = Γ1 (−S_o) − Θ1 (−tanh) + x̂2,   x̂2' = Γ2 (−S_o) − Θ2 (−tanh) + model_acc
         x_hat_dot = self.gamma * s_o - self.theta * switch
