@@ -289,6 +289,12 @@ def stack(
     return Y[keep, : n * size].reshape(-1, size), tau[keep].ravel(), slow[keep].ravel() == 0
 
 
+def outlier_window(filter_hz: float, period: float) -> int:
+    """The stacked samples (every ``DECIMATE``-th) left out around an outlier: ``REST_WINDOW``
+    filter time constants on each side, what the zero-phase filter spreads a sample over."""
+    return 2 * int(round(REST_WINDOW / (filter_hz * period * DECIMATE))) + 1
+
+
 def residual_rms(data: tuple[Array, Array, Array], params: Array, n: int) -> Array:
     Y, tau, used = data
     return per_joint_rms(tau - Y @ params, n, used)
@@ -372,6 +378,7 @@ def calibrate(
                                                                       dy0[0])])  # fmt: skip
             bar.update(1)
             samples = prepare(*measurements_of_log(log), cc.filter_hz)
+            period = samples.period
             datasets[name] = stack(model, samples, cc.payload_mass, cc.armature,
                                    cc.min_velocity)  # fmt: skip
             bar.update(1)
@@ -390,8 +397,10 @@ def calibrate(
             t, q_m, u = measurements_of_log(log)
         else:
             t, q_m, u = measurements_of_csv(path, robot.joint_names)
-        Y, taus, used = stack(model, prepare(t, q_m, u, cc.filter_hz), cc.payload_mass,
-                              cc.armature, cc.min_velocity)  # fmt: skip
+        samples = prepare(t, q_m, u, cc.filter_hz)
+        period = samples.period
+        Y, taus, used = stack(model, samples, cc.payload_mass, cc.armature,
+                              cc.min_velocity)  # fmt: skip
         half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
         datasets = {"fit": (Y[:half], taus[:half], used[:half]),
                     "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
@@ -409,7 +418,8 @@ def calibrate(
             )
     Y, taus, used = datasets["fit"]
     nominal = nominal_parameters(model, cc.armature)
-    result = fit(Y, taus, nominal, robot.nv, used=used)
+    result = fit(Y, taus, nominal, robot.nv, used=used, outlier_threshold=cc.outlier_threshold,
+                 outlier_window=outlier_window(cc.filter_hz, period))  # fmt: skip
     # moved within what the data cannot see; a friction or armature at noise below 0 is 0
     result.parameters = clip_noise(make_physical(result, lay), lay, result.parameter_std)
     problems = body_problems(result.parameters, lay)
@@ -431,9 +441,12 @@ def calibrate(
         "validation_residual_rms_calibrated": residual_rms(
             validation, result.parameters, robot.nv
         ).tolist(),
-        "share_fitted": shares["fit"].tolist(),
+        # of each joint's equations, those fitted: not near rest, not around an outlier
+        "share_fitted": (used & ~result.outliers).reshape(-1, robot.nv).mean(axis=0).tolist(),
+        "share_outliers": float(result.outliers.reshape(-1, robot.nv)[:, 0].mean()),
         "min_velocity": cc.min_velocity,
         "filter_hz": cc.filter_hz,
+        "outlier_threshold": cc.outlier_threshold,
     }
     if simulated:
         truth = plant_parameters(cfg, setup, lay)
@@ -490,6 +503,9 @@ def format_calibration(summary: dict[str, Any]) -> str:
     lines.append(f"{'base parameters':30s}{summary['n_base_parameters']}  (condition number "
                  f"{summary['condition_number']:.3g})")  # fmt: skip
     lines.append(f"{'physically consistent':30s}{summary['physically_consistent']}")
+    if summary.get("share_outliers"):
+        lines.append(f"{'outliers left out':30s}{100 * summary['share_outliers']:.1f}% of the "
+                     "samples")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -544,7 +560,7 @@ def write_calibration(
         f"{result.condition_number:.3g}; physically consistent: "
         f"{summary['physically_consistent']}.",
     ]
-    keys = [k for prefix in ("residual", "validation", "share") for k in summary
+    keys = [k for prefix in ("residual", "validation", "share_fitted") for k in summary
             if k.startswith(prefix)]  # fmt: skip
     report += ["", "| joint | " + " | ".join(k.replace("_", " ") for k in keys) + " |"]
     report.append("|---|" + "---|" * len(keys))
@@ -556,7 +572,13 @@ def write_calibration(
         "*plant*: the plant's own parameters on it (the noise floor); over the equations "
         "fitted: *share fitted* of each joint's (the rest within "
         f"{REST_WINDOW / summary['filter_hz']:.3g} s of moving slower than "
-        f"{summary['min_velocity']:g} rad/s).",
+        f"{summary['min_velocity']:g} rad/s"
+        + (
+            f", or of a sample whose residual exceeds {summary['outlier_threshold']:g} times "
+            f"its joint's rms: {100 * summary['share_outliers']:.1f}% of the samples)."
+            if summary["outlier_threshold"] is not None
+            else ")."
+        ),
         "",
         *(f"Warning: {w}\n" for w in summary.get("warnings", [])),
     ]

@@ -122,6 +122,10 @@ class CalibrationConfig(_Section):
     #: friction near rest is not F_c sign(q̇)); 0 fits every sample
     min_velocity: float = Field(0.05, ge=0, description="rad/s")
     max_condition: float = Field(1e4, gt=1)
+    #: a sample whose residual on any joint exceeds this many of that joint's residual RMS is
+    #: left out of the fit with the samples around it (a burst of motion above filter_hz, a
+    #: glitch); null fits every sample
+    outlier_threshold: float | None = Field(5.0, gt=1)
 
 
 def _yaml_off(value: Any) -> Any:

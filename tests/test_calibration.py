@@ -128,15 +128,30 @@ def test_velocity_and_acceleration_at_the_sample_instants():
     assert np.max(np.abs(plain[inner] - v[inner])) > 100 * np.max(np.abs(s.v[inner] - v[inner]))
 
 
-def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(tmp_path):
+@pytest.mark.parametrize("robot", ["ur5", "ur10"])
+def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(robot, tmp_path):
     """Without sensor noise the floor is the discretisation; a systematic O(T²) error there
-    was absorbed by least squares and cost the UR5's wrist several times its floor."""
-    s = calibrate(REPO / "configs" / "ur5.yaml", tmp_path / "ur5", ["model.error=0.1"],
-                  echo=lambda s: None, progress=False)  # fmt: skip
+    was absorbed by least squares and cost the UR5's wrist several times its floor. The UR10's
+    excitation, tracked on its 10%-wrong model, has a short burst of motion above the filter's
+    band once a period (1e-7 N·m): fitted, it cost the wrists 4-8 times their floor; it is
+    left out as an outlier."""
+    s = calibrate(REPO / "configs" / "ur5.yaml", tmp_path / robot,
+                  [f"robot.urdf={robot}", "model.error=0.1"], echo=lambda s: None,
+                  progress=False)  # fmt: skip
     plant = np.array(s["validation_residual_rms_plant"])
     calibrated = np.array(s["validation_residual_rms_calibrated"])
     assert np.all(calibrated <= 1.5 * plant), calibrated / plant
     assert np.all(plant < 1e-6), plant  # N·m, against joint torques of up to ~40 N·m
+    assert s["share_outliers"] < 0.2
+    if robot == "ur10":
+        assert s["share_outliers"] > 0.02  # the bursts
+        kept = calibrate(REPO / "configs" / "ur5.yaml", tmp_path / "all",
+                         ["robot.urdf=ur10", "model.error=0.1",
+                          "calibration.outlier_threshold=null"],
+                         echo=lambda s: None, progress=False)  # fmt: skip
+        assert kept["share_outliers"] == 0.0
+        worst = np.array(kept["validation_residual_rms_calibrated"]) / plant
+        assert worst.max() > 3.0, worst  # what the bursts cost when fitted
 
 
 def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):

@@ -81,3 +81,50 @@ def test_data_that_excite_nothing_are_refused():
     with pytest.raises(ValueError, match="equations for"):
         Y = regressor(robot, np.zeros(2), np.ones(2), np.zeros(2))
         fit(Y, Y @ nominal_parameters(robot), nominal_parameters(robot), 2)
+
+
+def _noisy_two_link_data(rng, count=600, noise=1e-3):
+    true = load_robot("two_link", payload_frame="tip", friction=[10.0, 8.0])
+    nominal = load_robot("two_link", payload_frame="tip").perturbed(0.1)
+    Y = np.vstack([regressor(true, q, v, a) for q, v, a in _samples(rng, 2, count)])
+    tau = Y @ nominal_parameters(true) + rng.normal(0.0, noise, Y.shape[0])
+    return true, nominal, Y, tau
+
+
+def test_a_burst_of_outliers_is_left_out_with_its_window(rng):
+    """A burst of large errors (e.g. motion above the filter's band) on both joints of 20
+    consecutive samples: without rejection it biases the fit; with it the burst and the window
+    around it are left out and the fit is as good as on clean data."""
+    true, nominal, Y, tau = _noisy_two_link_data(rng)
+    burst = np.zeros(tau.size, dtype=bool)
+    burst[2 * 300 : 2 * 320] = True
+    corrupted = tau + np.where(burst, 0.5 * np.sin(np.arange(tau.size)), 0.0)
+    truth = nominal_parameters(true)
+    clean = fit(Y, tau, nominal_parameters(nominal), 2)
+    plain = fit(Y, corrupted, nominal_parameters(nominal), 2)
+    robust = fit(Y, corrupted, nominal_parameters(nominal), 2, outlier_threshold=5.0,
+                 outlier_window=11)  # fmt: skip
+    error = {name: np.abs(r.base - r.basis @ truth).max()
+             for name, r in (("clean", clean), ("plain", plain), ("robust", robust))}  # fmt: skip
+    assert error["plain"] > 10 * error["clean"]
+    assert error["robust"] < 2 * error["clean"]
+    # the burst is out, with at most the window's 5 samples on each side around it
+    assert robust.outliers[burst].all()
+    assert robust.outliers.sum() <= burst.sum() + 2 * 2 * 5
+    assert not plain.outliers.any()
+
+
+def test_gaussian_noise_is_not_an_outlier(rng):
+    _, nominal, Y, tau = _noisy_two_link_data(rng)
+    result = fit(Y, tau, nominal_parameters(nominal), 2, outlier_threshold=5.0, outlier_window=11)
+    assert result.outliers.mean() < 0.01
+
+
+def test_a_model_that_does_not_fit_is_not_trimmed_into_one(rng):
+    """When more than MAX_OUTLIER_SHARE of the samples would be outliers, none is left out."""
+    _, nominal, Y, tau = _noisy_two_link_data(rng)
+    spiky = tau.copy()
+    spiky[::8] += 1.0  # an error in every fourth sample: not a few outliers
+    result = fit(Y, spiky, nominal_parameters(nominal), 2, outlier_threshold=2.0,
+                 outlier_window=11)  # fmt: skip
+    assert not result.outliers.any()

@@ -19,7 +19,7 @@ allow. Nothing here simulates or reads files: a caller gives measured (q, q̇, q
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -105,6 +105,8 @@ class Fit:
     parameter_std: Array
     residual_rms: Array  # per joint, N·m, of the fitted parameters on the fitting data
     residual_rms_nominal: Array  # the same for the nominal parameters
+    #: per row, True where the row was left out as an outlier (``outlier_threshold``)
+    outliers: Array = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 def per_joint_rms(residual: Array, n_joints: int, used: Array | None = None) -> Array:
@@ -118,13 +120,16 @@ def per_joint_rms(residual: Array, n_joints: int, used: Array | None = None) -> 
         return np.sqrt(np.bincount(joint, residual**2, minlength=n_joints) / count)
 
 
-#: reweighting passes of :func:`fit` (weights from the last pass's residual per joint)
+#: reweighting passes of :func:`fit` (weights from the last pass's residual per joint); with
+#: outlier rejection, more until the outliers settle, at most ``MAX_PASSES``
 WEIGHT_PASSES = 3
+MAX_PASSES = 12
 
 
 def fit(
     Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8,
     weighted: bool = True, used: Array | None = None,
+    outlier_threshold: float | None = None, outlier_window: int = 1,
 ) -> Fit:  # fmt: skip
     """Least squares of ``Y π = tau`` (Y stacked over samples: (samples·n) × size, tau the
     matching torques) within the identifiable subspace, starting from ``nominal``; only the
@@ -136,6 +141,13 @@ def fit(
     known to a few 1e-3 N·m is then not traded for the larger errors of a shoulder that shares
     its parameters. Every joint needs a row in ``used``.
 
+    ``outlier_threshold`` (with ``weighted``): in each reweighting pass, a sample where any
+    joint's residual exceeds that many of the joint's residual RMS is left out, with the
+    ``outlier_window`` samples centred on it (the equations a filter spread it over), unless
+    that would leave out more than ``MAX_OUTLIER_SHARE`` of the samples (then the residual is
+    not a few outliers but a model that does not fit, and every row is kept). ``Fit.outliers``
+    says which rows were left out.
+
     Raises:
         ValueError: no identifiable direction, or fewer equations than identifiable
             parameters.
@@ -145,9 +157,12 @@ def fit(
     if Y.shape[0] != tau.size or Y.shape[1] != nominal.size:
         raise ValueError(f"regressor {Y.shape} does not match {tau.size} torques, "
                          f"{nominal.size} parameters")  # fmt: skip
-    used = np.ones(tau.size, dtype=bool) if used is None else np.asarray(used, dtype=bool)
-    joint = np.tile(np.arange(n_joints), tau.size // n_joints)[used]
-    Yu, r0 = Y[used], (tau - Y @ nominal)[used]  # the equations fitted; their nominal residual
+    given = np.ones(tau.size, dtype=bool) if used is None else np.asarray(used, dtype=bool)
+    used = given
+    all_joints = np.tile(np.arange(n_joints), tau.size // n_joints)
+    joint = all_joints[used]
+    nominal_residual = tau - Y @ nominal
+    Yu, r0 = Y[used], nominal_residual[used]  # the equations fitted; their nominal residual
     U, s, Vt = np.linalg.svd(Yu, full_matrices=False)
     if s.size == 0 or s[0] == 0:
         raise ValueError("the regressor is zero: the data excite no parameter")
@@ -158,8 +173,21 @@ def fit(
     weights = np.ones(Yu.shape[0])
     # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ W r0 (W Y = U S Vᵀ; W Y and Y share a row space)
     params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ r0) / s[:rank])
-    for _ in range(WEIGHT_PASSES if weighted else 0):
-        sigma = per_joint_rms(tau - Y @ params, n_joints, used)
+    outliers = np.zeros(tau.size, dtype=bool)
+    for passes in range(MAX_PASSES if weighted else 0):
+        residual = tau - Y @ params
+        if outlier_threshold is None:
+            if passes == WEIGHT_PASSES:
+                break
+        else:
+            # flagged against the RMS of the last pass's inliers, until the set settles
+            flagged = _outlier_rows(residual, n_joints, given, used, outlier_threshold,
+                                    outlier_window)  # fmt: skip
+            if passes >= WEIGHT_PASSES and np.array_equal(flagged, outliers):
+                break
+            outliers, used = flagged, given & ~flagged
+            joint, Yu, r0 = all_joints[used], Y[used], nominal_residual[used]
+        sigma = per_joint_rms(residual, n_joints, used)
         sigma = np.maximum(sigma, 1e-9 * float(sigma.max()) + 1e-300)
         weights = 1.0 / sigma[joint]
         U, s, Vt = np.linalg.svd(Yu * weights[:, None], full_matrices=False)
@@ -173,7 +201,29 @@ def fit(
         parameter_std=np.sqrt(sigma2 * np.sum((basis / s[:rank, None]) ** 2, axis=0)),
         residual_rms=per_joint_rms(tau - Y @ params, n_joints, used),
         residual_rms_nominal=per_joint_rms(tau - Y @ nominal, n_joints, used),
+        outliers=outliers,
     )  # fmt: skip
+
+
+#: at most this share of the samples is left out as outliers (see :func:`fit`)
+MAX_OUTLIER_SHARE = 0.2
+
+
+def _outlier_rows(
+    residual: Array, n_joints: int, given: Array, inliers: Array, threshold: float, window: int
+) -> Array:
+    """The rows of the samples (all joints of a sample) where a joint's residual in a ``given``
+    row exceeds ``threshold`` times its RMS over the ``inliers``, widened to ``window``
+    samples; none when that would be more than ``MAX_OUTLIER_SHARE`` of the samples."""
+    from scipy.ndimage import maximum_filter1d
+
+    sigma = per_joint_rms(residual, n_joints, inliers)
+    z = np.abs(residual.reshape(-1, n_joints)) / np.maximum(sigma, 1e-300)
+    flagged = ((z > threshold) & given.reshape(-1, n_joints)).any(axis=1)
+    flagged = maximum_filter1d(flagged.astype(np.uint8), size=max(int(window), 1)) > 0
+    if flagged.mean() > MAX_OUTLIER_SHARE:
+        flagged[:] = False
+    return np.repeat(flagged, n_joints)
 
 
 #: a fitted friction or armature below minus this is impossible; above it, noise around 0
