@@ -538,6 +538,7 @@ def write_calibration(
         "computed_from": summary["source"],
         "nominal": {"model.error": cfg.model.error, "model.seed": cfg.model.seed},
         "payload_mass_during_calibration": cfg.calibration.payload_mass,
+        "settings": cfg.calibration.model_dump(),  # the calibration section, resolved
         "bodies": _bodies(p, lay),
         "joints": joints,
         "base_parameters": {

@@ -41,6 +41,9 @@ def test_the_calibration_files_and_their_keys(two_link_calibration):
                 "validation_residual_rms_plant"):  # fmt: skip
         assert key in saved, key
     assert saved["n_base_parameters"] == 10 and saved["physically_consistent"] is True
+    assert saved["share_outliers"] < 0.01  # sensor noise is not an outlier
+    settings = yaml.safe_load((out / "calibration.yaml").read_text())["settings"]
+    assert settings["filter_hz"] == 15.0 and settings["outlier_threshold"] == 5.0
     # the calibrated model predicts the validation torques down to the noise floor
     calibrated = np.array(saved["validation_residual_rms_calibrated"])
     assert np.all(calibrated <= 1.5 * np.array(saved["validation_residual_rms_plant"]))
