@@ -214,15 +214,17 @@ def _outlier_rows(
 ) -> Array:
     """The rows of the samples (all joints of a sample) where a joint's residual in a ``given``
     row exceeds ``threshold`` times its RMS over the ``inliers``, widened to ``window``
-    samples; none when that would be more than ``MAX_OUTLIER_SHARE`` of the samples."""
+    samples; none when that would be more than ``MAX_OUTLIER_SHARE`` of the samples or leave a
+    joint without an equation."""
     from scipy.ndimage import maximum_filter1d
 
     sigma = per_joint_rms(residual, n_joints, inliers)
     z = np.abs(residual.reshape(-1, n_joints)) / np.maximum(sigma, 1e-300)
     flagged = ((z > threshold) & given.reshape(-1, n_joints)).any(axis=1)
     flagged = maximum_filter1d(flagged.astype(np.uint8), size=max(int(window), 1)) > 0
-    if flagged.mean() > MAX_OUTLIER_SHARE:
-        flagged[:] = False
+    left = given.reshape(-1, n_joints) & ~flagged[:, None]
+    if flagged.mean() > MAX_OUTLIER_SHARE or not left.any(axis=0).all():
+        flagged[:] = False  # not a few outliers, or a joint would keep no equation
     return np.repeat(flagged, n_joints)
 
 
