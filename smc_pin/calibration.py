@@ -353,14 +353,17 @@ def calibrate(
     cc = cfg.calibration
     lay = layout(model, cc.armature)
     out_dir = prepare_out_dir(out, config)
-    steps = 4 if from_log is None else 2
+    # the excitations, in the order they are drawn: the validation one is the second whatever
+    # the number fitted (its data do not depend on calibration.excitations)
+    names = ["fit", "validation", *(f"fit_{i}" for i in range(2, cc.excitations + 1))]
+    steps = 2 * len(names) + 1 if from_log is None else 2
     bar = tqdm(total=steps, desc="calibrating", leave=False, disable=not progress)
     rng = np.random.default_rng(cc.seed)
-    datasets: dict[str, tuple[Array, Array]] = {}
+    datasets: dict[str, tuple[Array, Array, Array]] = {}
     plans: dict[str, tuple[list[str], float]] = {}
     simulated = from_log is None
     if simulated:
-        for name in ("fit", "validation"):
+        for name in names:
             expressions, cond, c = plan_excitation(cfg, robot, model, setup.q0, rng)
             if cond > cc.max_condition:
                 raise ConfigError(
@@ -416,7 +419,12 @@ def calibrate(
                 f"calibration.min_velocity = {cc.min_velocity:g} rad/s in only "
                 f"{100 * share[j]:.0f}% of the {name} data: lower it, or widen the motion"
             )
-    Y, taus, used = datasets["fit"]
+    fitted = [name for name in datasets if name.startswith("fit")]
+    # the fitted excitations stacked: the systematic errors of one trajectory (without sensor
+    # noise, a floor of their own) are then less of a pattern the parameters can take up
+    Y, taus, used = (
+        np.concatenate(parts) for parts in zip(*(datasets[f] for f in fitted), strict=True)
+    )
     nominal = nominal_parameters(model, cc.armature)
     result = fit(Y, taus, nominal, robot.nv, used=used, outlier_threshold=cc.outlier_threshold,
                  outlier_window=outlier_window(cc.filter_hz, period))  # fmt: skip
@@ -431,7 +439,8 @@ def calibrate(
         "joint_names": robot.joint_names,
         "source": "simulation" if simulated else str(from_log),
         "condition_number": result.condition_number,
-        "excitation_condition_number": plans["fit"][1] if simulated else None,
+        # the worst of the fitted excitations
+        "excitation_condition_number": (max(plans[n][1] for n in fitted) if simulated else None),
         "n_base_parameters": result.rank,
         "physically_consistent": not problems,
         "physical_problems": problems,

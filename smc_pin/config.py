@@ -112,6 +112,8 @@ class CalibrationConfig(_Section):
     payload_mass: float = Field(0.0, ge=0, description="kg, known, during the excitation")
     armature: bool = False  # identify the armature (rotor inertia) per joint too
     duration: float = Field(20.0, gt=0, le=600, description="s of each excitation trajectory")
+    #: excitation trajectories fitted (each planned and run on its own); one more validates
+    excitations: int = Field(2, ge=1, le=10)
     harmonics: int = Field(5, ge=1, le=20)
     base_frequency: float = Field(0.1, gt=0, le=10, description="Hz")
     amplitude: float = Field(0.8, gt=0, le=1, description="share of the admissible range")
