@@ -131,13 +131,15 @@ def test_velocity_and_acceleration_at_the_sample_instants():
     assert np.max(np.abs(plain[inner] - v[inner])) > 100 * np.max(np.abs(s.v[inner] - v[inner]))
 
 
-@pytest.mark.parametrize("robot", ["ur5", "ur10"])
+@pytest.mark.parametrize("robot", ["ur3", "ur5", "ur10"])
 def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(robot, tmp_path):
     """Without sensor noise the floor is the discretisation; a systematic O(T²) error there
-    was absorbed by least squares and cost the UR5's wrist several times its floor. The UR10's
-    excitation, tracked on its 10%-wrong model, has a short burst of motion above the filter's
-    band once a period (1e-7 N·m): fitted, it cost the wrists 4-8 times their floor; it is
-    left out as an outlier."""
+    was absorbed by least squares and cost the UR5's wrist several times its floor. What is
+    left is still tied to the trajectory: fitted on one, the UR3's wrist_1 validated at 1.9
+    times its floor; on two stacked, within 1.5. The UR10's excitation, tracked on its
+    10%-wrong model, has a short burst of motion above the filter's band once a period
+    (1e-7 N·m): fitted, it costs the wrists up to 1.7 times their floor (8 on one trajectory);
+    it is left out as an outlier."""
     s = calibrate(REPO / "configs" / "ur5.yaml", tmp_path / robot,
                   [f"robot.urdf={robot}", "model.error=0.1"], echo=lambda s: None,
                   progress=False)  # fmt: skip
@@ -154,7 +156,7 @@ def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(robot, 
                          echo=lambda s: None, progress=False)  # fmt: skip
         assert kept["share_outliers"] == 0.0
         worst = np.array(kept["validation_residual_rms_calibrated"]) / plant
-        assert worst.max() > 3.0, worst  # what the bursts cost when fitted
+        assert worst.max() > 1.5, worst  # what the bursts cost when fitted
 
 
 def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
@@ -187,8 +189,13 @@ def test_an_armature_the_data_cannot_separate_is_written_back_physical(tmp_path)
     assert np.all(np.array(s["validation_residual_rms_calibrated"]) <= 1.5 * plant)
 
 
-def test_a_first_order_mujoco_integrator_is_named_when_the_fit_fails(tmp_path):
+def test_a_first_order_mujoco_integrator_is_named(tmp_path):
+    """Its O(timestep) error is in the data: named in the summary's warnings, and in the error
+    when the fit is not physical (fitted on one trajectory, the two-link's dry friction came
+    back at -0.002 N·m)."""
+    overrides = ["plant.engine=mujoco", "plant.mujoco.integrator=implicitfast"]
+    s = calibrate(CONFIG, tmp_path / "c", overrides, echo=lambda s: None, progress=False)
+    assert any("implicitfast is first order" in w for w in s["warnings"]), s["warnings"]
     with pytest.raises(ConfigError, match=r"plant\.mujoco\.integrator = implicitfast is first"):
-        calibrate(CONFIG, tmp_path / "c", ["plant.engine=mujoco",
-                                           "plant.mujoco.integrator=implicitfast"],
+        calibrate(CONFIG, tmp_path / "d", [*overrides, "calibration.excitations=1"],
                   echo=lambda s: None, progress=False)  # fmt: skip
