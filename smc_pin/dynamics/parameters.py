@@ -174,8 +174,8 @@ def fit(
     # minimum-norm correction: δπ = V_r S_r⁻¹ U_rᵀ W r0 (W Y = U S Vᵀ; W Y and Y share a row space)
     params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ r0) / s[:rank])
     outliers = np.zeros(tau.size, dtype=bool)
+    residual = tau - Y @ params  # of every row, kept up to date with params
     for passes in range(MAX_PASSES if weighted else 0):
-        residual = tau - Y @ params
         if outlier_threshold is None:
             if passes == WEIGHT_PASSES:
                 break
@@ -192,6 +192,7 @@ def fit(
         weights = 1.0 / sigma[joint]
         U, s, Vt = np.linalg.svd(Yu * weights[:, None], full_matrices=False)
         params = nominal + Vt[:rank].T @ ((U[:, :rank].T @ (weights * r0)) / s[:rank])
+        residual = tau - Y @ params
     basis = Vt[:rank]
     weighted_residual = weights * (r0 - Yu @ (params - nominal))
     sigma2 = float(weighted_residual @ weighted_residual) / max(Yu.shape[0] - rank, 1)
@@ -199,8 +200,8 @@ def fit(
         parameters=params, nominal=nominal.copy(), rank=rank, condition_number=condition,
         basis=basis, base=basis @ params, base_std=np.sqrt(sigma2) / s[:rank],
         parameter_std=np.sqrt(sigma2 * np.sum((basis / s[:rank, None]) ** 2, axis=0)),
-        residual_rms=per_joint_rms(tau - Y @ params, n_joints, used),
-        residual_rms_nominal=per_joint_rms(tau - Y @ nominal, n_joints, used),
+        residual_rms=per_joint_rms(residual, n_joints, used),
+        residual_rms_nominal=per_joint_rms(nominal_residual, n_joints, used),
         outliers=outliers,
     )  # fmt: skip
 
