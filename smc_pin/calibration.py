@@ -280,8 +280,7 @@ def stack(
     if min_velocity > 0:
         from scipy.ndimage import maximum_filter1d
 
-        width = 2 * int(round(REST_WINDOW / (s.filter_hz * s.period))) + 1
-        slow = maximum_filter1d(slow, size=width, axis=0)
+        slow = maximum_filter1d(slow, size=filter_window(s.filter_hz, s.period), axis=0)
     edge = int(round(EDGE_S / s.period))
     keep = slice(edge, N - edge, DECIMATE)
     if len(range(*keep.indices(N))) < 10:
@@ -289,10 +288,11 @@ def stack(
     return Y[keep, : n * size].reshape(-1, size), tau[keep].ravel(), slow[keep].ravel() == 0
 
 
-def outlier_window(filter_hz: float, period: float) -> int:
-    """The stacked samples (every ``DECIMATE``-th) left out around an outlier: ``REST_WINDOW``
-    filter time constants on each side, what the zero-phase filter spreads a sample over."""
-    return 2 * int(round(REST_WINDOW / (filter_hz * period * DECIMATE))) + 1
+def filter_window(filter_hz: float, period: float, stride: int = 1) -> int:
+    """The samples (every ``stride``-th) left out around a near-rest moment or an outlier:
+    ``REST_WINDOW`` filter time constants on each side, what the zero-phase filter spreads a
+    sample over."""
+    return 2 * int(round(REST_WINDOW / (filter_hz * period * stride))) + 1
 
 
 def residual_rms(data: tuple[Array, Array, Array], params: Array, n: int) -> Array:
@@ -427,7 +427,7 @@ def calibrate(
     )
     nominal = nominal_parameters(model, cc.armature)
     result = fit(Y, taus, nominal, robot.nv, used=used, outlier_threshold=cc.outlier_threshold,
-                 outlier_window=outlier_window(cc.filter_hz, period))  # fmt: skip
+                 outlier_window=filter_window(cc.filter_hz, period, DECIMATE))  # fmt: skip
     # moved within what the data cannot see; a friction or armature at noise below 0 is 0
     result.parameters = clip_noise(make_physical(result, lay), lay, result.parameter_std)
     problems = body_problems(result.parameters, lay)
