@@ -193,6 +193,34 @@ def test_payload_on_a_joint_frame_equals_payload_on_its_link_frame(rng):
     np.testing.assert_allclose(a.mass_matrix(q, 2.0), b.mass_matrix(q, 2.0), atol=1e-12)
 
 
+def test_prepared_payload_masses_give_the_same_dynamics_bit_for_bit(rng):
+    """A plant prepares its stage masses ahead (one vectorised expression); the dynamics at a
+    prepared mass are those of the general path, exactly, and a copy of the robot (another
+    body, its own parameters) never takes the prepared values of the one it was made from."""
+    robot = load_robot("ur5", payload_frame="tool0", payload_com=(0.02, -0.01, 0.05))
+    plain = load_robot("ur5", payload_frame="tool0", payload_com=(0.02, -0.01, 0.05))
+    masses = rng.uniform(0.1, 3.0, 50)
+    robot.prepare_payloads([0.0, *masses.tolist()])
+    assert 0.0 not in robot._prepared  # a massless payload keeps its own conversion
+    q, v, tau = _random_state(rng, robot)
+    for m in [*masses[:5], 0.0, masses[5], 7.5]:  # prepared, 0 kg, prepared, not prepared
+        np.testing.assert_array_equal(
+            robot.forward_dynamics(q, v, tau, float(m)), plain.forward_dynamics(q, v, tau, m)
+        )
+        np.testing.assert_array_equal(
+            robot.inverse_dynamics(q, v, tau, m), plain.inverse_dynamics(q, v, tau, m)
+        )
+    heavier = robot.perturbed(0.1)
+    assert heavier._prepared == {}
+    np.testing.assert_array_equal(
+        heavier.mass_matrix(q, masses[0]), plain.perturbed(0.1).mass_matrix(q, masses[0])
+    )
+    robot.prepare_payloads([1.0])  # replaces the masses prepared before
+    assert list(robot._prepared) == [1.0]
+    with pytest.raises(ValueError, match="payload_frame"):
+        load_robot("ur5").prepare_payloads([0.0, 1.0])
+
+
 # -- model error ---------------------------------------------------------------------------------
 def test_perturbed_without_seed_scales_every_parameter(ur5, rng):
     pert = ur5.perturbed(0.1)

@@ -97,6 +97,33 @@ def test_both_plants_satisfy_the_protocol_and_start_where_told():
     np.testing.assert_allclose(plants[0].q, plants[1].q, atol=1e-12)
 
 
+def test_pinocchio_plant_prepares_its_stage_masses_without_changing_a_digit(monkeypatch):
+    """The plant hands each block of stage masses to the model ahead (cheaper payload
+    updates); its trajectory is that of a plant whose model prepares nothing, bit for bit,
+    across a block boundary and with several substeps."""
+    from smc_pin.dynamics.robot import RobotModel
+    from smc_pin.sim.plants import StageSignals
+
+    monkeypatch.setattr(StageSignals, "BLOCK", 64)  # a few blocks in 100 periods
+
+    def trajectory(robot):
+        scenario = Scenario(Signal("1 + 0.5*sin(7*t)"), [Signal("0.2*cos(3*t)")], np.ones((2, 1)))
+        plant = PinocchioPlant(robot, scenario, period=1e-3, substeps=3)
+        plant.reset(np.array([0.3, -0.4]), np.zeros(2))
+        out = []
+        for k in range(100):
+            plant.advance(np.array([2.0 * np.sin(0.1 * k), -1.0]))
+            out.append(np.concatenate([plant.q, plant.v]))
+        return np.array(out), robot
+
+    urdf = REPO / "urdf" / "two_link.urdf"
+    prepared, robot = trajectory(load_robot(urdf, payload_frame="tip"))
+    assert len(robot._prepared) == 64  # the last block's masses
+    monkeypatch.setattr(RobotModel, "prepare_payloads", lambda self, masses: None)
+    plain, _ = trajectory(load_robot(urdf, payload_frame="tip"))
+    np.testing.assert_array_equal(prepared, plain)
+
+
 def _one_joint(tmp_path, friction):
     """A horizontal wheel (no gravity torque) of inertia 0.5 kg·m² with dry friction."""
     path = tmp_path / "wheel.urdf"

@@ -376,9 +376,7 @@ def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
     off = lay.n_inertial
     twin.friction = params[off : off + n].copy()
     twin.coulomb_friction = params[off + n : off + 2 * n].copy()
-    twin.data = model.createData()
-    twin._base_params = np.array(model.inertias[robot._payload_joint].toDynamicParameters())
-    twin._m_p, twin._affine = 0.0, None
+    twin._bind(model)
     return twin
 
 

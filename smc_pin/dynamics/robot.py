@@ -233,7 +233,6 @@ class RobotModel:
         self.notes: list[str] = []
         self.source_dir = source_dir
         self._prepared_xml = prepared_xml if prepared_xml is not None else urdf_xml
-        self.data = model.createData()
         self.name = name
         self.urdf_xml = urdf_xml
         self.package_dirs = [str(p) for p in package_dirs]
@@ -289,9 +288,19 @@ class RobotModel:
         self._unit_params = np.zeros(10)
         if payload_frame is not None:
             self._attach_payload(payload_frame)
+        self._bind(model)
+
+    def _bind(self, model: pin.Model) -> None:
+        """Use ``model`` (this robot's, or an edited copy of it: ``perturbed``, a calibration):
+        its data, the payload body's own parameters, no payload, no cached payload inertias."""
+        self.model = model
+        self.data = model.createData()
+        #: the model's inertias (a view that writes into the model), looked up once
+        self._inertias = model.inertias
         self._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
         self._m_p = 0.0
         self._affine: tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]] | None = None
+        self._prepared: dict[float, Array] = {}
 
     # -- payload -----------------------------------------------------------------------------
     def _attach_payload(self, frame: str) -> None:
@@ -328,6 +337,11 @@ class RobotModel:
         """
         if m_p == self._m_p:
             return
+        params = self._prepared.get(m_p)  # a mass prepared ahead (a plant's m_p(t))
+        if params is not None:
+            self._inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(params)
+            self._m_p = float(m_p)
+            return
         m_p = float(m_p)
         if not self._payload_joint and m_p != 0.0:
             raise ValueError(
@@ -337,11 +351,25 @@ class RobotModel:
         # a massless body (no payload on a massless link) has no COM: Pinocchio's conversion
         # would give NaN; inertia_from_parameters handles it, needed at m_p = 0 only (a
         # payload of positive mass makes the body massive; the common case needs no test)
-        self.model.inertias[self._payload_joint] = (
+        self._inertias[self._payload_joint] = (
             inertia_from_parameters(params) if m_p == 0.0
             else pin.Inertia.FromDynamicParameters(params)
         )  # fmt: skip
         self._m_p = m_p
+
+    def prepare_payloads(self, masses: Sequence[float]) -> None:
+        """Compute the payload body's parameters for these masses at once (one vectorised
+        expression, the same values as one by one); a payload update to one of them then
+        costs the inertia's construction alone. For a caller that knows its masses ahead (a
+        plant's m_p(t) on its integration grid); replaces the masses prepared before."""
+        m = np.asarray(masses, dtype=np.float64)
+        if not self._payload_joint and np.any(m != 0.0):
+            raise ValueError(
+                f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
+            )
+        rows = self._base_params + m[:, None] * self._unit_params
+        # m_p = 0 stays on the general path (a massless body needs its own conversion)
+        self._prepared = {x: row for x, row in zip(m.tolist(), rows, strict=True) if x != 0.0}
 
     # -- dynamics ----------------------------------------------------------------------------
     def mass_matrix(self, q: Array, m_p: float = 0.0) -> Array:
@@ -460,16 +488,12 @@ class RobotModel:
                 mass, lever, np.array(body.inertia) * (1 + sign() * error)
             )
         twin = copy.copy(self)
-        twin.model = model
-        twin.data = model.createData()
+        twin._bind(model)
         twin.friction = self.friction * (
             np.full(self.nv, 1.0 + error) if rng is None
             else 1.0 + error * rng.choice([-1.0, 1.0], size=self.nv)
         )  # fmt: skip
         twin.torque_limit = self.torque_limit.copy()
-        twin._base_params = np.array(model.inertias[self._payload_joint].toDynamicParameters())
-        twin._m_p = 0.0
-        twin._affine = None
         return twin
 
     def physical_problems(self) -> list[str]:

@@ -108,6 +108,11 @@ class PinocchioPlant:
         self._forward = (
             with_dry_friction(model.forward_dynamics, self.dry) if self.dry is not None else None
         )
+        # a model that can compute the payload's inertias of a block of stage masses at once
+        # (a RobotModel) is given each block as it is loaded
+        self._prepare: Callable[[list[float]], None] | None = getattr(
+            model, "prepare_payloads", None
+        )
         self.q = np.zeros(self.nv)
         self.v = np.zeros(self.nv)
         self.t0, self.k = 0.0, 0
@@ -132,6 +137,8 @@ class PinocchioPlant:
             off = base - stages.first
         else:
             off = stages.load(base, base + 2 * sub)
+            if self._prepare is not None:
+                self._prepare(stages.mass)
         m, ext, h = stages.mass, stages.torque, self.h
         # the model's method looked up here (not kept): a wrapper on it (the bench counts the
         # calls) must see them
