@@ -184,6 +184,18 @@ def test_dynamics_results_survive_the_next_call(panda, rng):
     np.testing.assert_array_equal(tau1, kept_tau)
     np.testing.assert_array_equal(acc1, kept_acc)
     assert tau1.dtype == acc1.dtype == np.float64
+    # the momentum terms use gravity and the Coriolis matrix without a copy too
+    terms = panda.momentum_affine(q, v)
+    kept = [t.copy() for t in terms]
+    panda.momentum_affine(2 * q, 3 * v)
+    for t, k in zip(terms, kept, strict=True):
+        np.testing.assert_array_equal(t, k)
+    # and they are what the model's own H, C, G say: H v, Cᵀv − G, split by the payload
+    split = panda.payload_split(q, v)
+    np.testing.assert_allclose(terms[0], split.H1 @ v, atol=1e-10)
+    np.testing.assert_allclose(terms[1], split.H2 @ v, atol=1e-10)
+    np.testing.assert_allclose(terms[2], split.C1.T @ v - split.G1, atol=1e-10)
+    np.testing.assert_allclose(terms[3], split.C2.T @ v - split.G2, atol=1e-10)
 
 
 def test_payload_on_a_joint_frame_equals_payload_on_its_link_frame(rng):

@@ -301,6 +301,7 @@ class RobotModel:
         self._m_p = 0.0
         self._affine: tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]] | None = None
         self._prepared: dict[float, Array] = {}
+        self._zero = np.zeros(model.nv)
 
     # -- payload -----------------------------------------------------------------------------
     def _attach_payload(self, frame: str) -> None:
@@ -436,14 +437,15 @@ class RobotModel:
         On the 0 kg / 1 kg copies: per copy one RNEA with the velocity as the acceleration and
         zero velocity (H v + G), the gravity and the Coriolis matrix.
         """
-        zero = np.zeros(self.nv)
-        out = []
-        for model, data in self._affine_pair():
-            g = pin.computeGeneralizedGravity(model, data, q).copy()
-            p = pin.rnea(model, data, q, zero, v) - g
-            c = pin.computeCoriolisMatrix(model, data, q, v)
-            out.append((p, c.T @ v - g))
-        (p0, f0), (p1, f1) = out
+        (m0, d0), (m1, d1) = self._affine or self._affine_pair()
+        zero = self._zero
+        # (the bindings return new arrays, not views of the data; v·C is Cᵀv, one call)
+        g0 = pin.computeGeneralizedGravity(m0, d0, q)
+        g1 = pin.computeGeneralizedGravity(m1, d1, q)
+        p0 = pin.rnea(m0, d0, q, zero, v) - g0
+        f0 = v.dot(pin.computeCoriolisMatrix(m0, d0, q, v)) - g0
+        p1 = pin.rnea(m1, d1, q, zero, v) - g1
+        f1 = v.dot(pin.computeCoriolisMatrix(m1, d1, q, v)) - g1
         return p0, p1 - p0, f0, f1 - f0
 
     def payload_split(self, q: Array, v: Array) -> PayloadSplit:
