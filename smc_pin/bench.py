@@ -41,51 +41,84 @@ def _loop(setup: Setup) -> ClosedLoop:
 
 @dataclass
 class CallCounts:
-    """Pinocchio work per control sample: RNEA and ABA calls and payload-inertia updates."""
+    """Pinocchio work per control sample: RNEA, ABA, CRBA, Coriolis-matrix and gravity calls
+    and payload-inertia updates."""
 
     rnea: float = 0.0
     aba: float = 0.0
+    crba: float = 0.0
+    coriolis: float = 0.0
+    gravity: float = 0.0
     inertia: float = 0.0
+
+    KINDS = ("rnea", "aba", "crba", "coriolis", "gravity", "inertia")
+    LABELS = ("RNEA", "ABA", "CRBA", "Coriolis", "gravity", "inertia")
+
+    def whole(self) -> tuple[int, ...]:
+        """The counts rounded to whole calls, in the order of ``KINDS``."""
+        return tuple(round(getattr(self, kind)) for kind in self.KINDS)
+
+    @classmethod
+    def describe(cls, counts: tuple[int, ...]) -> str:
+        """``"3 RNEA, 1 ABA, 2 inertia"``: RNEA, ABA and inertia always, the others if made."""
+        parts = [
+            f"{c} {label}"
+            for kind, label, c in zip(cls.KINDS, cls.LABELS, counts, strict=True)
+            if c or kind in ("rnea", "aba", "inertia")
+        ]
+        return ", ".join(parts)
+
+
+#: what each of a RobotModel's dynamics methods costs in Pinocchio calls (the payload-inertia
+#: updates are counted where they happen, in ``_set_payload``)
+_METHOD_CALLS: dict[str, dict[str, int]] = {
+    "inverse_dynamics": {"rnea": 1},
+    "inverse_dynamics_affine": {"rnea": 2},  # one RNEA on each of the 0 kg and 1 kg copies
+    "forward_dynamics": {"aba": 1},
+    "mass_matrix": {"crba": 1},
+    "coriolis": {"coriolis": 1},
+    "gravity": {"gravity": 1},
+    "bias": {"rnea": 1},  # nonLinearEffects: an RNEA with zero acceleration
+    # gravity, RNEA and the Coriolis matrix on each of the 0 kg and 1 kg copies
+    "momentum_affine": {"rnea": 2, "coriolis": 2, "gravity": 2},
+}
 
 
 def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCounts, CallCounts]:
     """What the control step and the plant period call, counted over ``samples`` samples.
 
-    Every :class:`RobotModel` of the loop (plant, controller, observer, identifier) is watched;
-    an inertia update is counted only when the payload really changes (the models skip the
-    rest). Returns (control, plant) averages per sample.
+    Every :class:`RobotModel` of the loop (plant, controller, observer, identifier, residual)
+    is watched; an inertia update is counted only when the payload really changes (the models
+    skip the rest). Returns (control, plant) averages per sample.
     """
     oc = loop.controller
     models = [getattr(loop.plant, "model", None), oc.controller.model, oc.observer.model]
     models.append(getattr(oc.identifier, "model", None))
+    residual = oc.residual
+    models.append(getattr(residual.regression, "model", None) if residual is not None else None)
     robots = {id(m): m for m in models if isinstance(m, RobotModel)}
     control, plant = CallCounts(), CallCounts()
     target = [control]  # where the wrappers count: the control step or the plant period
 
+    def counted(method: Any, calls: dict[str, int]) -> Any:
+        def wrapper(*args: Any) -> Any:
+            counts = target[0]
+            for kind, c in calls.items():
+                setattr(counts, kind, getattr(counts, kind) + c)
+            return method(*args)
+
+        return wrapper
+
     def watch(robot: RobotModel) -> None:
-        rnea, aba, set_payload = robot.inverse_dynamics, robot.forward_dynamics, robot._set_payload
-        rnea_affine = robot.inverse_dynamics_affine
-
-        def counted_rnea(*args: Any) -> Array:
-            target[0].rnea += 1
-            return rnea(*args)
-
-        def counted_rnea_affine(*args: Any) -> tuple[Array, Array]:
-            target[0].rnea += 2  # one RNEA on each of the 0 kg and 1 kg copies
-            return rnea_affine(*args)
-
-        def counted_aba(*args: Any) -> Array:
-            target[0].aba += 1
-            return aba(*args)
+        for name, calls in _METHOD_CALLS.items():
+            setattr(robot, name, counted(getattr(robot, name), calls))
+        set_payload = robot._set_payload
 
         def counted_set(m_p: float) -> None:
             if m_p != robot._m_p:
                 target[0].inertia += 1
             set_payload(m_p)
 
-        robot.inverse_dynamics = counted_rnea  # type: ignore[method-assign]
-        robot.inverse_dynamics_affine = counted_rnea_affine  # type: ignore[method-assign]
-        robot.forward_dynamics = counted_aba  # type: ignore[method-assign]
         robot._set_payload = counted_set  # type: ignore[method-assign]
 
     for robot in robots.values():
@@ -98,24 +131,21 @@ def count_calls(loop: ClosedLoop, start: int, samples: int = 50) -> tuple[CallCo
             loop.advance_plant(k, u)
     finally:
         for robot in robots.values():  # back to the class's methods
-            for name in (
-                "inverse_dynamics",
-                "inverse_dynamics_affine",
-                "forward_dynamics",
-                "_set_payload",
-            ):
+            for name in (*_METHOD_CALLS, "_set_payload"):
                 vars(robot).pop(name, None)
     for c in (control, plant):
-        c.rnea, c.aba, c.inertia = c.rnea / samples, c.aba / samples, c.inertia / samples
+        for kind in CallCounts.KINDS:
+            setattr(c, kind, getattr(c, kind) / samples)
     return control, plant
 
 
 class _Floor:
     """The bare Pinocchio calls of one sample, on a private copy of the model.
 
-    The calls are those :func:`count_calls` found (rounded to whole calls): RNEA, ABA and
-    ``model.inertias[j] = Inertia.FromDynamicParameters(p)``, with their inputs prepared
-    outside the timed region. The copy keeps the timed loop's own model untouched.
+    The calls are those :func:`count_calls` found (rounded to whole calls): RNEA, ABA, CRBA,
+    the Coriolis matrix, gravity and ``model.inertias[j] = Inertia.FromDynamicParameters(p)``,
+    with their inputs prepared outside the timed region. The copy keeps the timed loop's own
+    model untouched.
     """
 
     def __init__(self, setup: Setup, control: CallCounts, plant: CallCounts) -> None:
@@ -124,8 +154,8 @@ class _Floor:
         self.data = self.model.createData()
         self.joint = robot._payload_joint
         self.params = [robot._base_params + m * robot._unit_params for m in (0.5, 1.5)]
-        self.control = tuple(round(x) for x in (control.rnea, control.aba, control.inertia))
-        self.plant = tuple(round(x) for x in (plant.rnea, plant.aba, plant.inertia))
+        self.control = control.whole()
+        self.plant = plant.whole()
         # a MuJoCo plant: its bare mj_step calls on a copy of its data
         self.mujoco = getattr(setup.plant, "mj_model", None)
         if self.mujoco is not None:
@@ -135,15 +165,21 @@ class _Floor:
             self.mj_data = mujoco.MjData(self.mujoco)
             self.mj_steps = int(setup.plant.steps)  # type: ignore[attr-defined]
 
-    def _calls(self, counts: tuple[int, int, int], q: Array, v: Array, a: Array, u: Array) -> None:
+    def _calls(self, counts: tuple[int, ...], q: Array, v: Array, a: Array, u: Array) -> None:
         model, data, j, params = self.model, self.data, self.joint, self.params
-        n_rnea, n_aba, n_inertia = counts
+        n_rnea, n_aba, n_crba, n_coriolis, n_gravity, n_inertia = counts
         for i in range(n_inertia):
             model.inertias[j] = pin.Inertia.FromDynamicParameters(params[i & 1])
         for _ in range(n_rnea):
             pin.rnea(model, data, q, v, a)
         for _ in range(n_aba):
             pin.aba(model, data, q, v, u)
+        for _ in range(n_crba):
+            pin.crba(model, data, q)
+        for _ in range(n_coriolis):
+            pin.computeCoriolisMatrix(model, data, q, v)
+        for _ in range(n_gravity):
+            pin.computeGeneralizedGravity(model, data, q)
 
     def time_ns(self, q: Array, v: Array, a: Array, u: Array) -> tuple[int, int]:
         """(control, plant) ns of the bare calls at one state."""
@@ -238,12 +274,11 @@ def bench_setup(
         "control_ratio": float(np.median(control)) / fc,
         "realtime_factor": setup.settings.control_dt * 1e9 / step_med,
         "log_bytes_per_step": float(loop.bytes_per_step),
-        "calls_control": f"{floor.control[0]} RNEA, {floor.control[1]} ABA, "
-        f"{floor.control[2]} inertia",
+        "calls_control": CallCounts.describe(floor.control),
         "calls_plant": (
             f"{floor.mj_steps} mj_step"
             if floor.mujoco is not None
-            else f"{floor.plant[0]} RNEA, {floor.plant[1]} ABA, {floor.plant[2]} inertia"
+            else CallCounts.describe(floor.plant)
         ),
     }
 

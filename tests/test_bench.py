@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from smc_pin.bench import _config_setup, _loop, bench_setup, count_calls
+from smc_pin.bench import CallCounts, _config_setup, _Floor, _loop, bench_setup, count_calls
 
 
 def test_count_calls_finds_the_steps_pinocchio_work():
@@ -36,6 +36,29 @@ def test_count_calls_follows_the_configuration():
     control, plant = count_calls(loop, 5, samples=40)
     assert (control.rnea, control.aba) == (1, 1)
     assert (plant.aba, plant.inertia) == (12, 6)
+
+
+def test_count_calls_finds_the_momentum_paths_and_the_semi_implicit_observers_work():
+    # as shipped, the UR5 identifies from the momentum balance with the residual (one
+    # regression shared by both): gravity, RNEA and the Coriolis matrix on each payload copy
+    loop = _loop(_config_setup("ur5", ["model.error=0", "sim.duration=0.2"]))
+    for k in range(5):
+        loop.advance_plant(k, loop.control(k))
+    control, _ = count_calls(loop, 5, samples=20)
+    assert control.whole() == (3, 1, 0, 2, 2, 2)
+    assert CallCounts.describe(control.whole()) == (
+        "3 RNEA, 1 ABA, 2 Coriolis, 2 gravity, 2 inertia"
+    )
+    setup = _config_setup(
+        "two_link", ["model.error=0", "sim.duration=0.2", "observer.integrator=semi_implicit"]
+    )
+    loop = _loop(setup)
+    for k in range(5):
+        loop.advance_plant(k, loop.control(k))
+    control, _ = count_calls(loop, 5, samples=20)
+    assert control.whole() == (3, 1, 1, 0, 0, 2)  # H for the implicit friction step
+    # and the floor makes those calls
+    assert _Floor(setup, control, CallCounts()).control == (3, 1, 1, 0, 0, 2)
 
 
 def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
