@@ -174,12 +174,13 @@ class _Floor:
             pin.rnea(model, data, q, v, a)
         for _ in range(n_aba):
             pin.aba(model, data, q, v, u)
-        for _ in range(n_crba):
-            pin.crba(model, data, q)
-        for _ in range(n_coriolis):
-            pin.computeCoriolisMatrix(model, data, q, v)
-        for _ in range(n_gravity):
-            pin.computeGeneralizedGravity(model, data, q)
+        if n_crba or n_coriolis or n_gravity:  # (one test: empty loops would cost the floor)
+            for _ in range(n_crba):
+                pin.crba(model, data, q)
+            for _ in range(n_coriolis):
+                pin.computeCoriolisMatrix(model, data, q, v)
+            for _ in range(n_gravity):
+                pin.computeGeneralizedGravity(model, data, q)
 
     def time_ns(self, q: Array, v: Array, a: Array, u: Array) -> tuple[int, int]:
         """(control, plant) ns of the bare calls at one state."""
