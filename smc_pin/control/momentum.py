@@ -150,7 +150,7 @@ class MomentumIdentifier(ProjectedEstimate):
         aug = self._augmented
         aug[:, 0] = reg.phi_m_f
         aug[:, self.n_p] = reg.y_f
-        gram = aug.T @ aug
+        gram = aug.T.dot(aug)  # .dot: half the call cost of @ on these shapes
         if self.window_samples > 1:
             self._grams.append(gram)
             self._gram_sum = self._gram_sum + gram
@@ -196,6 +196,6 @@ class MomentumResidual:
         if not self.shared:
             reg.step(q, v, u_prev)
         if reg.valid:
-            e = reg.y - reg.phi_m * p_hat[0] - self.disturbance_input @ p_hat[1:]
-            self.r = self.r + self.beta * (e - self.r)
+            e = reg.y - reg.phi_m * p_hat[0] - self.disturbance_input.dot(p_hat[1:])
+            self.r = self.r + self.beta * (e - self.r)  # a new array: a returned r keeps its value
         return self.r

@@ -415,7 +415,7 @@ class ObserverController:
                 # adaptation integrate the same error and drift apart)
                 p_res = (self.feedback.value if identifier is not None or not self._adaptive
                          else self.p_hat)  # fmt: skip
-                r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res).copy()
+                r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res)
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
