@@ -223,39 +223,27 @@ def bench_setup(
     total = steps + blocks * rewarm
     setup.settings.duration = (warmup + counting + total) * setup.settings.control_dt
     loop = _loop(setup)
+    check, oc = loop.check, loop.controller
     for k in range(warmup):
         loop.advance_plant(k, loop.control(k))
+        _refuse_diverged(check(k, oc.u_cmd))
     calls_control, calls_plant = count_calls(loop, warmup, counting)
+    _refuse_diverged(check(warmup + counting - 1, oc.u_cmd))
     floor = _Floor(setup, calls_control, calls_plant)
-    log = loop.log
     first = warmup + counting
     control, step = np.full(total, np.nan), np.full(total, np.nan)
     floor_control, floor_plant = np.full(total, np.nan), np.full(total, np.nan)
-    reference, x = np.full(total, np.nan), np.ones(setup.robot.nv)
+    reference = np.full(total, np.nan)
     timed = np.zeros(total, dtype=bool)
     for b0 in range(0, total, block):
         timed[b0 + rewarm : b0 + block] = True
     timed[np.flatnonzero(timed)[steps:]] = False  # exactly ``steps`` timed samples
     gc.disable()  # as in ClosedLoop.run
-    control_sample, advance = loop.control, loop.plant.advance  # as ClosedLoop.run calls them
-    for b0 in range(0, total, block):
-        ks = range(first + b0, first + min(b0 + block, total))
-        for i, k in enumerate(ks, start=b0):
-            t0 = time.perf_counter_ns()
-            u = control_sample(k)
-            t1 = time.perf_counter_ns()
-            advance(u)
-            t2 = time.perf_counter_ns()
-            control[i], step[i] = t1 - t0, t2 - t0
-        for i in range(b0, b0 + len(ks)):
-            t0 = time.perf_counter_ns()
-            _reference_workload(x, x)
-            reference[i] = time.perf_counter_ns() - t0
-        for i, k in enumerate(ks, start=b0):
-            floor_control[i], floor_plant[i] = floor.time_ns(
-                log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
-            )
-    gc.enable()
+    try:
+        _timed_blocks(loop, floor, first, block, total, (control, step, reference),
+                      (floor_control, floor_plant))  # fmt: skip
+    finally:
+        gc.enable()
     control, step, reference = control[timed], step[timed], reference[timed]
     fc, fp = float(np.median(floor_control[timed])), float(np.median(floor_plant[timed]))
     floor_ns = fc + fp
@@ -282,6 +270,51 @@ def bench_setup(
             else CallCounts.describe(floor.plant)
         ),
     }
+
+
+class BenchDiverged(SmcPinError):
+    """The benchmarked loop diverged: its timings would be those of a broken run."""
+
+
+def _refuse_diverged(reason: str) -> None:
+    if reason:
+        raise BenchDiverged(f"the loop diverged ({reason}): not timed")
+
+
+def _timed_blocks(
+    loop: ClosedLoop,
+    floor: _Floor,
+    first: int,
+    block: int,
+    total: int,
+    loop_times: tuple[Array, Array, Array],
+    floor_times: tuple[Array, Array],
+) -> None:
+    """Blocks of ``block`` samples from ``first``: the loop's (control, step), the reference
+    workload's and the floor's times, in ns, into the arrays given. Each sample's state is
+    checked as :meth:`ClosedLoop.run` checks it, outside the timed region."""
+    control, step, reference = loop_times
+    floor_control, floor_plant = floor_times
+    control_sample, advance = loop.control, loop.plant.advance  # as ClosedLoop.run calls them
+    check, oc, log, x = loop.check, loop.controller, loop.log, np.ones(loop.plant.nv)
+    for b0 in range(0, total, block):
+        ks = range(first + b0, first + min(b0 + block, total))
+        for i, k in enumerate(ks, start=b0):
+            t0 = time.perf_counter_ns()
+            u = control_sample(k)
+            t1 = time.perf_counter_ns()
+            advance(u)
+            t2 = time.perf_counter_ns()
+            control[i], step[i] = t1 - t0, t2 - t0
+            _refuse_diverged(check(k, oc.u_cmd))
+        for i in range(b0, b0 + len(ks)):
+            t0 = time.perf_counter_ns()
+            _reference_workload(x, x)
+            reference[i] = time.perf_counter_ns() - t0
+        for i, k in enumerate(ks, start=b0):
+            floor_control[i], floor_plant[i] = floor.time_ns(
+                log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
+            )
 
 
 def _config_setup(name: str, overrides: list[str]) -> Setup:
@@ -315,10 +348,18 @@ def chain_urdf(n: int) -> str:
     return f'<robot name="chain{n}">{"".join(links)}{"".join(joints)}</robot>'
 
 
+#: the generated chains run the paper's scheme (eq. 32, no residual): the same algorithm at every
+#: n. With the UR5's residual compensation the light 24- and 40-joint chains diverge.
+CHAIN_SCHEME = ("identifier.method=paper", "controller.residual_compensation=false")
+
+
 def _chain_setup(n: int, folder: Path, overrides: Sequence[str] = ()) -> Setup:
+    """A generated chain of n joints on the UR5's config (gains, timing), with its own
+    reference, payload and disturbance, on :data:`CHAIN_SCHEME` unless ``overrides`` say
+    otherwise."""
     path = folder / f"chain{n}.urdf"
     path.write_text(chain_urdf(n))
-    data = apply_overrides(read_yaml(REPO_CONFIGS / "ur5.yaml"), list(overrides))
+    data = apply_overrides(read_yaml(REPO_CONFIGS / "ur5.yaml"), [*CHAIN_SCHEME, *overrides])
     data["robot"] = {"urdf": str(path), "payload_frame": "tool"}
     data["plant"].update(payload_mass="0.2 + 0.05*exp(-t)", disturbance=["0.01*sin(3*t)"])
     data["reference"] = {"sinusoid": {"offset": 0.1, "amplitude": 0.1, "frequency": 0.3,
@@ -344,11 +385,18 @@ def run_benchmark(
     the ``plant`` engine, each with ``overrides`` (``--set`` strings)."""
     results: dict[str, Any] = {}
     engine = [f"plant.engine={plant}", *overrides]
+
+    def timed(setup: Setup) -> dict[str, Any]:
+        try:
+            return bench_setup(setup, steps=steps)
+        except BenchDiverged as exc:  # said in its row; the other robots are still timed
+            return {"n": setup.robot.nv, "diverged": str(exc)}
+
     for name in robots:
-        results[name] = bench_setup(_config_setup(name, ["model.error=0", *engine]), steps=steps)
+        results[name] = timed(_config_setup(name, ["model.error=0", *engine]))
     with tempfile.TemporaryDirectory() as tmp:
         for n in chains:
-            results[f"chain{n}"] = bench_setup(_chain_setup(n, Path(tmp), engine), steps=steps)
+            results[f"chain{n}"] = timed(_chain_setup(n, Path(tmp), engine))
     return results
 
 
@@ -360,10 +408,15 @@ def format_table(results: dict[str, Any]) -> str:
     head = f"{'robot':10s}" + "".join(f"{c:>{len(c) + 2}s}" for c, _ in cols)
     lines = [head]
     for name, r in results.items():
+        if "diverged" in r:
+            lines.append(f"{name:10s}{r['n']:>3d}  {r['diverged']}")
+            continue
         lines.append(
             f"{name:10s}" + "".join(f"{fmt.format(r[c]):>{len(c) + 2}s}" for c, fmt in cols)
         )
-    calls = {(r["calls_control"], r["calls_plant"]) for r in results.values()}
+    calls = {
+        (r["calls_control"], r["calls_plant"]) for r in results.values() if "diverged" not in r
+    }
     for control, plant in sorted(calls):
         lines.append(f"floor calls per sample: control {control}; plant {plant}")
     lines.append(
@@ -417,6 +470,9 @@ def main(
         print(f"(plant: {plant}" + (f"; --set {' '.join(overrides)})" if overrides else ")"))
         if cpu is not None:
             print(f"(pinned to CPU {cpu})")
+    diverged = [name for name, r in results.items() if "diverged" in r]
+    if diverged:  # after every row is printed: what was timed is kept
+        raise BenchDiverged(f"{', '.join(diverged)}: the loop diverged, not timed (see above)")
 
 
 def parse_list(text: str) -> tuple[str, ...]:

@@ -99,3 +99,36 @@ def test_bench_bad_options_name_the_option_and_allowed_values():
                              capture_output=True, text=True, timeout=120)  # fmt: skip
         assert out.returncode == 2, (args, out.stderr)
         assert expected in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_a_diverging_loop_is_not_timed_and_the_other_rows_are_kept(tmp_path, capsys):
+    """With the UR5's residual compensation the light 24-joint chain diverges (0.63 s): its row
+    says so instead of timing a broken run, the rows before it are kept, and the command fails
+    after printing them."""
+    import pytest
+
+    from smc_pin.bench import BenchDiverged, format_table, main, run_benchmark
+
+    unstable = ["identifier.method=momentum", "controller.residual_compensation=true"]
+    results = run_benchmark(steps=100, robots=(), chains=(6, 24), overrides=unstable)
+    assert results["chain6"]["step_us"] > 0
+    assert set(results["chain24"]) == {"n", "diverged"}
+    assert "dq_hat of joint 'j23'" in results["chain24"]["diverged"]
+    table = format_table(results)
+    assert "chain24" in table and "not timed" in table
+    with pytest.raises(BenchDiverged, match="chain24"):
+        main(steps=100, robots=(), chains=(6, 24), overrides=unstable)
+    assert "chain6" in capsys.readouterr().out  # printed before the error
+
+
+def test_chains_run_the_papers_scheme_unless_told_otherwise(tmp_path):
+    from pathlib import Path
+
+    from smc_pin.bench import _chain_setup
+
+    for overrides, momentum in (((), False), (("identifier.method=momentum",), True)):
+        loop = _loop(_chain_setup(6, Path(tmp_path), overrides))
+        for k in range(5):
+            loop.advance_plant(k, loop.control(k))
+        control, _ = count_calls(loop, 5, samples=10)
+        assert (control.coriolis == 2) == momentum, overrides
