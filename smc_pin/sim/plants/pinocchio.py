@@ -66,7 +66,9 @@ def with_dry_friction(
 
 class PinocchioPlant:
     """RK4 on a :class:`~smc_pin.dynamics.interface.DynamicsModel` (the URDF robot or the
-    paper's closed form).
+    paper's closed form). A model with ``prepare_payloads`` (a
+    :class:`~smc_pin.dynamics.robot.RobotModel`) is handed each block of stage masses m_p(t)
+    before the plant integrates through it.
 
     Args:
         model: the plant's dynamics (its ``friction`` is the viscous F).
