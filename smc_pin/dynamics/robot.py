@@ -338,11 +338,13 @@ class RobotModel:
         """
         if m_p == self._m_p:
             return
-        params = self._prepared.get(m_p)  # a mass prepared ahead (a plant's m_p(t))
-        if params is not None:
-            self._inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(params)
-            self._m_p = float(m_p)
-            return
+        prepared = self._prepared  # masses prepared ahead (a plant's m_p(t)); else empty
+        if prepared:
+            params = prepared.get(m_p)
+            if params is not None:
+                self._inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(params)
+                self._m_p = float(m_p)
+                return
         m_p = float(m_p)
         if not self._payload_joint and m_p != 0.0:
             raise ValueError(
