@@ -338,19 +338,13 @@ class RobotModel:
         """
         if m_p == self._m_p:
             return
-        prepared = self._prepared  # masses prepared ahead (a plant's m_p(t)); else empty
-        if prepared:
-            params = prepared.get(m_p)
-            if params is not None:
-                self._inertias[self._payload_joint] = pin.Inertia.FromDynamicParameters(params)
-                self._m_p = float(m_p)
-                return
         m_p = float(m_p)
-        if not self._payload_joint and m_p != 0.0:
-            raise ValueError(
-                f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
-            )
-        params = self._base_params + m_p * self._unit_params
+        # masses prepared ahead (a plant's m_p(t)) have their parameters; other models have none
+        params = self._prepared.get(m_p) if self._prepared else None
+        if params is None:
+            if not self._payload_joint and m_p != 0.0:
+                raise self._no_payload_frame()
+            params = self._base_params + m_p * self._unit_params
         # a massless body (no payload on a massless link) has no COM: Pinocchio's conversion
         # would give NaN; inertia_from_parameters handles it, needed at m_p = 0 only (a
         # payload of positive mass makes the body massive; the common case needs no test)
@@ -360,6 +354,10 @@ class RobotModel:
         )  # fmt: skip
         self._m_p = m_p
 
+    def _no_payload_frame(self) -> ValueError:
+        """The error for a payload mass on a robot loaded without a payload frame."""
+        return ValueError(f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0")
+
     def prepare_payloads(self, masses: Sequence[float]) -> None:
         """Compute the payload body's parameters for these masses at once (one vectorised
         expression, the same values as one by one); a payload update to one of them then
@@ -367,9 +365,7 @@ class RobotModel:
         plant's m_p(t) on its integration grid); replaces the masses prepared before."""
         m = np.asarray(masses, dtype=np.float64)
         if not self._payload_joint and np.any(m != 0.0):
-            raise ValueError(
-                f"robot {self.name!r} was loaded without a payload_frame; m_p must be 0"
-            )
+            raise self._no_payload_frame()
         rows = self._base_params + m[:, None] * self._unit_params
         # m_p = 0 stays on the general path (a massless body needs its own conversion)
         self._prepared = {x: row for x, row in zip(m.tolist(), rows, strict=True) if x != 0.0}

@@ -110,7 +110,7 @@ class PinocchioPlant:
         self._forward = (
             with_dry_friction(model.forward_dynamics, self.dry) if self.dry is not None else None
         )
-        # a model that can compute the payload's inertias of a block of stage masses at once
+        # a model that can compute the payload's parameters of a block of stage masses at once
         # (a RobotModel) is given each block as it is loaded
         self._prepare: Callable[[list[float]], None] | None = getattr(
             model, "prepare_payloads", None
