@@ -183,10 +183,12 @@ def fit(
             # flagged against the RMS of the last pass's inliers, until the set settles
             flagged = _outlier_rows(residual, n_joints, given, used, outlier_threshold,
                                     outlier_window)  # fmt: skip
-            if passes >= WEIGHT_PASSES and np.array_equal(flagged, outliers):
+            changed = not np.array_equal(flagged, outliers)
+            if passes >= WEIGHT_PASSES and not changed:
                 break
-            outliers, used = flagged, given & ~flagged
-            joint, Yu, r0 = all_joints[used], Y[used], nominal_residual[used]
+            if changed:  # (the stacked regressor's rows copied again only when they change)
+                outliers, used = flagged, given & ~flagged
+                joint, Yu, r0 = all_joints[used], Y[used], nominal_residual[used]
         sigma = per_joint_rms(residual, n_joints, used)
         sigma = np.maximum(sigma, 1e-9 * float(sigma.max()) + 1e-300)
         weights = 1.0 / sigma[joint]
