@@ -1,9 +1,9 @@
-"""Step-cost benchmark; see smc_pin/bench.py. Usage: python benchmarks/bench_step.py [--json]"""
+"""Step-cost benchmark; see smc_pin/apps/bench.py. Usage: python benchmarks/bench_step.py [--json]"""
 
 import argparse
 import sys
 
-from smc_pin.bench import main, parse_chains, parse_list
+from smc_pin.apps.bench import main, parse_chains, parse_list
 from smc_pin.errors import SmcPinError
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from smc_pin.sweep import parse_grid, plan_runs, sweep
+from smc_pin.apps.sweep import parse_grid, plan_runs, sweep
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "two_link.yaml"
 

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from smc_pin.config import load_config
-from smc_pin.output.files import write_text_atomic
-from smc_pin.runner import build, run
+from smc_pin.apps.run import build, run
+from smc_pin.files import write_text_atomic
+from smc_pin.setup.schema import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = {"two-link": "two_link.yaml", "UR5": "ur5.yaml"}
@@ -258,7 +258,7 @@ def main(out: str = "docs/claims.md") -> None:
     # 8 (written after 7). calibration --------------------------------------------------------
     import tempfile
 
-    from smc_pin.calibration import calibrate
+    from smc_pin.apps.calibrate import calibrate
 
     calibrated_lines = [
         "## 8. Calibrated first: the same scheme with the robot identified",
@@ -290,8 +290,8 @@ def main(out: str = "docs/claims.md") -> None:
                          "the momentum identifier with the residual).", ""]  # fmt: skip
 
     # 7. every controller on every shipped config -------------------------------------------
-    from smc_pin.compare import compare
-    from smc_pin.config import CONTROLLER_TYPES
+    from smc_pin.apps.compare import compare
+    from smc_pin.setup.schema import CONTROLLER_TYPES
 
     lines += [
         "## 7. Every controller on every shipped config",

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from smc_pin.config import load_config
-from smc_pin.runner import build, run
+from smc_pin.apps.run import build, run
+from smc_pin.setup.schema import load_config
 from smc_pin.sim.metrics import predicted_identification_bias
 
 

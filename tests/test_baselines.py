@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from smc_pin import load_robot
-from smc_pin.compare import compare, write_comparison
-from smc_pin.config import CONTROLLER_TYPES, load_config
+from smc_pin.apps.compare import compare, write_comparison
+from smc_pin.apps.run import build, run
 from smc_pin.control import SlidingModeController, computed_torque
 from smc_pin.control.velocity import FilteredDifference
-from smc_pin.runner import build, run
+from smc_pin.setup.schema import CONTROLLER_TYPES, load_config
 from smc_pin.sim.sensors import DelayLine, PositionSensor
 
 from .conftest import REPO
@@ -124,7 +124,7 @@ def test_compare_cli_rejects_unknown_controller(tmp_path):
     import sys
 
     proc = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "compare", str(CONFIG), "--controllers", "pid",
+        [sys.executable, "-m", "smc_pin", "compare", str(CONFIG), "--controllers", "pid",
          "--out", str(tmp_path / "o")], capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert proc.returncode == 2 and "unknown 'pid'" in proc.stderr and "slotine_li" in proc.stderr

@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from smc_pin.bench import CallCounts, _config_setup, _Floor, _loop, bench_setup, count_calls
+from smc_pin.apps.bench import CallCounts, _config_setup, _Floor, _loop, bench_setup, count_calls
 
 
 def test_count_calls_finds_the_steps_pinocchio_work():
@@ -74,7 +74,7 @@ def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
 
 def test_bench_json_has_one_object_per_robot(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "bench", "--json", "--steps", "200", "--robots",
+        [sys.executable, "-m", "smc_pin", "bench", "--json", "--steps", "200", "--robots",
          "two_link", "--chains", ""],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -95,7 +95,7 @@ def test_bench_bad_options_name_the_option_and_allowed_values():
     cases = [(["--steps", "0"], "--steps"), (["--robots", "nope"], "allowed: kinova"),
              (["--chains", "x"], "--chains"), (["--cpu", "999"], "allowed CPUs")]  # fmt: skip
     for args, expected in cases:
-        out = subprocess.run([sys.executable, "-m", "smc_pin.cli", "bench", *args],
+        out = subprocess.run([sys.executable, "-m", "smc_pin", "bench", *args],
                              capture_output=True, text=True, timeout=120)  # fmt: skip
         assert out.returncode == 2, (args, out.stderr)
         assert expected in out.stderr and "Traceback" not in out.stderr, out.stderr
@@ -107,7 +107,7 @@ def test_a_diverging_loop_is_not_timed_and_the_other_rows_are_kept(tmp_path, cap
     after printing them."""
     import pytest
 
-    from smc_pin.bench import BenchDiverged, format_table, main, run_benchmark
+    from smc_pin.apps.bench import BenchDiverged, format_table, main, run_benchmark
 
     unstable = ["identifier.method=momentum", "controller.residual_compensation=true"]
     results = run_benchmark(steps=100, robots=(), chains=(6, 24), overrides=unstable)
@@ -124,7 +124,7 @@ def test_a_diverging_loop_is_not_timed_and_the_other_rows_are_kept(tmp_path, cap
 def test_chains_run_the_papers_scheme_unless_told_otherwise(tmp_path):
     from pathlib import Path
 
-    from smc_pin.bench import _chain_setup
+    from smc_pin.apps.bench import _chain_setup
 
     for overrides, momentum in (((), False), (("identifier.method=momentum",), True)):
         loop = _loop(_chain_setup(6, Path(tmp_path), overrides))

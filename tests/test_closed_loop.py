@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
-from smc_pin.config import load_config
-from smc_pin.runner import build, run
+from smc_pin.apps.run import build, run
+from smc_pin.setup.schema import load_config
 
 from .conftest import REPO
 
@@ -122,7 +122,7 @@ def test_divergence_is_detected_and_reported():
 
 def test_cli_run_writes_every_result(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "smc_pin.cli", "run", str(CONFIG), "--out", str(out), "-q",
+    cmd = [sys.executable, "-m", "smc_pin", "run", str(CONFIG), "--out", str(out), "-q",
            "--set", "sim.duration=3", "--set", "model.error=0"]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
@@ -146,7 +146,7 @@ def test_cli_run_writes_every_result(tmp_path):
     assert resolved["model"]["error"] == 0 and resolved["sim"]["duration"] == 3
     again = tmp_path / "again"
     proc = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "run", str(out / "config.yaml"), "--out", str(again),
+        [sys.executable, "-m", "smc_pin", "run", str(out / "config.yaml"), "--out", str(again),
          "-q"], capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from smc_pin import ConfigError
-from smc_pin.config import apply_overrides, load_config, parse_config
-from smc_pin.runner import build
+from smc_pin.apps.run import build
+from smc_pin.setup.schema import apply_overrides, load_config, parse_config
 
 from .conftest import REPO
 
@@ -135,7 +135,7 @@ def test_yaml_off_means_off():
 
 def test_cli_prints_one_paragraph_without_traceback(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "run", str(CONFIG), "--out", str(tmp_path / "x"),
+        [sys.executable, "-m", "smc_pin", "run", str(CONFIG), "--out", str(tmp_path / "x"),
          "--set", "observer.k=-3"], capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert proc.returncode == 2

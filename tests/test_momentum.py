@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from smc_pin.builders import load_setup
-from smc_pin.config import load_config
+from smc_pin.apps.run import run
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.dynamics import TwoLinkClosedForm, load_robot
 from smc_pin.errors import ConfigError
-from smc_pin.runner import run
+from smc_pin.setup.build import load_setup
+from smc_pin.setup.schema import load_config
 
 from .conftest import REPO
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from smc_pin import ObserverController
-from smc_pin.builders import load_setup
-from smc_pin.runner import run
+from smc_pin.apps.run import run
+from smc_pin.setup.build import load_setup
 
 from .conftest import REPO
 

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from smc_pin.builders import load_setup
+from smc_pin.apps.run import run
 from smc_pin.dynamics import load_robot
 from smc_pin.errors import ConfigError
-from smc_pin.runner import run
+from smc_pin.setup.build import load_setup
 from smc_pin.sim.plants import Plant, Scenario
 from smc_pin.sim.plants.mujoco import MuJoCoPlant, compile_robot
 from smc_pin.sim.plants.pinocchio import PinocchioPlant

@@ -13,8 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from smc_pin import SmcPinError, load_robot
-from smc_pin.config import parse_config
-from smc_pin.runner import build, run
+from smc_pin.apps.run import build, run
+from smc_pin.setup.schema import parse_config
 from smc_pin.sim.signals import Signal
 
 from .conftest import REPO

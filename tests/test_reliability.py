@@ -20,7 +20,7 @@ CONFIG = REPO / "configs" / "two_link.yaml"
 
 
 def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "smc_pin.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "smc_pin", *args], capture_output=True,
                           text=True, check=False, cwd=cwd)  # fmt: skip
 
 
@@ -109,7 +109,7 @@ def test_seed_covers_the_perturbed_model():
 
 
 def test_atomic_write_leaves_no_partial_file(tmp_path):
-    from smc_pin.output.files import write_atomic
+    from smc_pin.files import write_atomic
 
     target = tmp_path / "f.bin"
     target.write_bytes(b"old")
@@ -148,8 +148,8 @@ def test_run_writes_the_replay_through_the_helper(tmp_path):
 def test_figure_helper_reports_bad_data_and_the_run_falls_back_to_drawing_here(
     tmp_path, monkeypatch
 ):
+    from smc_pin.apps.run import run_config_file
     from smc_pin.output import background
-    from smc_pin.runner import run_config_file
 
     writer = background.BackgroundWriter("figures", {})
     try:
@@ -179,7 +179,7 @@ def test_figure_helper_reports_bad_data_and_the_run_falls_back_to_drawing_here(
 def test_run_draws_the_figures_in_its_helpers_not_in_this_process(tmp_path):
     out = tmp_path / "out"
     code = (
-        "import sys; from smc_pin.cli import main; "
+        "import sys; from smc_pin.apps.cli import main; "
         f"rc = main(['run', {str(CONFIG)!r}, '--out', {str(out)!r}, '-q', '--no-html', "
         "'--set', 'sim.duration=0.5']); "
         "print('matplotlib' in sys.modules); sys.exit(rc)"

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from smc_pin import ConfigError, RobotLoadError, load_robot
-from smc_pin.builders import load_setup
-from smc_pin.config import apply_overrides, load_config
-from smc_pin.runner import format_summary, run
-from smc_pin.sweep import run_sweep
+from smc_pin.apps.run import format_summary, run
+from smc_pin.apps.sweep import run_sweep
+from smc_pin.setup.build import load_setup
+from smc_pin.setup.schema import apply_overrides, load_config
 
 from .conftest import REPO
 
@@ -23,7 +23,7 @@ TWO_LINK = (REPO / "urdf" / "two_link.urdf").read_text()
 
 
 def _cli(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "smc_pin.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "smc_pin", *args], capture_output=True,
                           text=True, check=False, cwd=cwd)  # fmt: skip
 
 

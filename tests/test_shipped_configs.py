@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smc_pin.config import load_config
-from smc_pin.runner import build, run
+from smc_pin.apps.run import build, run
+from smc_pin.setup.schema import load_config
 
 from .conftest import REPO
 

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 
 from smc_pin import ConfigError
-from smc_pin.config import load_config
-from smc_pin.runner import build, run
-from smc_pin.sweep import (
+from smc_pin.apps.run import build, run
+from smc_pin.apps.sweep import (
     Distribution,
     overrides_of,
     parse_grid,
@@ -25,6 +24,7 @@ from smc_pin.sweep import (
     sweep,
     write_report,
 )
+from smc_pin.setup.schema import load_config
 
 from .conftest import REPO
 
@@ -108,7 +108,7 @@ def test_resume_skips_finished_runs(small_sweep):
 
 def test_ctrl_c_keeps_the_finished_rows(tmp_path):
     out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "smc_pin.cli", "sweep", str(CONFIG), "--grid",
+    cmd = [sys.executable, "-m", "smc_pin", "sweep", str(CONFIG), "--grid",
            "controller.psi=10,11,12,13,14,15,16,17,18,19,20,21", "--workers", "1",
            "--out", str(out), "--set", "sim.duration=4"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

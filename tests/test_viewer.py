@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from smc_pin import load_robot
-from smc_pin.config import load_config
+from smc_pin.apps.run import build, run
 from smc_pin.output.replay import write_animation
-from smc_pin.runner import build, run
+from smc_pin.setup.schema import load_config
 from smc_pin.viz import LiveViewer, record_html
 
 from .browser import changed_pixels, chromium_page, screenshot
@@ -127,7 +127,7 @@ def test_live_server_is_loopback_only_and_leaves_nothing():
 
 
 def _run_cli(tmp_path, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-u", "-m", "smc_pin.cli", "run", str(CONFIG), "--out",
+    cmd = [sys.executable, "-u", "-m", "smc_pin", "run", str(CONFIG), "--out",
            str(tmp_path / "out"), "-q", "--viz", "--set", "viz.start_delay=0", *extra]  # fmt: skip
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -177,12 +177,12 @@ def test_record_html_for_a_mesh_robot_includes_its_meshes():
 def test_view_replays_a_saved_run_and_closes(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "run", str(CONFIG), "--out", str(out), "-q",
+        [sys.executable, "-m", "smc_pin", "run", str(CONFIG), "--out", str(out), "-q",
          "--no-html", "--set", "sim.duration=1"], capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     proc = subprocess.run(
-        [sys.executable, "-m", "smc_pin.cli", "view", str(out), "--speed", "20", "--hold", "0"],
+        [sys.executable, "-m", "smc_pin", "view", str(out), "--speed", "20", "--hold", "0"],
         capture_output=True,
         text=True,
         check=False,

@@ -17,7 +17,7 @@ Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
 
 :meth:`ObserverController.update` returns the torque to hold until the next sample. The object
 knows nothing of plants, files or configs (:meth:`ObserverController.from_config` hands the
-building to :mod:`smc_pin.builders`): a simulator, a real robot's loop or a replay of recorded
+building to :mod:`smc_pin.setup.build`): a simulator, a real robot's loop or a replay of recorded
 data are all clients of it.
 """
 
@@ -273,7 +273,7 @@ class ObserverController:
         ``update(0.0, q)``, or :meth:`reset` it at the robot's own start. ``overrides`` are
         ``--set`` strings such as ``"model.error=0"``. Sensor noise, quantisation, delay and
         the plant are the simulation's, not the controller's: they are not built here."""
-        from smc_pin.builders import observer_controller_from_config
+        from smc_pin.setup.build import observer_controller_from_config
 
         return observer_controller_from_config(path, list(overrides))
 

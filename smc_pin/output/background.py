@@ -30,9 +30,9 @@ NICENESS = {"replay": 5, "figures": 10}
 
 def _replay_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover
     import smc_pin.viz  # noqa: F401  (the slow imports, done while the parent simulates)
-    from smc_pin.builders import build_robot
-    from smc_pin.config import parse_config
     from smc_pin.output.replay import write_animation
+    from smc_pin.setup.build import build_robot
+    from smc_pin.setup.schema import parse_config
 
     cfg = parse_config(resolved, "resolved config")
     robot = build_robot(cfg, Path("."))  # the robot alone: the replay needs nothing else

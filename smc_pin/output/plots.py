@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
 from smc_pin.dynamics.interface import Array
-from smc_pin.output.files import write_atomic
+from smc_pin.files import write_atomic
 from smc_pin.sim.metrics import unit_label
 
 MAX_POINTS = 1500

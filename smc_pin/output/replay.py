@@ -9,7 +9,7 @@ from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 
 if TYPE_CHECKING:
-    from smc_pin.config import VizConfig
+    from smc_pin.setup.schema import VizConfig
 
 
 def write_animation(

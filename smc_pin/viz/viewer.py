@@ -31,7 +31,7 @@ from meshcat.animation import Animation
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
-from smc_pin.output.files import write_text_atomic
+from smc_pin.files import write_text_atomic
 from smc_pin.viz.server import MeshcatServer
 from smc_pin.viz.static import RecordingWindow
 

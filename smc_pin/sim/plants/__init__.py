@@ -8,7 +8,7 @@ physics engine, with effects the controller's model does not have (armature, dry
 joint limits).
 
 One module per engine (:mod:`.pinocchio`, :mod:`.mujoco`), each a class that satisfies
-:class:`Plant`; :data:`smc_pin.builders.PLANTS` maps ``plant.engine`` to its builder.
+:class:`Plant`; :data:`smc_pin.setup.build.PLANTS` maps ``plant.engine`` to its builder.
 """
 
 from __future__ import annotations

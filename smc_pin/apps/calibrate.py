@@ -36,8 +36,6 @@ from typing import Any
 import numpy as np
 import yaml
 
-from smc_pin.builders import build, load_setup
-from smc_pin.config import Config, load_config
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.parameters import (
     Fit,
@@ -55,7 +53,9 @@ from smc_pin.dynamics.parameters import (
 )
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
-from smc_pin.output.files import write_atomic, write_text_atomic
+from smc_pin.files import write_atomic, write_text_atomic
+from smc_pin.setup.build import build, load_setup
+from smc_pin.setup.schema import Config, load_config
 
 EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
 DECIMATE = 2  # every second sample into the regression
@@ -302,7 +302,7 @@ def residual_rms(data: tuple[Array, Array, Array], params: Array, n: int) -> Arr
 
 # -- the command ---------------------------------------------------------------------------
 def _simulate(cfg_path: Path, overrides: list[str]) -> dict[str, Array]:
-    from smc_pin.runner import run
+    from smc_pin.apps.run import run
 
     setup = load_setup(cfg_path, overrides)
     result, summary = run(setup)
@@ -339,7 +339,7 @@ def calibrate(
     """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary."""
     from tqdm import tqdm
 
-    from smc_pin.runner import prepare_out_dir
+    from smc_pin.apps.run import prepare_out_dir
 
     cfg, base = load_config(config, list(overrides))
     if cfg.model.calibration:

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from smc_pin.builders import Setup, build
-from smc_pin.config import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import SmcPinError
+from smc_pin.setup.build import Setup, build
+from smc_pin.setup.schema import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.sim.simulation import ClosedLoop
 
 REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"

@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from smc_pin.config import CONTROLLER_TYPES, load_config
+from smc_pin.apps.run import build, run
 from smc_pin.errors import ConfigError
-from smc_pin.output.files import write_atomic, write_rows_csv, write_text_atomic
-from smc_pin.runner import build, run
+from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
+from smc_pin.setup.schema import CONTROLLER_TYPES, load_config
 from smc_pin.sim.metrics import flatten_summary
 
 VELOCITY_SOURCES = ("observer", "finite_difference", "oracle")
@@ -184,7 +184,7 @@ def run_compare(
     echo: Callable[[str], None] = print,
 ) -> Path:
     """``smc-pin compare``."""
-    from smc_pin.runner import prepare_out_dir
+    from smc_pin.apps.run import prepare_out_dir
 
     ctrl = _split(controllers, CONTROLLER_TYPES, "controllers") or list(CONTROLLER_TYPES)
     vel = _split(velocity, VELOCITY_SOURCES, "velocity") or ["observer"]

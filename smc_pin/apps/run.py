@@ -1,6 +1,6 @@
 """From a built setup to a finished run: simulate, measure, write the result files.
 
-Building the objects from a config is :mod:`smc_pin.builders`; the CLI calls this module, the
+Building the objects from a config is :mod:`smc_pin.setup.build`; the CLI calls this module, the
 algorithms never see it.
 """
 
@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from smc_pin.builders import Setup, build, build_robot
-from smc_pin.config import load_config
 from smc_pin.dynamics.interface import Array
 from smc_pin.errors import ConfigError
-from smc_pin.output.files import write_atomic, write_text_atomic
+from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.output.replay import write_animation
+from smc_pin.setup.build import Setup, build, build_robot
+from smc_pin.setup.schema import load_config
 from smc_pin.sim.metrics import summarize, unit_label
 from smc_pin.sim.simulation import SimulationResult
 

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from smc_pin.errors import ConfigError, SmcPinError
-from smc_pin.output.files import write_atomic, write_rows_csv, write_text_atomic
+from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
 from smc_pin.sim.metrics import flatten_summary
 
 
@@ -163,8 +163,8 @@ def execute_run(
     config: str, base_overrides: list[str], values: dict[str, Any], out_dir: str, keep: bool
 ) -> dict[str, Any]:
     """One run (in a Dask worker): returns its row and writes runs/<id>/summary.json."""
-    from smc_pin.config import load_config
-    from smc_pin.runner import build, run, write_results
+    from smc_pin.apps.run import build, run, write_results
+    from smc_pin.setup.schema import load_config
 
     rid = run_id(values)
     folder = Path(out_dir) / "runs" / rid
@@ -356,7 +356,7 @@ def run_sweep(
     echo: Callable[[str], None] = print,
 ) -> int:
     """``smc-pin sweep``: returns the exit code (0, or 130 when interrupted)."""
-    from smc_pin.config import load_config
+    from smc_pin.setup.schema import load_config
 
     grid_values = parse_grid(grid)
     dists = parse_random(random)
@@ -396,8 +396,8 @@ def run_sweep(
 
 def metric_names(config: Path, overrides: list[str]) -> list[str]:
     """The numeric columns a run of ``config`` gives (from a run of a few samples)."""
-    from smc_pin.builders import load_setup
-    from smc_pin.runner import run
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
 
     setup = load_setup(config, [*overrides, "sim.duration=0.005", "metrics.after=0"])
     _, summary = run(setup)

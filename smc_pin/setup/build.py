@@ -1,6 +1,6 @@
 """From a validated config to the objects of a run: one small builder per config section.
 
-This module (with :mod:`smc_pin.runner`, which runs and writes) is the only place that knows about
+This module (with :mod:`smc_pin.apps.run`, which runs and writes) is the only place that knows about
 configs *and* the algorithms; the algorithms never see a config. Each value is validated once,
 where it is built, and an algorithm's ValueError becomes a ConfigError that names the section.
 
@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from smc_pin.config import Config, load_config, parse_config
 from smc_pin.control import (
     AdaptiveSmoothSMC,
     EstimateFilter,
@@ -42,6 +41,7 @@ from smc_pin.dynamics import TwoLinkClosedForm, load_robot
 from smc_pin.dynamics.interface import Array, DynamicsModel
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError, FrameError, RobotLoadError
+from smc_pin.setup.schema import Config, load_config, parse_config
 from smc_pin.sim.plants import Plant, Scenario
 from smc_pin.sim.references import (
     ExpressionReference,
@@ -758,7 +758,7 @@ def load_setup(path: str | Path | dict[str, Any], overrides: Sequence[str] = ())
     """:func:`build` from a config file, or from a mapping (paths resolve against the
     current folder)."""
     if isinstance(path, dict):
-        from smc_pin.config import apply_overrides
+        from smc_pin.setup.schema import apply_overrides
 
         cfg = parse_config(apply_overrides(path, list(overrides)), "config")
         return build(cfg, Path.cwd())

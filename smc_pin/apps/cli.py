@@ -13,7 +13,7 @@ from smc_pin.errors import SmcPinError
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
     from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
-    from smc_pin.output.files import write_text_atomic
+    from smc_pin.files import write_text_atomic
 
     path = write_text_atomic(Path(args.output), two_link_urdf())
     print(f"wrote {path}")
@@ -53,7 +53,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     import smc_pin
-    from smc_pin.runner import run_config_file
+    from smc_pin.apps.run import run_config_file
 
     result = run_config_file(
         Path(args.config),
@@ -68,14 +68,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from smc_pin.runner import view_run
+    from smc_pin.apps.run import view_run
 
     view_run(Path(args.run_dir), speed=args.speed, hold=args.hold)
     return 0
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from smc_pin.calibration import calibrate
+    from smc_pin.apps.calibrate import calibrate
 
     calibrate(
         Path(args.config), args.out, overrides=args.set or [],
@@ -89,7 +89,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from smc_pin.output.files import log_to_csv
+    from smc_pin.output.log_csv import log_to_csv
 
     run_dir = Path(args.run_dir)
     for name in ("log.npz", "summary.json"):
@@ -104,14 +104,14 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from smc_pin.compare import run_compare
+    from smc_pin.apps.compare import run_compare
 
     run_compare(Path(args.config), args.controllers, args.velocity, args.set or [], args.out)
     return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from smc_pin.sweep import run_sweep
+    from smc_pin.apps.sweep import run_sweep
 
     return run_sweep(
         Path(args.config), args.grid or [], args.random or [], args.seeds, args.workers,
@@ -120,8 +120,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from smc_pin.bench import main as bench_main
-    from smc_pin.bench import parse_chains, parse_list
+    from smc_pin.apps.bench import main as bench_main
+    from smc_pin.apps.bench import parse_chains, parse_list
 
     bench_main(
         as_json=args.json, steps=args.steps, robots=parse_list(args.robots),

@@ -1,0 +1,1 @@
+"""Applications: the CLI and the commands it calls (run, calibrate, compare, sweep, bench)."""
