@@ -15,7 +15,15 @@ class SmcPinError(Exception):
 
 
 class RobotLoadError(SmcPinError):
-    """A URDF could not be found, parsed or turned into a model this package supports."""
+    """A URDF could not be found, parsed or turned into a model this package supports.
+
+    ``argument``: the :func:`~smc_pin.dynamics.load_robot` argument at fault (``payload_frame``,
+    ``locked_joints``, ``payload_com``, ...), or None when the URDF itself is.
+    """
+
+    def __init__(self, message: str, *, argument: str | None = None) -> None:
+        super().__init__(message)
+        self.argument = argument
 
 
 class UnknownRobotError(RobotLoadError):

@@ -10,7 +10,7 @@ import pytest
 from smc_pin import load_robot
 from smc_pin.apps.compare import compare, write_comparison
 from smc_pin.apps.run import build, run
-from smc_pin.control import SlidingModeController, computed_torque
+from smc_pin.control import ComputedTorque, SlidingModeController
 from smc_pin.control.velocity import FilteredDifference
 from smc_pin.setup.schema import CONTROLLER_TYPES, load_config
 from smc_pin.sim.sensors import DelayLine, PositionSensor
@@ -37,7 +37,7 @@ def test_each_controller_runs_with_finite_bounded_torque(controller):
 
 def test_computed_torque_is_the_adaptive_law_with_eta_zero(rng):
     model = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
-    ct = computed_torque(model, psi=[20, 15])
+    ct = ComputedTorque(model, psi=[20, 15])
     smc = SlidingModeController(model, psi=[20, 15], k=1.0, adaptive=True, lambda_c=0, rho_c=0)
     smc.reset(0.0)
     for _ in range(20):
@@ -55,11 +55,11 @@ def test_classical_sign_smc_chatters_a_hundred_times_more():
     assert ratio >= 100, ratio
 
 
-@pytest.mark.parametrize("source", ["finite_difference", "oracle"])
+@pytest.mark.parametrize("source", ["finite_difference", "measured"])
 def test_velocity_sources(source):
     setup, result, s = run_case(f"velocity.source={source}", "model.error=0", "sim.duration=3")
     assert not s["diverged"] and max(s["tracking_max"]) < 5e-3
-    if source == "oracle":
+    if source == "measured":
         np.testing.assert_array_equal(result.log["dq_used"], result.log["dq"])
     else:
         lag = np.abs(result.log["dq_used"] - result.log["dq"])[1000:].max()

@@ -47,7 +47,7 @@ def test_the_sampled_momentum_balance_is_exact_on_the_true_velocity():
     """The plant is the model and the velocity the truth: the regression (u[k−1] over the
     period, the trapezoid on the rest) leaves only the integrator's error."""
     s, _, _ = _summary(
-        "two_link", "model.error=0", "velocity.source=oracle", *MOMENTUM,
+        "two_link", "model.error=0", "velocity.source=measured", *MOMENTUM,
         "identifier.momentum.tau=0.002",
     )  # fmt: skip
     assert s["payload_error_rms"] < 2e-3, s["payload_error_rms"]

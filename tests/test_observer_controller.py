@@ -77,7 +77,7 @@ def test_calls_must_be_one_period_apart():
 
 
 def test_update_before_reset_and_a_missing_measured_velocity_are_refused():
-    setup = load_setup(CONFIGS / "two_link.yaml", ["velocity.source=oracle"])
+    setup = load_setup(CONFIGS / "two_link.yaml", ["velocity.source=measured"])
     fresh = ObserverController(
         controller=setup.controller.controller, observer=setup.controller.observer,
         reference=setup.reference, period=1e-3, torque_limit=np.inf,

@@ -8,6 +8,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from smc_pin import __version__
+from smc_pin.control import CONTROLLERS, VELOCITY_SOURCES
 from smc_pin.errors import SmcPinError
 
 
@@ -138,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         "on any URDF robot (Pinocchio).",
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    parser.add_argument("--version", action="version", version=f"smc-pin {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a config and write its results")
@@ -188,11 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("config", help="YAML config file")
     cmp_.add_argument(
         "--controllers",
-        help="comma-separated: adaptive_smc, computed_torque, sign_smc, tanh_smc, slotine_li "
-        "(default: all)",
+        help=f"comma-separated: {', '.join(CONTROLLERS.names())} (default: all)",
     )
     cmp_.add_argument(
-        "--velocity", help="comma-separated velocity sources: observer, finite_difference, oracle"
+        "--velocity", help=f"comma-separated velocity sources: {', '.join(VELOCITY_SOURCES)}"
     )
     cmp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
     cmp_.add_argument("--out", help="results folder (default runs/<config>-compare-<UTC time>)")

@@ -11,12 +11,13 @@ from typing import Any
 import numpy as np
 
 from smc_pin.apps.run import build, run
+from smc_pin.control.base import CONTROLLERS
+from smc_pin.control.velocity import VELOCITY_SOURCES
 from smc_pin.errors import ConfigError
 from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
-from smc_pin.setup.schema import CONTROLLER_TYPES, load_config
+from smc_pin.setup.schema import load_config
 from smc_pin.sim.metrics import flatten_summary
 
-VELOCITY_SOURCES = ("observer", "finite_difference", "oracle")
 #: The summary metrics that become columns (per-joint ones get one column per joint).
 COLUMNS = (
     "tracking_rms", "tracking_max", "velocity_error_rms", "control_tv_per_s", "max_abs_torque",
@@ -37,7 +38,7 @@ def _split(text: str | None, allowed: Sequence[str], what: str) -> list[str]:
 
 def compare(
     config: Path,
-    controllers: Sequence[str] = CONTROLLER_TYPES,
+    controllers: Sequence[str] = CONTROLLERS.names(),
     velocities: Sequence[str] = ("observer",),
     overrides: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
@@ -186,7 +187,7 @@ def run_compare(
     """``smc-pin compare``."""
     from smc_pin.apps.run import prepare_out_dir
 
-    ctrl = _split(controllers, CONTROLLER_TYPES, "controllers") or list(CONTROLLER_TYPES)
+    ctrl = _split(controllers, CONTROLLERS.names(), "controllers") or list(CONTROLLERS)
     vel = _split(velocity, VELOCITY_SOURCES, "velocity") or ["observer"]
     load_config(config, list(overrides))  # fail early, before any run, on a bad config
     out_dir = prepare_out_dir(out, config.with_name(config.stem + "-compare"))

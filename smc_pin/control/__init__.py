@@ -1,27 +1,48 @@
-"""Control layer: the paper's observer, controller and identifier (they know nothing of files)."""
+"""Control layer: the paper's observer, controller and identifier (they know nothing of files).
 
+Each family has one abstract base and one registry (:mod:`smc_pin.control.base`); importing this
+package registers every controller and identifier it ships.
+"""
+
+from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
 from smc_pin.control.controller import (
     AdaptiveSmoothSMC,
+    ComputedTorque,
+    ConstantGainSMC,
+    SignSMC,
     SlidingModeController,
-    computed_torque,
+    TanhSMC,
     saturate,
 )
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
+from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.control.slotine_li import SlotineLi
-from smc_pin.control.velocity import FilteredDifference
+from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference, VelocitySource
 
 __all__ = [
+    "CONTROLLERS",
+    "IDENTIFIERS",
+    "VELOCITY_SOURCES",
     "AdaptiveSmoothSMC",
+    "ComputedTorque",
+    "ConstantGainSMC",
+    "Controller",
     "EstimateFilter",
     "FilteredDifference",
+    "Identifier",
+    "MomentumIdentifier",
+    "MomentumResidual",
     "ObserverController",
     "ObserverStart",
     "ProjectedIdentifier",
+    "Reference",
+    "SignSMC",
     "SlidingModeController",
     "SlidingObserver",
     "SlotineLi",
-    "computed_torque",
+    "TanhSMC",
+    "VelocitySource",
     "saturate",
 ]

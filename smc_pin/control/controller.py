@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from smc_pin.control.base import CONTROLLERS, Controller
 from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
 from smc_pin.dynamics.interface import (
     Array,
@@ -28,7 +29,7 @@ from smc_pin.dynamics.interface import (
 )
 
 
-class SlidingModeController:
+class SlidingModeController(Controller):
     """The eq. (18) family: û = model torque + Ĥ [−ψ Ŝ_c + η f(k Ŝ_c) + ÿ_r − ψ (x̂2 − ẏ_r)].
 
     - ``switching``: f = tanh (the paper's k-tanh) or sign (the classical relay);
@@ -38,8 +39,6 @@ class SlidingModeController:
     State ``eta`` (the diagonal of η, ≤ 0); ``s_c`` holds the last sliding surface. The estimate
     [m̂_p, d̂] is the caller's (the identifier's, through ``step``): ``adapts_estimate`` is False.
     """
-
-    adapts_estimate = False
 
     def __init__(
         self,
@@ -122,6 +121,7 @@ class SlidingModeController:
         return u
 
 
+@CONTROLLERS.register("adaptive_smc")
 class AdaptiveSmoothSMC(SlidingModeController):
     """The paper's controller: k-tanh switching with the adaptive gain of eq. (15)."""
 
@@ -143,13 +143,59 @@ class AdaptiveSmoothSMC(SlidingModeController):
         )  # fmt: skip
 
 
-def computed_torque(
-    model: DynamicsModel, *, psi: GainLike, **kwargs: object
-) -> SlidingModeController:
+@CONTROLLERS.register("computed_torque")
+class ComputedTorque(SlidingModeController):
     """Feedback linearisation with PD gains ψ², 2ψ: the paper's law with η ≡ 0."""
-    c = SlidingModeController(model, psi=psi, adaptive=False, **kwargs)  # type: ignore[arg-type]
-    c.reset(0.0)
-    return c
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        psi: GainLike,
+        disturbance_input: Array | None = None,
+        disturbance_feedforward: bool = True,
+    ) -> None:
+        super().__init__(
+            model, psi=psi, adaptive=False, disturbance_input=disturbance_input,
+            disturbance_feedforward=disturbance_feedforward,
+        )  # fmt: skip
+        self.reset(0.0)
+
+
+class ConstantGainSMC(SlidingModeController):
+    """Sliding mode with a constant switching gain K (η ≡ −K, rad/s²): the classical baselines."""
+
+    switching_function = "tanh"
+
+    def __init__(
+        self,
+        model: DynamicsModel,
+        *,
+        psi: GainLike,
+        gain: GainLike,
+        k: float = 1.0,
+        disturbance_input: Array | None = None,
+        disturbance_feedforward: bool = True,
+    ) -> None:
+        super().__init__(
+            model, psi=psi, k=k, switching=self.switching_function, adaptive=False,
+            disturbance_input=disturbance_input, disturbance_feedforward=disturbance_feedforward,
+        )  # fmt: skip
+        self.reset(-np.asarray(gain, dtype=float))
+
+
+@CONTROLLERS.register("sign_smc")
+class SignSMC(ConstantGainSMC):
+    """Classical sliding mode: f = sign, constant gain (it chatters by design)."""
+
+    switching_function = "sign"
+
+
+@CONTROLLERS.register("tanh_smc")
+class TanhSMC(ConstantGainSMC):
+    """Smooth sliding mode: f = tanh, constant gain."""
+
+    switching_function = "tanh"
 
 
 def saturate(u: Array, limit: Array, neg_limit: Array | None = None) -> Array:

@@ -35,6 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from smc_pin.control.base import IDENTIFIERS, Identifier
 from smc_pin.control.small_linalg import cholesky_solve, equilibrated_rcond
 from smc_pin.dynamics.interface import (
     Array,
@@ -44,7 +45,7 @@ from smc_pin.dynamics.interface import (
 )
 
 
-class ProjectedEstimate:
+class ProjectedEstimate(Identifier):
     """What the least-squares identifiers share: the estimate ``p_hat`` of [m_p, d], projected
     onto [p_min, p_max], and the count of ill-conditioned samples."""
 
@@ -70,6 +71,7 @@ class ProjectedEstimate:
         return self.p_hat
 
 
+@IDENTIFIERS.register("paper")
 class ProjectedIdentifier(ProjectedEstimate):
     """State ``p_hat`` (the last estimate) and ``ill_conditioned_steps`` (a counter).
 
@@ -128,8 +130,10 @@ class ProjectedIdentifier(ProjectedEstimate):
             omega -= dry_friction_torque(self._dry, dq_hat)
         return phi, omega
 
-    def step(self, q: Array, dq_hat: Array, a: Array, u: Array) -> Array:
+    def step(self, q: Array, dq_hat: Array, a: Array | None, u: Array) -> Array:
         """Eq. (32) at one sample: q, x̂2, the finite-difference acceleration and applied torque."""
+        if a is None:
+            raise ValueError("eq. (32) needs the acceleration a (needs_acceleration is True)")
         self.regression(q, dq_hat, a, u)
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
         return self.accept(self._augmented.T.dot(self._augmented).tolist())

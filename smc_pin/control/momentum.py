@@ -33,6 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from smc_pin.control.base import IDENTIFIERS
 from smc_pin.control.identifier import ProjectedEstimate, estimate_layout
 from smc_pin.dynamics.interface import (
     Array,
@@ -96,6 +97,7 @@ class MomentumRegression:
         return True
 
 
+@IDENTIFIERS.register("momentum")
 class MomentumIdentifier(ProjectedEstimate):
     """[m_p, d] from the filtered momentum balance: least squares over the n joint equations,
     per sample (``window`` = 0) or summed over the last ``window`` seconds, projected onto

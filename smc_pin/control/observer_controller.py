@@ -17,73 +17,33 @@ Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
 
 :meth:`ObserverController.update` returns the torque to hold until the next sample. The object
 knows nothing of plants, files or configs (:meth:`ObserverController.from_config` hands the
-building to :mod:`smc_pin.setup.build`): a simulator, a real robot's loop or a replay of recorded
-data are all clients of it.
+building to the set-up layer, wired in as ``config_builder``): a simulator, a real robot's loop
+or a replay of recorded data are all clients of it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
 
+from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.controller import saturate
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
-from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
+from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
-from smc_pin.control.velocity import FilteredDifference
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference
+from smc_pin.dynamics.interface import Array
 
-VELOCITY_SOURCES = ("observer", "finite_difference", "measured")
 PAIRINGS = ("consistent", "current")
 #: reference samples evaluated at once (vectorised), ahead of the samples that use them
 REFERENCE_BLOCK = 4096
-
-
-class Reference(Protocol):
-    """y_r, ẏ_r, ÿ_r at an array of times, each (len(t), n) (see :mod:`smc_pin.sim.references`)."""
-
-    def sample(self, t: Array) -> tuple[Array, Array, Array]: ...
-
-
-class Controller(Protocol):
-    """What the loop needs of a controller: the eq. (18) family and Slotine–Li both have it."""
-
-    model: DynamicsModel
-    eta: Array
-    s_c: Array
-    adapts_estimate: bool
-
-    def reset(self, eta0: GainLike | None = None) -> None: ...
-
-    def step(
-        self, q: Array, dq: Array, y_r: Array, dy_r: Array, ddy_r: Array, dt: float,
-        m_p: float = 0.0, d: Array | None = None,
-    ) -> Array: ...  # fmt: skip
-
-
-class Identifier(Protocol):
-    """What the loop needs of an identifier of p = [m_p, d].
-
-    ``needs_acceleration``: True for eq. (32), whose ``step(q, v, a, u)`` takes the
-    finite-difference acceleration paired with the torque of the same sample; False for one whose
-    ``step(q, v, None, u_prev)`` takes the sample's velocity and the torque held over the period
-    before it (the momentum identifier)."""
-
-    p_hat: Array
-    last_well_conditioned: bool
-    ill_conditioned_steps: int
-    needs_acceleration: bool
-
-    def reset(self) -> None: ...
-
-    def step(self, q: Array, v: Array, a: Array | None, u: Array) -> Array: ...
 
 
 @dataclass
@@ -180,7 +140,7 @@ class ObserverController:
         reference: Reference,
         period: float,
         torque_limit: GainLike,
-        identifier: Identifier | ProjectedIdentifier | None = None,
+        identifier: Identifier | None = None,
         feedback: EstimateFilter | None = None,
         observer_feedback: EstimateFilter | None = None,
         velocity_source: str = "observer",
@@ -264,6 +224,12 @@ class ObserverController:
         self._refresh_estimates()
 
     # -- construction from a config ----------------------------------------------------------
+    #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package
+    #: (``smc_pin/__init__.py``), so that this layer imports nothing of configs
+    config_builder: ClassVar[
+        Callable[[str | Path | dict[str, Any], Sequence[str]], ObserverController] | None
+    ] = None
+
     @classmethod
     def from_config(
         cls, path: str | Path | dict[str, Any], overrides: Sequence[str] = ()
@@ -273,9 +239,9 @@ class ObserverController:
         ``update(0.0, q)``, or :meth:`reset` it at the robot's own start. ``overrides`` are
         ``--set`` strings such as ``"model.error=0"``. Sensor noise, quantisation, delay and
         the plant are the simulation's, not the controller's: they are not built here."""
-        from smc_pin.setup.build import observer_controller_from_config
-
-        return observer_controller_from_config(path, list(overrides))
+        if cls.config_builder is None:  # pragma: no cover - the package always wires it
+            raise RuntimeError("no config builder: import smc_pin first")
+        return cls.config_builder(path, list(overrides))
 
     # -- state ---------------------------------------------------------------------------------
     @property
@@ -309,7 +275,7 @@ class ObserverController:
     def _refresh_estimates(self) -> None:
         """``p_hat`` and ``p_fed``: plain attributes (read every sample by a logging loop)."""
         if self._adaptive:
-            self.p_hat = self.p_fed = self.controller.p_hat  # type: ignore[attr-defined]
+            self.p_hat = self.p_fed = self.controller.p_hat
         else:
             self.p_hat = self.identifier.p_hat if self.identifier is not None else self.p0
             self.p_fed = self.feedback.value
@@ -450,7 +416,7 @@ class ObserverController:
         elif identifier is None:
             self.well_conditioned = True
             if self._adaptive:  # the observer is fed the controller's own estimate
-                self.observer_feedback.step(controller.p_hat, T)  # type: ignore[attr-defined]
+                self.observer_feedback.step(controller.p_hat, T)
         elif not self._momentum:
             # identification on the velocity the controller uses: the backward difference at k
             # paired with the sample it was taken from, k − 1 (the "consistent" pairing)

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from smc_pin.control.base import CONTROLLERS, Controller
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.dynamics.interface import (
     Array,
@@ -25,7 +26,8 @@ from smc_pin.dynamics.interface import (
 )
 
 
-class SlotineLi:
+@CONTROLLERS.register("slotine_li")
+class SlotineLi(Controller):
     """State ``p_hat`` (the adapted [m̂_p, d̂...]); ``s_c`` holds the last s, ``eta`` is zero.
 
     ``adapts_estimate``: the estimate in the loop is this controller's ``p_hat``, not an

@@ -6,10 +6,17 @@ The observer's x̂2 is the paper's source; :class:`FilteredDifference` is the us
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numpy as np
 
 from smc_pin.dynamics.interface import Array
+
+#: where the controller's velocity comes from: the observer's x̂2 (the paper), a filtered finite
+#: difference of the measured q, or a velocity the caller measures (a tachometer; in simulation
+#: the plant's true velocity)
+VelocitySource = Literal["observer", "finite_difference", "measured"]
+VELOCITY_SOURCES: tuple[str, ...] = get_args(VelocitySource)
 
 
 class FilteredDifference:

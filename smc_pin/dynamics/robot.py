@@ -309,13 +309,15 @@ class RobotModel:
             raise FrameError(
                 f"robot {self.name!r} has no frame {frame!r} for the payload."
                 f"{suggest(frame, self.frame_names)} "
-                f"Available frames: {listing(self.frame_names, 60)}."
+                f"Available frames: {listing(self.frame_names, 60)}.",
+                argument="payload_frame",
             )
         f = self.model.frames[self.model.getFrameId(frame)]
         if f.parentJoint == 0:
             raise FrameError(
                 f"payload frame {frame!r} of robot {self.name!r} is fixed to the base: a payload "
-                "there does not move and cannot be identified. Choose a frame on a moving link."
+                "there does not move and cannot be identified. Choose a frame on a moving link.",
+                argument="payload_frame",
             )
         self._payload_joint = int(f.parentJoint)
         placement: pin.SE3 = f.placement
@@ -690,7 +692,8 @@ def load_robot(
         if unknown:
             raise FrameError(
                 f"robot {name!r} has no joint {unknown[0]!r} to lock.{suggest(unknown[0], names)} "
-                f"Joints: {listing(names, 60)}."
+                f"Joints: {listing(names, 60)}.",
+                argument="locked_joints",
             )
         ids = [full.getJointId(j) for j in locked]
         model = pin.buildReducedModel(full, ids, pin.neutral(full))
@@ -720,11 +723,11 @@ def load_robot(
             source_dir=source_dir,
         )
     except ValueError as exc:
-        error = RobotLoadError(f"robot {name!r}: {exc}")
+        # RobotModel's checks start their message with the argument's name
         first = str(exc).split(":")[0].split()[0] if str(exc) else ""
-        if first in ("payload_com", "payload_inertia", "friction", "torque_limit"):
-            error.argument = first  # type: ignore[attr-defined]
-        raise error from exc
+        known = ("payload_com", "payload_inertia", "friction", "torque_limit")
+        argument = first if first in known else None
+        raise RobotLoadError(f"robot {name!r}: {exc}", argument=argument) from exc
     robot.notes = notes + robot.notes
     singular = robot.singular_joint()
     if singular is not None:

@@ -23,7 +23,11 @@ from pydantic import (
     model_validator,
 )
 
+from smc_pin.control.base import CONTROLLERS, IDENTIFIERS
+from smc_pin.control.velocity import VelocitySource
 from smc_pin.errors import ConfigError
+from smc_pin.registry import Registry
+from smc_pin.sim.plants import PLANTS
 from smc_pin.sim.signals import Signal
 
 SignalText = str | float
@@ -67,6 +71,25 @@ NegativeGain = Annotated[
 NonPositiveGain = Annotated[
     float | list[float], _gain_check(lambda v: _finite(v) and v <= 0, "<= 0")
 ]
+
+
+def _registered(registry: Registry[Any]) -> Any:
+    """A name of ``registry``: checked against it, its names listed in the JSON schema (and so in
+    the configuration reference)."""
+    return Annotated[
+        str,
+        AfterValidator(registry.check),
+        Field(json_schema_extra={"enum": list(registry.names())}),
+    ]
+
+
+def _renamed(old: str, new: str) -> BeforeValidator:
+    def check(value: Any) -> Any:
+        if value == old:
+            raise ValueError(f"{old!r} is now called {new!r}")
+        return value
+
+    return BeforeValidator(check)
 
 
 class _Section(BaseModel):
@@ -146,7 +169,7 @@ class MuJoCoConfig(_Section):
 
 
 class PlantConfig(_Section):
-    engine: Literal["pinocchio", "mujoco"] = "pinocchio"
+    engine: _registered(PLANTS) = "pinocchio"  # type: ignore[valid-type]
     dynamics: Literal["urdf", "paper_closed_form"] = "urdf"
     #: the Pinocchio plant's dry friction from the URDF's <dynamics friction>: smooth or off
     coulomb_friction: Annotated[Literal["smooth", "off"], BeforeValidator(_yaml_off)] = "smooth"
@@ -209,13 +232,8 @@ class ObserverConfig(_Section):
     integrator: Literal["euler", "semi_implicit"] = "euler"
 
 
-CONTROLLER_TYPES = ("adaptive_smc", "computed_torque", "sign_smc", "tanh_smc", "slotine_li")
-
-
 class ControllerConfig(_Section):
-    type: Literal["adaptive_smc", "computed_torque", "sign_smc", "tanh_smc", "slotine_li"] = (
-        "adaptive_smc"
-    )
+    type: _registered(CONTROLLERS) = "adaptive_smc"  # type: ignore[valid-type]
     psi: PositiveGain = 20.0
     k: float = Field(1.0, gt=0)
     eta0: NonPositiveGain = -5.0
@@ -234,7 +252,7 @@ class ControllerConfig(_Section):
 class VelocityConfig(_Section):
     """Where the controller's velocity comes from."""
 
-    source: Literal["observer", "finite_difference", "oracle"] = "observer"
+    source: Annotated[VelocitySource, _renamed("oracle", "measured")] = "observer"
     cutoff_hz: float = Field(50.0, gt=0)
 
 
@@ -277,7 +295,7 @@ class EventsConfig(_Section):
 
 class IdentifierConfig(_Section):
     enabled: bool = True
-    method: Literal["paper", "momentum"] = "paper"  # paper: eq. (32)
+    method: _registered(IDENTIFIERS) = "paper"  # type: ignore[valid-type]  # paper: eq. (32)
     momentum: MomentumConfig = Field(default_factory=MomentumConfig)
     residual_gain: float = Field(50.0, gt=0, le=1e5, description="1/s, K_O of the residual")
     events: EventsConfig = Field(default_factory=EventsConfig)

@@ -11,21 +11,29 @@ Each evaluates vectorised: ``sample(t) -> (y, dy, ddy)``, arrays of shape ``(len
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 
+from smc_pin.control.base import Reference
 from smc_pin.dynamics.interface import Array
+from smc_pin.registry import Registry
 from smc_pin.sim.signals import Signal
 
+__all__ = [
+    "REFERENCES",
+    "ExpressionReference",
+    "Reference",
+    "SinusoidReference",
+    "WaypointReference",
+    "check_limits",
+]
 
-class Reference(Protocol):
-    n: int
-
-    def sample(self, t: Array) -> tuple[Array, Array, Array]: ...
+#: the keys of the config's ``reference`` section -> the reference class each builds
+REFERENCES: Registry[type[Reference]] = Registry("reference")
 
 
-class ExpressionReference:
+@REFERENCES.register("q")
+class ExpressionReference(Reference):
     """One :class:`~smc_pin.sim.signals.Signal` per joint."""
 
     def __init__(self, signals: Sequence[Signal | str | float]) -> None:
@@ -42,7 +50,8 @@ class ExpressionReference:
         return stack(0), stack(1), stack(2)
 
 
-class SinusoidReference:
+@REFERENCES.register("sinusoid")
+class SinusoidReference(Reference):
     """``y_i = offset_i + amplitude_i sin(2π frequency_i t + phase_i)`` (frequency in Hz)."""
 
     def __init__(
@@ -71,7 +80,8 @@ class SinusoidReference:
         )
 
 
-class WaypointReference:
+@REFERENCES.register("waypoints")
+class WaypointReference(Reference):
     """Rest-to-rest minimum-jerk motion through ``q[i]`` reached at times ``times[i]``.
 
     Between consecutive waypoints ``y = q_a + (q_b − q_a) (10 s³ − 15 s⁴ + 6 s⁵)``,

@@ -10,7 +10,7 @@ At each control sample t_k = k T:
    [t_k, t_k + T] with that torque held (zero-order hold).
 
 The loop logs every sample and stops at the first non-finite value or a state beyond
-``state_bound``, and says which. The ``oracle`` velocity source hands the controller the
+``state_bound``, and says which. The ``measured`` velocity source hands the controller the
 plant's true velocity (for reference only: no robot has it).
 """
 
@@ -38,7 +38,7 @@ class LoopSettings:
     duration: float = 10.0
     control_dt: float = 1e-3
     state_bound: float = 1e3
-    oracle_velocity: bool = False  # hand the controller the plant's true velocity
+    measured_velocity: bool = False  # hand the controller the plant's true velocity
     noise_std: Array | float = 0.0  # rad, per joint
     quantization: Array | float = 0.0  # rad per encoder count, per joint
     delay: int = 0  # whole control periods
@@ -125,7 +125,7 @@ class ClosedLoop:
             if noisy
             else None
         )
-        self.oracle = settings.oracle_velocity
+        self.measured_velocity = settings.measured_velocity
         self.delay = DelayLine(settings.delay, n) if settings.delay else None
         if controller.residual is not None:
             self.log["residual"] = np.full((N, n), np.nan)
@@ -140,7 +140,7 @@ class ClosedLoop:
                                                    "u_cmd"))  # fmt: skip
         self._extra_rows = (log.get("q_meas"), log.get("dq_used"), log.get("residual"),
                             log.get("payload_event"), log["well_conditioned"])  # fmt: skip
-        self._plain = self.sensor is None and not self.oracle and self.delay is None
+        self._plain = self.sensor is None and not self.measured_velocity and self.delay is None
 
     @property
     def bytes_per_step(self) -> int:
@@ -165,7 +165,10 @@ class ClosedLoop:
             q = q_true if self.sensor is None else self.sensor.measure(q_true)
             delayed = self.delay.next if self.delay is not None else None
             u = oc.update(
-                k * self.T, q, velocity=v_true if self.oracle else None, applied_torque=delayed
+                k * self.T,
+                q,
+                velocity=v_true if self.measured_velocity else None,
+                applied_torque=delayed,
             )
             if self.delay is not None:
                 u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago

@@ -8,87 +8,34 @@ physics engine, with effects the controller's model does not have (armature, dry
 joint limits).
 
 One module per engine (:mod:`.pinocchio`, :mod:`.mujoco`), each a class that satisfies
-:class:`Plant`; :data:`smc_pin.setup.build.PLANTS` maps ``plant.engine`` to its builder.
+:class:`~smc_pin.sim.plants.base.Plant`; :data:`PLANTS` maps ``plant.engine`` to its class. The
+engines' modules are imported when their plant is asked for (MuJoCo's import alone is a fifth of
+a second that a Pinocchio run need not pay).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from collections.abc import Callable
 
-import numpy as np
+from smc_pin.registry import Registry
+from smc_pin.sim.plants.base import Plant, Scenario, StageSignals
 
-from smc_pin.dynamics.interface import Array
-from smc_pin.sim.signals import Signal
+__all__ = ["PLANTS", "Plant", "Scenario", "StageSignals"]
 
 
-@dataclass
-class Scenario:
-    """What acts on the robot besides the torque: m_p(t) and d(t) entering through B_d."""
+def _pinocchio() -> type[Plant]:
+    from smc_pin.sim.plants.pinocchio import PinocchioPlant
 
-    payload_mass: Signal
-    disturbance: Sequence[Signal]
-    disturbance_input: Array  # B_d, (n, k)
-
-    def payload(self, t: Array) -> Array:
-        """m_p at the times ``t``."""
-        return np.broadcast_to(self.payload_mass(t), np.shape(t)).astype(np.float64)
-
-    def disturbances(self, t: Array) -> Array:
-        """d at the times ``t``, (len(t), k)."""
-        return np.stack(
-            [np.broadcast_to(s(t), np.shape(t)) for s in self.disturbance], axis=-1
-        ).astype(np.float64)
-
-    def parameters(self, t: Array) -> Array:
-        """[m_p, d] at the times ``t``: what the identifier estimates, (len(t), 1 + k)."""
-        return np.column_stack([self.payload(t), self.disturbances(t)])
+    return PinocchioPlant
 
 
-class StageSignals:
-    """m_p(t) and B_d d(t) on a regular grid ``i * step``, evaluated ahead in vectorised blocks
-    (a plant reads a few values per integration step: Python floats and rows of a list index
-    faster than numpy scalars)."""
+def _mujoco() -> type[Plant]:
+    from smc_pin.sim.plants.mujoco import MuJoCoPlant
 
-    BLOCK = 8192
-
-    def __init__(self, scenario: Scenario, step: float, t0: float = 0.0) -> None:
-        self.scenario, self.step, self.t0 = scenario, float(step), float(t0)
-        self.first, self.end = 0, 0  # the grid points held: first <= i < end
-        self.mass: list[float] = []
-        self.torque: list[Array] = []
-
-    def load(self, first: int, last: int) -> int:
-        """Make the grid points ``first..last`` readable; returns the list offset of ``first``.
-
-        A caller on the hot path tests ``self.first <= first and last < self.end`` itself and
-        computes the offset ``first - self.first`` without the call."""
-        if not (self.first <= first and last < self.end):
-            count = max(self.BLOCK, last - first + 1)
-            t = self.t0 + np.arange(first, first + count) * self.step
-            self.mass = self.scenario.payload(t).tolist()
-            self.torque = list(self.scenario.disturbances(t) @ self.scenario.disturbance_input.T)
-            self.first, self.end = first, first + count
-        return first - self.first
+    return MuJoCoPlant
 
 
-@runtime_checkable
-class Plant(Protocol):
-    """A simulated robot: state ``q``, ``v`` at time ``t``; one control period per advance."""
-
-    nv: int
-    joint_names: list[str]
-    period: float
-    scenario: Scenario
-    q: Array
-    v: Array
-    t: float
-
-    def reset(self, q0: Array, dq0: Array, t0: float = 0.0) -> None:
-        """Set the state at ``t0``."""
-        ...
-
-    def advance(self, u: Array) -> None:
-        """Integrate over [t, t + period] with the torque ``u`` held; ``t`` moves on a period."""
-        ...
+#: ``plant.engine`` -> a function returning the plant's class (its engine imported on demand)
+PLANTS: Registry[Callable[[], type[Plant]]] = Registry("plant engine")
+PLANTS.add("pinocchio", _pinocchio)
+PLANTS.add("mujoco", _mujoco)

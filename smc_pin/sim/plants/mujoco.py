@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
-from smc_pin.sim.plants import Scenario, StageSignals
+from smc_pin.sim.plants.base import Plant, Scenario, StageSignals
 
 INTEGRATORS = {
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -99,7 +99,7 @@ def _per_joint(value: float | Array | list[float], n: int, key: str) -> Array:
     return arr
 
 
-class MuJoCoPlant:
+class MuJoCoPlant(Plant):
     """A robot compiled by MuJoCo from its URDF, with its own armature, dry friction and limits.
 
     Args:

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from smc_pin.dynamics.interface import Array, DynamicsModel, dry_friction_torque
-from smc_pin.sim.plants import Scenario, StageSignals
+from smc_pin.sim.plants.base import Plant, Scenario, StageSignals
 
 
 def rk4_step(
@@ -64,7 +64,7 @@ def with_dry_friction(
     return forward
 
 
-class PinocchioPlant:
+class PinocchioPlant(Plant):
     """RK4 on a :class:`~smc_pin.dynamics.interface.DynamicsModel` (the URDF robot or the
     paper's closed form). A model with ``prepare_payloads`` (a
     :class:`~smc_pin.dynamics.robot.RobotModel`) is handed each block of stage masses m_p(t)

@@ -1,0 +1,103 @@
+"""What the plant is told and the controller must follow: the scenario m_p(t), d(t), B_d and the
+reference y_r(t), each checked over the run's horizon before anything runs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smc_pin.control.gains import disturbance_map
+from smc_pin.dynamics.robot import RobotModel
+from smc_pin.errors import ConfigError
+from smc_pin.setup.common import _guard, _vector
+from smc_pin.setup.schema import Config
+from smc_pin.sim.plants import Scenario
+from smc_pin.sim.references import (
+    ExpressionReference,
+    Reference,
+    SinusoidReference,
+    WaypointReference,
+    check_limits,
+)
+from smc_pin.sim.signals import Signal
+
+
+def build_scenario(cfg: Config, robot: RobotModel) -> Scenario:
+    """m_p(t), d(t) and B_d (``plant.payload_mass``, ``plant.disturbance[_input]``)."""
+    n, k = robot.nv, len(cfg.plant.disturbance)
+    b_d = _guard("plant", lambda: disturbance_map(cfg.plant.disturbance_input, n, k))
+    if 1 + k > n:
+        raise ConfigError(
+            f"plant.disturbance: {k} channel(s) make n_p = {1 + k} unknowns for {n} equations "
+            f"({robot.name} has {n} joints): Φ^T Φ would be singular. Use at most {n - 1}."
+        )
+    return Scenario(
+        payload_mass=Signal(cfg.plant.payload_mass),
+        disturbance=[Signal(s) for s in cfg.plant.disturbance],
+        disturbance_input=b_d,
+    )
+
+
+def build_reference(cfg: Config, robot: RobotModel) -> Reference:
+    """The reference of ``cfg`` for ``robot``; checked against the joint limits unless told not."""
+    rc, n, names = cfg.reference, robot.nv, robot.joint_names
+    joints = f"one per joint of {robot.name}: {', '.join(names)}"
+    reference: Reference
+    if rc.q is not None:
+        if len(rc.q) != n:
+            raise ConfigError(f"reference.q: expected {n} signals ({joints}), got {len(rc.q)}")
+        reference = ExpressionReference([Signal(s) for s in rc.q])
+    elif rc.sinusoid is not None:
+        s = rc.sinusoid
+        parts = {
+            key: _vector(getattr(s, key), n, f"reference.sinusoid.{key}")
+            for key in ("offset", "amplitude", "frequency", "phase")
+        }
+        reference = SinusoidReference(**parts)
+    else:
+        w = rc.waypoints
+        assert w is not None
+        bad = [i for i, q in enumerate(w.q) if len(q) != n]
+        if bad:
+            raise ConfigError(
+                f"reference.waypoints.q[{bad[0]}]: expected {n} values ({joints}), "
+                f"got {len(w.q[bad[0]])}"
+            )
+        if len(w.t) != len(w.q):
+            raise ConfigError(f"reference.waypoints: {len(w.t)} times for {len(w.q)} waypoints")
+        try:
+            reference = WaypointReference(w.t, w.q, repeat=w.repeat)
+        except ValueError as exc:
+            raise ConfigError(f"reference.{exc}") from None
+    if rc.check_limits:
+        t = np.arange(0.0, cfg.sim.duration + 1e-12, min(cfg.sim.control_dt, 0.01))
+        try:
+            check_limits(
+                reference, t, robot.position_lower, robot.position_upper, robot.velocity_limit,
+                names,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise ConfigError(
+                f"reference: {exc} (set reference.check_limits: false to allow it)"
+            ) from None
+    return reference
+
+
+def _check_signals(cfg: Config, scenario: Scenario, reference: Reference) -> None:
+    """Every signal finite over the horizon, and the payload mass never negative."""
+    t = np.arange(0.0, cfg.sim.duration + 1e-12, min(cfg.sim.control_dt, 0.01))
+    with np.errstate(all="ignore"):
+        named = [("plant.payload_mass", scenario.payload_mass(t))]
+        named += [(f"plant.disturbance[{i}]", s(t)) for i, s in enumerate(scenario.disturbance)]
+        kinds = ("", " (velocity)", " (acceleration)")
+        for order, values in zip(kinds, reference.sample(t), strict=True):
+            named.append((f"reference{order}", values))
+    for key, values in named:
+        values = np.broadcast_to(values, t.shape + np.shape(values)[1:])
+        bad = ~np.isfinite(values)
+        if bad.any():
+            k = np.nonzero(bad.reshape(t.size, -1).any(axis=1))[0][0]
+            raise ConfigError(f"{key}: not a finite number at t = {t[k]:.4g} s")
+    m = np.broadcast_to(named[0][1], t.shape)
+    if np.any(m < 0):
+        k = int(np.argmax(m < 0))
+        raise ConfigError(f"plant.payload_mass: negative ({m[k]:.4g} kg) at t = {t[k]:.4g} s")
