@@ -291,7 +291,7 @@ def main(out: str = "docs/claims.md") -> None:
 
     # 7. every controller on every shipped config -------------------------------------------
     from smc_pin.apps.compare import compare
-    from smc_pin.setup.schema import CONTROLLER_TYPES
+    from smc_pin.control import CONTROLLERS
 
     lines += [
         "## 7. Every controller on every shipped config",
@@ -299,13 +299,13 @@ def main(out: str = "docs/claims.md") -> None:
         "As shipped (the two-link with its 10% model error), observer velocity, no noise: "
         "tracking_max (rad, worst joint), control_tv_per_s (N·m/s, worst joint).",
         "",
-        "| config | " + " | ".join(CONTROLLER_TYPES) + " |",
-        "|---|" + "---|" * len(CONTROLLER_TYPES),
+        "| config | " + " | ".join(CONTROLLERS.names()) + " |",
+        "|---|" + "---|" * len(CONTROLLERS.names()),
     ]
     failures = []
     for config in sorted(p.name for p in (REPO / "configs").glob("*.yaml")):
         cells = []
-        for rec in compare(REPO / "configs" / config, CONTROLLER_TYPES):
+        for rec in compare(REPO / "configs" / config, CONTROLLERS.names()):
             s = rec.get("summary")
             if s is None or s["diverged"]:
                 failures.append(

@@ -37,7 +37,12 @@ def write_atomic(path: Path, write: Callable[[IO[bytes]], None]) -> Path:
 
 def write_text_atomic(path: Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` whole or not at all."""
-    return write_atomic(path, lambda fh: fh.write(text.encode("utf-8")))
+    data = text.encode("utf-8")
+
+    def write(fh: IO[bytes]) -> None:
+        fh.write(data)
+
+    return write_atomic(path, write)
 
 
 def write_rows_csv(path: Path, rows: list[dict[str, Any]]) -> Path:

@@ -49,7 +49,7 @@ class Registry(Generic[T]):
         """``name`` if registered, else a ValueError that lists the names and the close ones."""
         if name not in self._entries:
             raise ValueError(
-                f"unknown {self.family} {name!r} (allowed: {listing(self._entries)})"
+                f"unknown {self.family} {name!r} (allowed: {listing(self._entries)})."
                 f"{suggest(name, self._entries)}"
             )
         return name

@@ -10,9 +10,9 @@ import pytest
 from smc_pin import load_robot
 from smc_pin.apps.compare import compare, write_comparison
 from smc_pin.apps.run import build, run
-from smc_pin.control import ComputedTorque, SlidingModeController
+from smc_pin.control import CONTROLLERS, ComputedTorque, SlidingModeController
 from smc_pin.control.velocity import FilteredDifference
-from smc_pin.setup.schema import CONTROLLER_TYPES, load_config
+from smc_pin.setup.schema import load_config
 from smc_pin.sim.sensors import DelayLine, PositionSensor
 
 from .conftest import REPO
@@ -27,7 +27,7 @@ def run_case(*overrides: str):
     return setup, *run(setup)
 
 
-@pytest.mark.parametrize("controller", CONTROLLER_TYPES)
+@pytest.mark.parametrize("controller", CONTROLLERS.names())
 def test_each_controller_runs_with_finite_bounded_torque(controller):
     _, result, s = run_case(f"controller.type={controller}", "sim.duration=2", "metrics.after=1.2")
     assert not s["diverged"] and s["steps"] == 2000

@@ -39,7 +39,10 @@ def build_with(*overrides: str):
         (("observer.gamma1=[10, -1]",), r"observer\.gamma1: every value must be positive"),
         (("observer.gamma2=0",), r"observer\.gamma2: every value must be positive"),
         (("sim.control_dt=-0.001",), r"sim\.control_dt: Input should be greater than 0"),
-        (("controller.type=pid",), r"controller\.type: Input should be 'adaptive_smc'"),
+        (
+            ("controller.type=pid",),
+            r"controller\.type: unknown controller 'pid' \(allowed: adaptive_smc",
+        ),
         (("reference.q=['sin(t']",), r"reference\.q\[0\]: cannot parse.*column 6"),
         (("plant.payload_mass='3 + exp(-0.5*t'",), r"plant\.payload_mass: cannot parse"),
         (("plant.disturbance=['__import__(1)']",), r"plant\.disturbance\[0\]: cannot parse"),

@@ -209,7 +209,7 @@ def _reference_workload(a: Array, b: Array) -> None:
 
 def bench_setup(
     setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250, rewarm: int = 3
-) -> dict[str, float]:
+) -> dict[str, float | str]:
     """Time ``steps`` samples of a built setup after ``warmup`` samples.
 
     The floor is timed in a tight loop over the same states, in blocks of ``block`` samples that

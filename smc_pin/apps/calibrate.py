@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.interface import Array, BoolArray
 from smc_pin.dynamics.parameters import (
     Fit,
     Layout,
@@ -255,7 +255,7 @@ def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> A
 
 def stack(
     model: RobotModel, s: Samples, payload_mass: float, armature: bool, min_velocity: float = 0.0
-) -> tuple[Array, Array, Array]:
+) -> tuple[Array, Array, BoolArray]:
     """The stacked regressor, the torques of the links (the known payload's taken off) and
     which equations to fit.
 
@@ -295,7 +295,7 @@ def filter_window(filter_hz: float, period: float, stride: int = 1) -> int:
     return 2 * int(round(REST_WINDOW / (filter_hz * period * stride))) + 1
 
 
-def residual_rms(data: tuple[Array, Array, Array], params: Array, n: int) -> Array:
+def residual_rms(data: tuple[Array, Array, BoolArray], params: Array, n: int) -> Array:
     Y, tau, used = data
     return per_joint_rms(tau - Y @ params, n, used)
 
@@ -359,7 +359,7 @@ def calibrate(
     steps = 2 * len(names) + 1 if from_log is None else 2
     bar = tqdm(total=steps, desc="calibrating", leave=False, disable=not progress)
     rng = np.random.default_rng(cc.seed)
-    datasets: dict[str, tuple[Array, Array, Array]] = {}
+    datasets: dict[str, tuple[Array, Array, BoolArray]] = {}
     plans: dict[str, tuple[list[str], float]] = {}
     simulated = from_log is None
     if simulated:
@@ -386,6 +386,7 @@ def calibrate(
                                    cc.min_velocity)  # fmt: skip
             bar.update(1)
     else:
+        assert from_log is not None
         path = Path(from_log)
         if not path.is_file():
             raise ConfigError(f"--from-log {path}: no such file")

@@ -48,7 +48,7 @@ def compare(
     Returns one record per run with its label, summary and log; a run that fails to build is a
     record with its error (the others still run).
     """
-    records = []
+    records: list[dict[str, Any]] = []
     for controller in controllers:
         for velocity in velocities:
             label = controller if len(velocities) == 1 else f"{controller}/{velocity}"

@@ -7,14 +7,13 @@ algorithms never see it.
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import yaml
@@ -201,10 +200,10 @@ def write_results(
         write_text_atomic(out_dir / "config.yaml", yaml.safe_dump(setup.resolved, sort_keys=False)),
     ]
 
-    def write_npz(fh: io.BufferedWriter) -> None:
+    def write_npz(fh: IO[bytes]) -> None:
         # uncompressed: deflate shrinks a float log by about 10% at 20x the time (measured on the
         # two-link's 2.6 MB: 0.084 s against 0.004 s), time the figure helpers need the CPU for
-        np.savez(fh, **result.log)
+        np.savez(fh, **result.log)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
 
     files.append(write_atomic(out_dir / "log.npz", write_npz))
     if result.steps > 1 and figures:

@@ -18,8 +18,9 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import yaml
@@ -313,6 +314,10 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+def _save_png(fig: Any, fh: IO[bytes]) -> None:
+    fig.savefig(fh, format="png")
+
+
 def _plots(out: Path, rows: list[dict[str, Any]], keys: list[str], metric: str) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -338,7 +343,7 @@ def _plots(out: Path, rows: list[dict[str, Any]], keys: list[str], metric: str) 
         ax.set_title(f"{metric} against {key}")
         fig.subplots_adjust(left=0.16, bottom=0.14, right=0.97, top=0.9)
         name = f"sweep_{re.sub(r'[^A-Za-z0-9_.-]', '_', key)}.png"
-        paths.append(write_atomic(out / name, lambda fh, fig=fig: fig.savefig(fh, format="png")))
+        paths.append(write_atomic(out / name, partial(_save_png, fig)))
     return paths
 
 

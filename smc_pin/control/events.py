@@ -19,6 +19,8 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from smc_pin.dynamics.interface import Array
+
 
 @dataclass
 class PayloadEvent:
@@ -101,7 +103,7 @@ class PayloadChangeDetector:
         self._wander += self._wander_alpha * (abs(change) - self._wander)
         return None
 
-    def scan(self, t: Sequence[float], m_hat: Sequence[float]) -> list[int]:
+    def scan(self, t: Sequence[float] | Array, m_hat: Sequence[float] | Array) -> list[int]:
         """From the start (:meth:`reset`), :meth:`step` over a recorded estimate: the samples at
         which an event was detected (``events`` holds them). The same events as on-line."""
         self.reset()

@@ -19,8 +19,6 @@ unconditionally stable in it and equals Euler when F̂ = 0.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from smc_pin.control.gains import GainAdaptation, GainLike, diag_gain
@@ -103,8 +101,8 @@ class SlidingObserver:
 
     def reset(
         self,
-        q_hat: Sequence[float] | Array,
-        dq_hat: Sequence[float] | Array,
+        q_hat: GainLike,
+        dq_hat: GainLike,
         theta1: GainLike,
         theta2: GainLike,
     ) -> None:

@@ -127,7 +127,7 @@ class ObserverController:
         "residual_torque",
         "_momentum",
         "_momentum_path",
-        "_eq32_on_observer",
+        "_after_observer",
         "_applied_prev",
         "event",
     )
@@ -203,9 +203,7 @@ class ObserverController:
         self.residual_torque = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
         self._momentum_path = self._momentum or residual is not None
-        self._eq32_on_observer = (
-            identifier is not None and not self._momentum and velocity_source == "observer"
-        )
+        self._after_observer = self._choose_path()
         self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self._applied_prev = np.zeros(n)
         self.t0 = math.nan  # the time of sample 0: none before reset
@@ -329,7 +327,9 @@ class ObserverController:
         y, dy, ddy = self._ref
         if not 0 <= i < len(y):
             self._ref_first = first = k - k % REFERENCE_BLOCK
-            t = self.t0 + np.arange(first, first + REFERENCE_BLOCK) * self.period
+            t: Array = (
+                self.t0 + np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
+            )
             self._ref = y, dy, ddy = self.reference.sample(t)
             self._ref_len = len(y)
             i = k - first
@@ -357,7 +357,7 @@ class ObserverController:
         k, T = self.k, self.period
         if not abs(t - (self.t0 + k * T)) <= self._t_tol:  # also before reset: t0 is NaN
             self._refuse(t)
-        observer, controller, identifier = self.observer, self.controller, self.identifier
+        observer, controller = self.observer, self.controller
         dq_hat_k = observer.x_hat[1]  # x̂2[k] (the row: the property costs a call); step replaces it
         if self._from_observer:
             v_c = dq_hat_k
@@ -367,21 +367,7 @@ class ObserverController:
             if velocity is None:
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
-        r = self.residual_torque
-        if self._momentum_path:  # sample k's velocity and u[k−1]: known before u[k]
-            u_prev = self._applied_prev  # the torque held over [t_{k−1}, t_k]
-            if self._momentum:
-                p_hat = identifier.step(q, v_c, None, u_prev)  # type: ignore[union-attr]
-                self.well_conditioned = identifier.last_well_conditioned  # type: ignore[union-attr]
-                self.feedback.step(p_hat, T)
-                self.observer_feedback.step(p_hat, T)
-            if self.residual is not None:
-                # what the identifier's estimate leaves unexplained (beside a self-adapting
-                # controller too: measured against its own estimate, the residual and the
-                # adaptation integrate the same error and drift apart)
-                p_res = (self.feedback.value if identifier is not None or not self._adaptive
-                         else self.p_hat)  # fmt: skip
-                r = self.residual_torque = self.residual.step(q, v_c, u_prev, p_res)
+        r = self._before_control(q, v_c) if self._momentum_path else self.residual_torque
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
@@ -401,40 +387,95 @@ class ObserverController:
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
         observer.step(q, applied + r if self.compensate_residual else applied, T,
                       p_obs[0], p_obs[1:])  # fmt: skip
-        if self._eq32_on_observer:  # eq. (32) on x̂2, the common case first
-            if self.consistent or k > 0:
-                if self.consistent:
-                    a = (observer.x_hat[1] - dq_hat_k) / T
-                else:
-                    a = (dq_hat_k - self._dq_hat_prev) / T
-                p_hat = identifier.step(q, dq_hat_k, a, applied)  # (_identify, inline)
-                self.well_conditioned = identifier.last_well_conditioned
-                self.feedback.step(p_hat, T)
-                self.observer_feedback.step(p_hat, T)
-            else:
-                self.well_conditioned = True
-        elif identifier is None:
-            self.well_conditioned = True
-            if self._adaptive:  # the observer is fed the controller's own estimate
-                self.observer_feedback.step(controller.p_hat, T)
-        elif not self._momentum:
-            # identification on the velocity the controller uses: the backward difference at k
-            # paired with the sample it was taken from, k − 1 (the "consistent" pairing)
-            self.well_conditioned = True
-            if self._previous is not None:
-                q_prev, v_prev, u_old = self._previous
-                self._identify(q_prev, v_prev, (v_c - v_prev) / T, u_old)
-            self._previous = (q, v_c.copy(), applied)
+        self._after_observer(q, v_c, dq_hat_k, applied, k)
         self._dq_hat_prev = dq_hat_k
         self._applied_prev = applied
         self.k = k + 1
-        if self._adaptive or identifier is None:
+        if self._adaptive or self.identifier is None:
             self._refresh_estimates()
         else:  # the common case, inline
-            self.p_hat, self.p_fed = identifier.p_hat, self.feedback.value
+            self.p_hat, self.p_fed = self.identifier.p_hat, self.feedback.value
         if self.events is not None:
             self.event = self.events.step(t, float(self.p_hat[0]))
         return u
+
+    # -- the identification paths (one chosen at construction: _choose_path) -----------------
+    def _choose_path(self) -> Callable[[Array, Array, Array, Array, int], None]:
+        """What runs after the observer's step: eq. (32) on x̂2 (the paper), eq. (32) on another
+        velocity (paired with the previous sample), the observer fed a self-adapting controller's
+        estimate, or nothing (the momentum identifier ran before the control)."""
+        if self.identifier is None:
+            return self._feed_own_estimate
+        if self._momentum:
+            return self._after_momentum
+        if self._from_observer:
+            return self._eq32_on_observer
+        return self._eq32_on_previous
+
+    def _before_control(self, q: Array, v_c: Array) -> Array:
+        """The momentum path, from sample k's velocity and u[k−1] (known before u[k]): the
+        momentum identifier's step and the residual r; returns r."""
+        identifier, u_prev = self.identifier, self._applied_prev  # held over [t_{k−1}, t_k]
+        if self._momentum:
+            assert identifier is not None
+            self._accept(identifier.step(q, v_c, None, u_prev), identifier)
+        if self.residual is None:
+            return self.residual_torque
+        # what the identifier's estimate leaves unexplained (beside a self-adapting controller
+        # too: measured against its own estimate, the residual and the adaptation integrate the
+        # same error and drift apart)
+        p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
+        self.residual_torque = self.residual.step(q, v_c, u_prev, p_res)
+        return self.residual_torque
+
+    def _eq32_on_observer(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """Eq. (32) on x̂2 with the acceleration of the pairing (see the identifier's module)."""
+        if not (self.consistent or k > 0):
+            self.well_conditioned = True
+            return
+        T, identifier = self.period, self.identifier
+        assert identifier is not None
+        if self.consistent:
+            a = (self.observer.x_hat[1] - dq_hat_k) / T
+        else:
+            a = (dq_hat_k - self._dq_hat_prev) / T
+        self._accept(identifier.step(q, dq_hat_k, a, applied), identifier)
+
+    def _eq32_on_previous(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """Eq. (32) on the velocity the controller uses: the backward difference at k paired
+        with the sample it was taken from, k − 1 (the "consistent" pairing)."""
+        self.well_conditioned = True
+        if self._previous is not None:
+            identifier = self.identifier
+            assert identifier is not None
+            q_prev, v_prev, u_old = self._previous
+            a = (v_c - v_prev) / self.period
+            self._accept(identifier.step(q_prev, v_prev, a, u_old), identifier)
+        self._previous = (q, v_c.copy(), applied)
+
+    def _feed_own_estimate(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """No identifier: a self-adapting controller's estimate feeds the observer."""
+        self.well_conditioned = True
+        if self._adaptive:
+            self.observer_feedback.step(self.controller.p_hat, self.period)
+
+    def _after_momentum(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """The momentum identifier ran before the control (:meth:`_before_control`)."""
+
+    def _accept(self, p_hat: Array, identifier: Identifier) -> None:
+        """A new estimate: its conditioning, and what the controller and the observer are fed."""
+        T = self.period
+        self.well_conditioned = identifier.last_well_conditioned
+        self.feedback.step(p_hat, T)
+        self.observer_feedback.step(p_hat, T)
 
     def _refuse(self, t: float) -> None:
         if math.isnan(self.t0):  # never reset
@@ -445,11 +486,3 @@ class ObserverController:
             f"period T = {self.period:g} s apart, starting at t0 = {self.t0:g} s "
             f"(sample {self.k})"
         )
-
-    def _identify(self, q: Array, v: Array, a: Array, u: Array) -> None:
-        identifier, T = self.identifier, self.period
-        assert identifier is not None
-        p_hat = identifier.step(q, v, a, u)
-        self.well_conditioned = identifier.last_well_conditioned
-        self.feedback.step(p_hat, T)
-        self.observer_feedback.step(p_hat, T)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -102,7 +103,7 @@ class TwoLinkClosedForm:
         return self.mass_matrix(q, m_p) @ a + self.bias(q, v, m_p)
 
     def forward_dynamics(self, q: Array, v: Array, tau: Array, m_p: float = 0.0) -> Array:
-        return np.linalg.solve(self.mass_matrix(q, m_p), tau - self.bias(q, v, m_p))
+        return cast(Array, np.linalg.solve(self.mass_matrix(q, m_p), tau - self.bias(q, v, m_p)))
 
     def inverse_dynamics_affine(self, q: Array, v: Array, a: Array) -> tuple[Array, Array]:
         """``(H1 a + C1 v + G1, H2 a + C2 v + G2)`` (eqs. 7–9)."""

@@ -18,6 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+#: a mask (which samples, joints or equations)
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

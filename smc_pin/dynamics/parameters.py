@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.interface import Array, BoolArray
 from smc_pin.dynamics.robot import RobotModel, inertia_problem
 
 #: names of a body's ten parameters, in order
@@ -106,10 +106,10 @@ class Fit:
     residual_rms: Array  # per joint, N·m, of the fitted parameters on the fitting data
     residual_rms_nominal: Array  # the same for the nominal parameters
     #: per row, True where the row was left out as an outlier (``outlier_threshold``)
-    outliers: Array = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    outliers: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
-def per_joint_rms(residual: Array, n_joints: int, used: Array | None = None) -> Array:
+def per_joint_rms(residual: Array, n_joints: int, used: BoolArray | None = None) -> Array:
     """The RMS of a stacked residual (samples·n, joint-major within a sample) per joint, over
     the rows in ``used`` (all when None); NaN for a joint without a row."""
     joint = np.tile(np.arange(n_joints), residual.size // n_joints)
@@ -128,7 +128,7 @@ MAX_PASSES = 12
 
 def fit(
     Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8,
-    weighted: bool = True, used: Array | None = None,
+    weighted: bool = True, used: BoolArray | None = None,
     outlier_threshold: float | None = None, outlier_window: int = 1,
 ) -> Fit:  # fmt: skip
     """Least squares of ``Y π = tau`` (Y stacked over samples: (samples·n) × size, tau the
@@ -213,8 +213,13 @@ MAX_OUTLIER_SHARE = 0.2
 
 
 def _outlier_rows(
-    residual: Array, n_joints: int, given: Array, inliers: Array, threshold: float, window: int
-) -> Array:
+    residual: Array,
+    n_joints: int,
+    given: BoolArray,
+    inliers: BoolArray,
+    threshold: float,
+    window: int,
+) -> BoolArray:
     """The rows of the samples (all joints of a sample) where a joint's residual in a ``given``
     row exceeds ``threshold`` times its RMS over the ``inliers``, widened to ``window``
     samples; none when that would be more than ``MAX_OUTLIER_SHARE`` of the samples or leave a

@@ -86,8 +86,8 @@ def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) 
             )
             close = difflib.get_close_matches(child.tag, allowed, n=1, cutoff=0.75)
             if close:  # a misspelling: what was meant is missing, and would default
-                close = f" Did you mean: {close[0]}?"
-                raise RobotLoadError(f"{what}.{close} (allowed: {', '.join(sorted(allowed))})")
+                meant = f" Did you mean: {close[0]}?"
+                raise RobotLoadError(f"{what}.{meant} (allowed: {', '.join(sorted(allowed))})")
             notes.append(f"{what}: nothing reads it")
     for tag, why in (("mimic", "each such joint moves on its own here"),
                      ("safety_controller", "not used"), ("calibration", "not used")):  # fmt: skip
@@ -644,7 +644,7 @@ def load_robot(
         from smc_pin.dynamics.two_link import two_link_urdf
 
         name, xml_text = "two_link", two_link_urdf()
-        source_dir = None
+        source_dir: Path | None = None
     elif path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
         if not path.is_file():
             raise RobotLoadError(f"URDF file not found: {path}")
@@ -653,7 +653,7 @@ def load_robot(
         except (OSError, UnicodeDecodeError) as exc:
             raise RobotLoadError(f"cannot read URDF file {path}: {exc}") from exc
         name = path.stem
-        source_dir: Path | None = path.resolve().parent
+        source_dir = path.resolve().parent
         dirs.append(path.resolve().parent)
     else:
         shipped = find_shipped_robot(text)

@@ -36,7 +36,11 @@ def _replay_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pra
 
     cfg = parse_config(resolved, "resolved config")
     robot = build_robot(cfg, Path("."))  # the robot alone: the replay needs nothing else
-    return lambda out_dir, log: write_animation(out_dir, robot, cfg.viz, log)
+
+    def job(out_dir: Path, log: Any) -> None:
+        write_animation(out_dir, robot, cfg.viz, log)
+
+    return job
 
 
 def _figures_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pragma: no cover
@@ -113,7 +117,7 @@ class BackgroundWriter:
             else "spawn"
         )
         self.start_method = method
-        ctx = mp.get_context(method)
+        ctx: Any = mp.get_context(method)
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(target=_worker, args=(child, kind, resolved), daemon=True)
         self.process.start()

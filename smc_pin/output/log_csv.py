@@ -24,10 +24,13 @@ def log_to_csv(log: dict[str, Any], joint_names: list[str], path: Path) -> Path:
         if arr.ndim == 1:
             columns[key] = arr
         else:
+            labels: list[str]
             if key.startswith("p_"):  # the estimate's channels [m_p, d1, ...]
                 labels = ["m_p", *(f"d{i}" for i in range(1, arr.shape[1]))]
+            elif arr.shape[1] == len(joint_names):
+                labels = list(joint_names)
             else:
-                labels = joint_names if arr.shape[1] == len(joint_names) else range(arr.shape[1])
+                labels = [str(j) for j in range(arr.shape[1])]
             for j, label in enumerate(labels):
                 columns[f"{key}[{label}]"] = arr[:, j]
     buf = io.StringIO()

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
@@ -36,7 +38,7 @@ def _envelope(t: Array, y: Array, max_points: int = MAX_POINTS) -> tuple[Array, 
     return np.append(tt, t[m:]), np.append(yy, y[m:])
 
 
-def _plot(ax, t: Array, y: Array, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+def _plot(ax: Axes, t: Array, y: Array, *args: Any, **kwargs: Any) -> None:
     ax.plot(*_envelope(t, y), *args, **kwargs)
 
 
@@ -55,7 +57,7 @@ def _power_of_ten(value: float, _pos: object = None) -> str:
     return f"{sign}10{str(int(round(exponent))).translate(_SUPERSCRIPT)}"
 
 
-def _symlog(ax, linthresh: float) -> None:  # type: ignore[no-untyped-def]
+def _symlog(ax: Axes, linthresh: float) -> None:
     ax.set_yscale("symlog", linthresh=linthresh)
     ax.yaxis.set_major_formatter(FuncFormatter(_power_of_ten))
 

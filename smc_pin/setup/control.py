@@ -26,7 +26,7 @@ from smc_pin.control import (
 )
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
 from smc_pin.control.events import PayloadChangeDetector
-from smc_pin.control.gains import diag_gain
+from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.dynamics.interface import Array, DynamicsModel
@@ -121,7 +121,7 @@ def _slotine_li(cls: type[SlotineLi], parts: Parts) -> Controller:
     cc, model = parts.cfg.controller, parts.model
     if cc.kd == "auto":
         H = model.mass_matrix(parts.q0, float(parts.p0[0]))
-        kd = diag_gain(cc.psi, model.nv, "psi") * np.diag(H)
+        kd: GainLike = diag_gain(cc.psi, model.nv, "psi") * np.diag(H)
     else:
         kd = cc.kd
     return cls(

@@ -176,7 +176,7 @@ class PlantConfig(_Section):
     coulomb_velocity: float = Field(0.01, gt=0, description="rad/s, v_s of F_c tanh(v / v_s)")
     mujoco: MuJoCoConfig = Field(default_factory=MuJoCoConfig)
     payload_mass: SignalText = 0.0
-    disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)
+    disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)  # type: ignore[arg-type]
     disturbance_input: list[list[float]] | None = None
     q0: Gain | None = None  # None: start on the reference, y_r(0)
     dq0: Gain = 0.0

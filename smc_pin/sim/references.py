@@ -152,7 +152,7 @@ def check_limits(
         else:
             arr, bounds = y, list(zip(lo, hi, strict=True))
         if bad.any():
-            k, j = np.unravel_index(int(np.argmax(bad)), bad.shape)
+            k, j = (int(i) for i in np.unravel_index(int(np.argmax(bad)), bad.shape))
             raise ValueError(
                 f"the {name} reference of joint {joint_names[j]!r} is {arr[k, j]:.4g} at "
                 f"t = {t[k]:.3f} s, outside its limits [{bounds[j][0]:.4g}, {bounds[j][1]:.4g}]"

@@ -281,6 +281,7 @@ class _Parser:
                 ch = text[col - 1]
                 hint = " (use ** for powers)" if ch == "^" else ""
                 self.fail(f"unexpected character {ch!r}{hint}", col)
+            assert m is not None  # self.fail raises
             kind = m.lastgroup or ""
             self.tokens.append((kind, m.group(kind), m.start(kind) + 1))
             pos = m.end()

@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -93,7 +94,7 @@ class ClosedLoop:
         n = plant.nv
         controller.reset(q0)
         plant.reset(q0, dq0)
-        tk = np.arange(N) * T
+        tk: Array = np.arange(N, dtype=np.float64) * T
         y_r, dy_r, ddy_r = controller.reference.sample(tk)
         n_p = controller.n_p
         self.log: dict[str, Array] = {
@@ -138,8 +139,10 @@ class ClosedLoop:
         # the rows control() writes, looked up once
         self._rows = tuple(log[name] for name in ("q", "dq", "p_fb", "p_hat", "eta", "s_c", "u",
                                                    "u_cmd"))  # fmt: skip
-        self._extra_rows = (log.get("q_meas"), log.get("dq_used"), log.get("residual"),
-                            log.get("payload_event"), log["well_conditioned"])  # fmt: skip
+        self._extra_rows: tuple[Any, ...] = (
+            log.get("q_meas"), log.get("dq_used"), log.get("residual"), log.get("payload_event"),
+            log["well_conditioned"],
+        )  # fmt: skip
         self._plain = self.sensor is None and not self.measured_velocity and self.delay is None
 
     @property

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import signal
 import sys
+from typing import Any
 
 
 def _die_with_parent() -> None:
@@ -28,10 +29,10 @@ def main() -> None:
 
     original = tornado.web.Application.listen
 
-    def listen_on_loopback(self, port, address="", **kwargs):  # type: ignore[no-untyped-def]
+    def listen_on_loopback(self: Any, port: int, address: str = "", **kwargs: Any) -> Any:
         return original(self, port, address="127.0.0.1", **kwargs)
 
-    tornado.web.Application.listen = listen_on_loopback  # type: ignore[method-assign]
+    tornado.web.Application.listen = listen_on_loopback  # type: ignore[method-assign, assignment]
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     _die_with_parent()
     from meshcat.servers.zmqserver import main as meshcat_main

@@ -9,7 +9,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from types import TracebackType
+from typing import Any
 
 import zmq
 
@@ -116,7 +118,7 @@ class MeshcatServer:
 class _Window:
     """meshcat's ViewerWindow without its start-up print and URL round trip."""
 
-    context = zmq.Context.instance()
+    context: Any = zmq.Context.instance()
 
     def __init__(self, zmq_url: str) -> None:
         self.zmq_url = zmq_url
@@ -128,7 +130,7 @@ class _Window:
         self.zmq_socket = self.context.socket(zmq.REQ)
         self.zmq_socket.connect(self.zmq_url)
 
-    def send(self, command) -> None:  # type: ignore[no-untyped-def]
+    def send(self, command: Any) -> None:
         import umsgpack
 
         data = command.lower()
@@ -149,7 +151,7 @@ def _window(zmq_url: str) -> _Window:
     return _Window(zmq_url)
 
 
-def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:  # type: ignore[no-untyped-def]
+def wait_until(predicate: Callable[[], object], timeout: float, interval: float = 0.05) -> bool:
     """Poll ``predicate`` until it is true or ``timeout`` seconds pass."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:

@@ -12,6 +12,7 @@ import base64
 import gzip
 import html as _html
 import importlib.resources
+from collections.abc import Iterator
 from typing import Any
 
 import umsgpack
@@ -33,7 +34,7 @@ class _Node:
             node = node.children.setdefault(part, _Node())
         return node
 
-    def walk(self):  # type: ignore[no-untyped-def]
+    def walk(self) -> Iterator[_Node]:
         yield self
         for child in self.children.values():
             yield from child.walk()

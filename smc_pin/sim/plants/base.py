@@ -55,7 +55,7 @@ class StageSignals:
         computes the offset ``first - self.first`` without the call."""
         if not (self.first <= first and last < self.end):
             count = max(self.BLOCK, last - first + 1)
-            t = self.t0 + np.arange(first, first + count) * self.step
+            t: Array = self.t0 + np.arange(first, first + count, dtype=np.float64) * self.step
             self.mass = self.scenario.payload(t).tolist()
             self.torque = list(self.scenario.disturbances(t) @ self.scenario.disturbance_input.T)
             self.first, self.end = first, first + count
@@ -69,9 +69,21 @@ class Plant(ABC):
     joint_names: list[str]
     period: float
     scenario: Scenario
-    q: Array
-    v: Array
-    t: float
+
+    @property
+    @abstractmethod
+    def q(self) -> Array:
+        """The joint positions now."""
+
+    @property
+    @abstractmethod
+    def v(self) -> Array:
+        """The joint velocities now."""
+
+    @property
+    @abstractmethod
+    def t(self) -> float:
+        """The time now (s)."""
 
     @abstractmethod
     def reset(self, q0: Array, dq0: Array, t0: float = 0.0) -> None:

@@ -79,6 +79,10 @@ class PinocchioPlant(Plant):
         coulomb_velocity: v_s of the smooth model ``F_c tanh(q̇ / v_s)`` (rad/s).
     """
 
+    # the state as plain attributes, rebound by each advance (read on every sample)
+    q: Array = np.zeros(0)
+    v: Array = np.zeros(0)
+
     def __init__(
         self,
         model: DynamicsModel,
@@ -145,7 +149,7 @@ class PinocchioPlant(Plant):
         # the model's method looked up here (not kept): a wrapper on it (the bench counts the
         # calls) must see them
         model = self.model
-        fd = model.forward_dynamics if self.dry is None else self._forward
+        fd = model.forward_dynamics if self._forward is None else self._forward
         F = model.friction
         q, v = self.q, self.v
         for j in range(sub):
