@@ -32,7 +32,7 @@ from smc_pin.setup.build import Setup, build
 from smc_pin.setup.schema import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.sim.simulation import ClosedLoop
 
-REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _loop(setup: Setup) -> ClosedLoop:
