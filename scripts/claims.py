@@ -18,7 +18,7 @@ import numpy as np
 
 from smc_pin.apps.run import build, run
 from smc_pin.files import write_text_atomic
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = {"two-link": "two_link.yaml", "UR5": "ur5.yaml"}

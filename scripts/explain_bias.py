@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from smc_pin.apps.run import build, run
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 from smc_pin.sim.metrics import predicted_identification_bias
 
 

@@ -12,7 +12,7 @@ from smc_pin.apps.compare import compare, write_comparison
 from smc_pin.apps.run import build, run
 from smc_pin.control import CONTROLLERS, ComputedTorque, SlidingModeController
 from smc_pin.control.velocity import FilteredDifference
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 from smc_pin.sim.sensors import DelayLine, PositionSensor
 
 from .conftest import REPO

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from smc_pin.apps.run import build, run
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
 

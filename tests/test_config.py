@@ -10,7 +10,7 @@ import yaml
 
 from smc_pin import ConfigError
 from smc_pin.apps.run import build
-from smc_pin.setup.schema import apply_overrides, load_config, parse_config
+from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 
 from .conftest import REPO
 

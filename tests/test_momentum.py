@@ -12,7 +12,7 @@ from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.dynamics import TwoLinkClosedForm, load_robot
 from smc_pin.errors import ConfigError
 from smc_pin.setup.build import load_setup
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from smc_pin import SmcPinError, load_robot
 from smc_pin.apps.run import build, run
-from smc_pin.setup.schema import parse_config
+from smc_pin.setup.loading import parse_config
 from smc_pin.sim.signals import Signal
 
 from .conftest import REPO

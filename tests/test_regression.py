@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smc_pin.apps.run import build, run
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
 

@@ -14,7 +14,7 @@ from smc_pin import ConfigError, RobotLoadError, load_robot
 from smc_pin.apps.run import format_summary, run
 from smc_pin.apps.sweep import run_sweep
 from smc_pin.setup.build import load_setup
-from smc_pin.setup.schema import apply_overrides, load_config
+from smc_pin.setup.loading import apply_overrides, load_config
 
 from .conftest import REPO
 

@@ -24,7 +24,7 @@ from smc_pin.apps.sweep import (
     sweep,
     write_report,
 )
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
 

@@ -14,7 +14,7 @@ import pytest
 from smc_pin import load_robot
 from smc_pin.apps.run import build, run
 from smc_pin.output.replay import write_animation
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 from smc_pin.viz import LiveViewer, record_html
 
 from .browser import changed_pixels, chromium_page, screenshot

@@ -29,7 +29,7 @@ from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import SmcPinError
 from smc_pin.setup.build import Setup, build
-from smc_pin.setup.schema import apply_overrides, load_config, parse_config, read_yaml
+from smc_pin.setup.loading import apply_overrides, load_config, parse_config, read_yaml
 from smc_pin.sim.simulation import ClosedLoop
 
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -55,7 +55,8 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
 from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.setup.build import build, load_setup
-from smc_pin.setup.schema import Config, load_config
+from smc_pin.setup.loading import load_config
+from smc_pin.setup.schema import Config
 
 EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
 DECIMATE = 2  # every second sample into the regression

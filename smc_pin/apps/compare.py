@@ -15,7 +15,7 @@ from smc_pin.control.base import CONTROLLERS
 from smc_pin.control.velocity import VELOCITY_SOURCES
 from smc_pin.errors import ConfigError
 from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 from smc_pin.sim.metrics import flatten_summary
 
 #: The summary metrics that become columns (per-joint ones get one column per joint).

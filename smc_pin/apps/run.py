@@ -23,7 +23,7 @@ from smc_pin.errors import ConfigError
 from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.output.replay import write_animation
 from smc_pin.setup.build import Setup, build, build_robot
-from smc_pin.setup.schema import load_config
+from smc_pin.setup.loading import load_config
 from smc_pin.sim.metrics import summarize, unit_label
 from smc_pin.sim.simulation import SimulationResult
 

@@ -165,7 +165,7 @@ def execute_run(
 ) -> dict[str, Any]:
     """One run (in a Dask worker): returns its row and writes runs/<id>/summary.json."""
     from smc_pin.apps.run import build, run, write_results
-    from smc_pin.setup.schema import load_config
+    from smc_pin.setup.loading import load_config
 
     rid = run_id(values)
     folder = Path(out_dir) / "runs" / rid
@@ -361,7 +361,7 @@ def run_sweep(
     echo: Callable[[str], None] = print,
 ) -> int:
     """``smc-pin sweep``: returns the exit code (0, or 130 when interrupted)."""
-    from smc_pin.setup.schema import load_config
+    from smc_pin.setup.loading import load_config
 
     grid_values = parse_grid(grid)
     dists = parse_random(random)

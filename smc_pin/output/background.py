@@ -32,7 +32,7 @@ def _replay_job(resolved: dict[str, Any]) -> Callable[[Path, Any], None]:  # pra
     import smc_pin.viz  # noqa: F401  (the slow imports, done while the parent simulates)
     from smc_pin.output.replay import write_animation
     from smc_pin.setup.build import build_robot
-    from smc_pin.setup.schema import parse_config
+    from smc_pin.setup.loading import parse_config
 
     cfg = parse_config(resolved, "resolved config")
     robot = build_robot(cfg, Path("."))  # the robot alone: the replay needs nothing else

@@ -22,10 +22,11 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
 from smc_pin.setup.common import Parts, _vector
 from smc_pin.setup.control import build_events, build_observer_controller, parameter_bounds
+from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 from smc_pin.setup.plants import build_plant
 from smc_pin.setup.robot import build_models, build_robot, resolved_package_dirs, resolved_urdf
 from smc_pin.setup.scenario import _check_signals, build_reference, build_scenario
-from smc_pin.setup.schema import Config, apply_overrides, load_config, parse_config
+from smc_pin.setup.schema import Config
 from smc_pin.sim.plants import Plant, Scenario
 from smc_pin.sim.references import Reference
 from smc_pin.sim.simulation import ClosedLoop, LoopSettings
