@@ -73,7 +73,8 @@ class ObserverController:
         period: the sampling period T (s).
         torque_limit: u_max per joint (inf for none).
         identifier: None for no identification (the estimate stays at ``p0``).
-        feedback, observer_feedback: what the controller and the observer are fed of p̂.
+        feedback: what the controller is fed of p̂.
+        observer_feedback: what the observer is fed of p̂.
         velocity_source: ``observer`` | ``finite_difference`` | ``measured`` (the caller passes
             ``velocity=`` to :meth:`update`: a tachometer, or a simulator's true velocity).
         velocity_cutoff_hz: the cut-off of the filtered difference.

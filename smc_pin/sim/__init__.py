@@ -1,0 +1,1 @@
+"""Simulation layer: references, signals, sensors, plants, the simulated loop and its metrics."""
