@@ -131,6 +131,7 @@ def test_velocity_and_acceleration_at_the_sample_instants():
     assert np.max(np.abs(plain[inner] - v[inner])) > 100 * np.max(np.abs(s.v[inner] - v[inner]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["ur3", "ur5", "ur10"])
 def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(robot, tmp_path):
     """Without sensor noise the floor is the discretisation; a systematic O(T²) error there
@@ -159,6 +160,7 @@ def test_a_noise_free_calibration_reaches_the_plant_floor_on_every_joint(robot, 
         assert worst.max() > 1.5, worst  # what the bursts cost when fitted
 
 
+@pytest.mark.slow
 def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
     """MuJoCo's dry friction is a constraint that sticks near rest, not F_c sign(q̇): the
     equations near rest are left out, and the shipped 'robot that is not its model' calibrates
@@ -177,6 +179,7 @@ def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
                   progress=False)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_an_armature_the_data_cannot_separate_is_written_back_physical(tmp_path):
     """The two-link's joint 1: its armature and its link's inertia about the axis act as their
     sum; the minimum-norm correction split the 10% error between them (armature −0.18)."""
@@ -189,6 +192,7 @@ def test_an_armature_the_data_cannot_separate_is_written_back_physical(tmp_path)
     assert np.all(np.array(s["validation_residual_rms_calibrated"]) <= 1.5 * plant)
 
 
+@pytest.mark.slow
 def test_a_first_order_mujoco_integrator_is_named(tmp_path):
     """Its O(timestep) error is in the data: named in the summary's warnings, and in the error
     when the fit is not physical (fitted on one trajectory, the two-link's dry friction came

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -34,3 +35,23 @@ def test_package_is_typed():
     import smc_pin
 
     assert (REPO / "smc_pin" / "py.typed").exists() and sys.modules[smc_pin.__name__]
+
+
+@pytest.mark.slow
+def test_mypy_with_the_projects_settings():
+    """``py.typed`` is a promise: the package type-checks with pyproject.toml's settings."""
+    proc = subprocess.run([sys.executable, "-m", "mypy"], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+@pytest.mark.slow
+def test_the_documentation_site_builds_strict(tmp_path):
+    """Every page, link and API reference of the site resolves (mkdocs build --strict)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(tmp_path / "site")],
+        cwd=REPO, capture_output=True, text=True, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    reference = (tmp_path / "site" / "reference" / "config" / "index.html").read_text()
+    for key in ("gamma1", "payload_frame", "residual_compensation", "outlier_threshold"):
+        assert key in reference, key

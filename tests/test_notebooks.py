@@ -8,6 +8,8 @@ from nbclient import NotebookClient
 
 from .conftest import REPO
 
+pytestmark = pytest.mark.slow  # full runs, the browser or a cluster: CI runs them
+
 NOTEBOOKS = sorted((REPO / "notebooks").glob("*.ipynb"))
 
 

@@ -28,6 +28,8 @@ from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
 
+pytestmark = pytest.mark.slow  # full runs, the browser or a cluster: CI runs them
+
 CONFIG = REPO / "configs" / "two_link.yaml"
 BASE = ["sim.duration=2.5", "model.error=0"]
 

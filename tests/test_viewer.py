@@ -20,6 +20,8 @@ from smc_pin.viz import LiveViewer, record_html
 from .browser import changed_pixels, chromium_page, screenshot
 from .conftest import REPO
 
+pytestmark = pytest.mark.slow  # full runs, the browser or a cluster: CI runs them
+
 CONFIG = REPO / "configs" / "two_link.yaml"
 HIDE_ROBOT_JS = """() => {
   viewer.scene_tree.find(["meshcat", "robot"]).set_property("visible", false);

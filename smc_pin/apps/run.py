@@ -78,6 +78,7 @@ def run(
         + (", which has no joint stops)" if setup.config.plant.engine == "pinocchio" else ")")
         for e in excursions
     ]
+    warnings += _missing_metrics(setup, result)
     summary.update(
         limit_excursions=excursions,
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
@@ -98,6 +99,20 @@ def run(
         notes=list(setup.notes),
     )
     return result, summary
+
+
+def _missing_metrics(setup: Setup, result: SimulationResult) -> list[str]:
+    """Why a run that stopped before ``metrics.after`` has no metrics (printed as ``-``, null in
+    summary.json), when the settings alone do not already say it."""
+    after, dt = setup.config.metrics.after, setup.settings.control_dt
+    stopped = result.steps * dt
+    if stopped > after or after >= setup.settings.duration:  # measured, or said by the build
+        return []
+    why = "was interrupted" if result.interrupted else "diverged" if result.diverged else "stopped"
+    return [
+        f"metrics: none measured: the run {why} at t = {stopped:.3f} s, before metrics.after = "
+        f"{after:g} s (every metric is null)"
+    ]
 
 
 #: more ill-conditioned identification samples than this share is said
@@ -265,12 +280,17 @@ def format_summary(summary: dict[str, Any]) -> str:
     width = max(12, *(len(n) for n in names))
     lines = [f"{'metric (t >= ' + str(summary['metrics_after_s']) + ' s)':30s}"
              + "".join(f"{n:>{width + 2}s}" for n in names)]  # fmt: skip
+
+    def cell(fmt: str, value: Any) -> str:  # a metric of no sample: "-", not nan
+        return "-" if value is None or value != value else fmt.format(value)
+
     for label, key, fmt in rows:
         lines.append(
-            f"{label:30s}" + "".join(f"{fmt.format(v):>{width + 2}s}" for v in summary[key])
+            f"{label:30s}" + "".join(f"{cell(fmt, v):>{width + 2}s}" for v in summary[key])
         )
-    lines.append(f"{'payload_error_rms (kg)':30s}{summary['payload_error_rms']:.4f}")
-    d = ", ".join(f"{v:.4f}" for v in summary["disturbance_error_rms"])
+    payload = cell("{:.4f}", summary["payload_error_rms"])
+    lines.append(f"{'payload_error_rms (kg)':30s}{payload}")
+    d = ", ".join(cell("{:.4f}", v) for v in summary["disturbance_error_rms"])
     lines.append(f"{'disturbance_error_rms (N·m)':30s}{d}")
     lines.append(f"{'ill_conditioned_steps':30s}{summary['ill_conditioned_steps']}")
     events = summary.get("payload_events", [])

@@ -79,7 +79,10 @@ def tracking_figure(
     pos, force = unit_label(units, "rad", "m"), unit_label(units, "N·m", "N")
     t = log["t"]
     fig = Figure(figsize=(12, 8))
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.92, wspace=0.22, hspace=0.25)
+    # margins in inches (0.55 below for the t labels, 0.75 above for a title over the axes'
+    # titles), as fractions of the figure
+    top = 1 - (0.75 if title else 0.4) / 8
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.55 / 8, top=top, wspace=0.22, hspace=0.28)
     axes = fig.subplots(2, 2, sharex=True)
     colors = [f"C{i % 10}" for i in range(len(joint_names))]
     ax = axes[0, 0]
@@ -121,15 +124,20 @@ def tracking_figure(
     return fig
 
 
-def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
+def identification_figure(
+    log: dict[str, Array], title: str = "", joint_names: list[str] | None = None
+) -> Figure:
     """Fig. 2: m̂_p vs m_p(t) and d̂ vs d(t) (raw estimate and the fed-back, filtered one); the
     payload changes detected on-line as vertical lines; the momentum residual r per joint, when
     the run has one."""
     t = log["t"]
     k = log["p_true"].shape[1] - 1
     rows = 1 + k + ("residual" in log)
-    fig = Figure(figsize=(10, 3.2 * rows))
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12 / rows, top=1 - 0.1 / rows, hspace=0.15)
+    height = 3.2 * rows
+    fig = Figure(figsize=(10, height))
+    # margins in inches (the t label below, the title above), as fractions of the figure
+    top = 1 - (0.6 if title else 0.25) / height
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.55 / height, top=top, hspace=0.15)
     axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
     labels = ["payload m_p (kg)"] + [f"disturbance d{j + 1} (N·m)" for j in range(k)]
     events = t[log["payload_event"]] if "payload_event" in log else t[:0]
@@ -144,8 +152,11 @@ def identification_figure(log: dict[str, Array], title: str = "") -> Figure:
         ax.legend(fontsize=8)
     if "residual" in log:
         ax = axes[-1]
-        for j in range(log["residual"].shape[1]):
-            _plot(ax, t, log["residual"][:, j], lw=0.8, label=f"joint {j + 1}")
+        n = log["residual"].shape[1]
+        names = joint_names if joint_names is not None and len(joint_names) == n else None
+        for j in range(n):
+            _plot(ax, t, log["residual"][:, j], lw=0.8,
+                  label=names[j] if names else f"joint {j + 1}")  # fmt: skip
         ax.set_ylabel("momentum residual r (N·m)")
         ax.legend(fontsize=7, ncol=min(7, log["residual"].shape[1]))
     axes[-1].set_xlabel("t (s)")
@@ -188,5 +199,6 @@ def write_figures(
         fig = tracking_figure(log, joint_names, torque_limit, title, units)
         files.append(_save(fig, out_dir / "tracking.png"))
     if "identification" in which:
-        files.append(_save(identification_figure(log, title), out_dir / "identification.png"))
+        fig = identification_figure(log, title, joint_names)
+        files.append(_save(fig, out_dir / "identification.png"))
     return files

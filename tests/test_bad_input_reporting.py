@@ -1,4 +1,4 @@
-"""Reliability, round two: no silent NaN, no silent success, every URDF defect named."""
+"""Bad input and silent failures: no silent NaN, no silent success, every URDF defect named."""
 
 from __future__ import annotations
 
