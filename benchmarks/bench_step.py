@@ -1,4 +1,7 @@
-"""Step-cost benchmark; see smc_pin/apps/bench.py. Usage: python benchmarks/bench_step.py [--json]"""
+"""Step-cost benchmark (see smc_pin/apps/bench.py).
+
+Usage: python benchmarks/bench_step.py [--json]
+"""
 
 import argparse
 import sys

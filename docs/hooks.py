@@ -18,7 +18,10 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-UNITS = ("kg·m²/kg", "kg·m²", "kg", "N·m·s/rad", "N·m", "N", "rad/s²", "rad/s", "rad", "Hz", "1/s", "s", "m")
+UNITS = (
+    "kg·m²/kg", "kg·m²", "kg", "N·m·s/rad", "N·m", "N", "rad/s²", "rad/s", "rad", "Hz", "1/s", "s",
+    "m",
+)  # fmt: skip
 
 
 def _comments(cls: type[BaseModel]) -> dict[str, str]:
@@ -37,9 +40,14 @@ def _comments(cls: type[BaseModel]) -> dict[str, str]:
         m = re.match(r"\s+(\w+)\s*:", line)
         if m and not stripped.startswith(("def ", "@", '"')):
             name = m.group(1)
-            trailing = [t.string[1:].strip() for t in tokens
-                        if t.type == tokenize.COMMENT and t.start[0] == i + 1
-                        and not t.string.startswith("# type:") and "fmt:" not in t.string]
+            trailing = [
+                t.string[1:].strip()
+                for t in tokens
+                if t.type == tokenize.COMMENT
+                and t.start[0] == i + 1
+                and not t.string.startswith("# type:")
+                and "fmt:" not in t.string
+            ]
             text = " ".join(above) or " ".join(trailing)
             if text:
                 out[name] = text
@@ -50,7 +58,8 @@ def _comments(cls: type[BaseModel]) -> dict[str, str]:
 def _type_name(annotation: Any) -> str:
     """A readable type: validators and ``Annotated`` metadata dropped, ``Optional`` spelled out."""
     text = str(annotation).replace("typing.", "").replace("NoneType", "None")
-    text = re.sub(r", (AfterValidator|BeforeValidator|FieldInfo)\([^()]*(\([^()]*\)[^()]*)*\)", "", text)
+    validator = r", (AfterValidator|BeforeValidator|FieldInfo)\([^()]*(\([^()]*\)[^()]*)*\)"
+    text = re.sub(validator, "", text)
     text = re.sub(r"<class '(\w+)'>", r"\1", text)
     text = re.sub(r"Annotated\[(.*)\]$", r"\1", text)
     m = re.fullmatch(r"Optional\[(.*)\]", text)
@@ -75,7 +84,7 @@ def _split_unit(text: str) -> tuple[str, str]:
             return unit, ""
         for sep in (", ", " of ", " per ", "; ", " ("):
             if text.startswith(unit + sep):
-                rest = text[len(unit) + len(sep):] if sep != " (" else text[len(unit) + 1:]
+                rest = text[len(unit) + len(sep) :] if sep != " (" else text[len(unit) + 1 :]
                 return unit, (rest[0].upper() + rest[1:]) if rest else ""
     return "", text
 
