@@ -26,6 +26,7 @@ unbiased.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -35,7 +36,10 @@ from typing import Any
 
 import numpy as np
 import yaml
+from lxml import etree
+from tqdm import tqdm
 
+from smc_pin.apps.run import prepare_out_dir, run
 from smc_pin.dynamics.interface import Array, BoolArray
 from smc_pin.dynamics.parameters import (
     Fit,
@@ -57,6 +61,7 @@ from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.setup.build import build, load_setup
 from smc_pin.setup.loading import load_config
 from smc_pin.setup.schema import Config
+from smc_pin.sim.references import ExpressionReference
 
 EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
 DECIMATE = 2  # every second sample into the regression
@@ -159,7 +164,6 @@ def measurements_of_log(log: dict[str, Array]) -> tuple[Array, Array, Array]:
 
 def measurements_of_csv(path: Path, joint_names: Sequence[str]) -> tuple[Array, Array, Array]:
     """(t, q, τ) from a CSV with a header ``t``, ``q_<joint>``..., ``tau_<joint>``... ."""
-    import csv
 
     try:
         with open(path, newline="", encoding="utf-8") as fh:
@@ -303,7 +307,6 @@ def residual_rms(data: tuple[Array, Array, BoolArray], params: Array, n: int) ->
 
 # -- the command ---------------------------------------------------------------------------
 def _simulate(cfg_path: Path, overrides: list[str]) -> dict[str, Array]:
-    from smc_pin.apps.run import run
 
     setup = load_setup(cfg_path, overrides)
     result, summary = run(setup)
@@ -338,9 +341,6 @@ def calibrate(
     progress: bool = True,
 ) -> dict[str, Any]:
     """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary."""
-    from tqdm import tqdm
-
-    from smc_pin.apps.run import prepare_out_dir
 
     cfg, base = load_config(config, list(overrides))
     if cfg.model.calibration:
@@ -375,7 +375,6 @@ def calibrate(
                 )
             plans[name] = (expressions, cond)
             ref_t = np.zeros(1)
-            from smc_pin.sim.references import ExpressionReference
 
             y0, dy0, _ = ExpressionReference(expressions).sample(ref_t)
             log = _simulate(config, [*overrides, *excitation_overrides(cfg, expressions, y0[0],
@@ -602,7 +601,6 @@ def calibrated_urdf(robot: RobotModel, params: Array, lay: Layout) -> str:
     """The nominal URDF with each moving joint's child link carrying its fitted body (links
     whose inertia Pinocchio merged into it, by fixed or locked joints, lose theirs) and each
     joint's ``<dynamics damping friction>`` the fitted friction."""
-    from lxml import etree
 
     root = etree.fromstring(robot.urdf_xml.encode("utf-8"))
     joints = {j.get("name"): j for j in root.iter("joint") if j.getparent() is root}

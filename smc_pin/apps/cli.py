@@ -4,18 +4,23 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
+import smc_pin
 from smc_pin import __version__
 from smc_pin.control import CONTROLLERS, VELOCITY_SOURCES
+from smc_pin.dynamics import load_robot, shipped_robot_names
+from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
 from smc_pin.errors import SmcPinError
+from smc_pin.files import write_text_atomic
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
-    from smc_pin.files import write_text_atomic
 
     path = write_text_atomic(Path(args.output), two_link_urdf())
     print(f"wrote {path}")
@@ -25,7 +30,6 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
-    from smc_pin.dynamics import load_robot, shipped_robot_names
 
     if args.name is None:
         print(f"{'name':28s} {'joints':>6s}  {'suggested payload frame':28s} movable joints")
@@ -54,7 +58,6 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    import smc_pin
     from smc_pin.apps.run import run_config_file
 
     result = run_config_file(
@@ -87,9 +90,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    import json
-
-    import numpy as np
 
     from smc_pin.output.log_csv import log_to_csv
 

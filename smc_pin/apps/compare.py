@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from smc_pin.apps.run import build, run
+from smc_pin.apps.run import build, prepare_out_dir, run
 from smc_pin.control.base import CONTROLLERS
 from smc_pin.control.velocity import VELOCITY_SOURCES
 from smc_pin.errors import ConfigError
@@ -185,7 +185,6 @@ def run_compare(
     echo: Callable[[str], None] = print,
 ) -> Path:
     """``smc-pin compare``."""
-    from smc_pin.apps.run import prepare_out_dir
 
     ctrl = _split(controllers, CONTROLLERS.names(), "controllers") or list(CONTROLLERS)
     vel = _split(velocity, VELOCITY_SOURCES, "velocity") or ["observer"]

@@ -13,10 +13,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from threading import Thread
 from typing import IO, Any
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.errors import ConfigError
@@ -48,8 +50,6 @@ def run(
     bar = None
     callbacks = list(callbacks or [])
     if progress:
-        from tqdm import tqdm
-
         total = int(round(setup.settings.duration / setup.settings.control_dt))
         bar = tqdm(total=total, unit="step", unit_scale=True, desc="simulating", leave=False)
         every = max(1, total // 200)
@@ -417,7 +417,6 @@ def _write_with_helpers(
 ) -> list[Path]:
     """The result files; each figure and the replay through its helper (a thread waits on
     each), while this process writes the log; what a helper could not do is done here."""
-    from threading import Thread
 
     if result.steps <= 1:
         return write_results(out_dir, setup, result, summary)

@@ -24,9 +24,13 @@ from typing import IO, Any
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
-from smc_pin.errors import ConfigError, SmcPinError
+from smc_pin.apps.run import build, run, write_results
+from smc_pin.errors import ConfigError, SmcPinError, listing, suggest
 from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
+from smc_pin.setup.build import load_setup
+from smc_pin.setup.loading import load_config
 from smc_pin.sim.metrics import flatten_summary
 
 
@@ -164,8 +168,6 @@ def execute_run(
     config: str, base_overrides: list[str], values: dict[str, Any], out_dir: str, keep: bool
 ) -> dict[str, Any]:
     """One run (in a Dask worker): returns its row and writes runs/<id>/summary.json."""
-    from smc_pin.apps.run import build, run, write_results
-    from smc_pin.setup.loading import load_config
 
     rid = run_id(values)
     folder = Path(out_dir) / "runs" / rid
@@ -246,8 +248,6 @@ def sweep(
             ]  # fmt: skip
             bar = None
             if progress:
-                from tqdm import tqdm
-
                 bar = tqdm(total=len(runs), initial=len(rows), unit="run", desc="sweep")
             for future in as_completed(futures):
                 row = future.result()
@@ -361,7 +361,6 @@ def run_sweep(
     echo: Callable[[str], None] = print,
 ) -> int:
     """``smc-pin sweep``: returns the exit code (0, or 130 when interrupted)."""
-    from smc_pin.setup.loading import load_config
 
     grid_values = parse_grid(grid)
     dists = parse_random(random)
@@ -401,8 +400,6 @@ def run_sweep(
 
 def metric_names(config: Path, overrides: list[str]) -> list[str]:
     """The numeric columns a run of ``config`` gives (from a run of a few samples)."""
-    from smc_pin.apps.run import run
-    from smc_pin.setup.build import load_setup
 
     setup = load_setup(config, [*overrides, "sim.duration=0.005", "metrics.after=0"])
     _, summary = run(setup)
@@ -414,8 +411,6 @@ def check_metric(config: Path, overrides: list[str], metric: str) -> None:
     """Refuse a ``--metric`` that no run has, listing those that exist."""
     names = metric_names(config, overrides)
     if metric not in names:
-        from smc_pin.errors import listing, suggest
-
         raise ConfigError(
             f"--metric {metric!r}: no such metric.{suggest(metric, names)} "
             f"Metrics: {listing(names, 80)}"

@@ -9,6 +9,7 @@ example-robot-data is a data-only distribution: its URDFs and meshes live under
 from __future__ import annotations
 
 import functools
+import importlib.metadata
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,7 +68,6 @@ class ShippedRobot:
 
 @functools.lru_cache(maxsize=1)
 def _robots_root() -> Path:
-    import importlib.metadata  # here, not at the top: 20-100 ms that a URDF run never needs
 
     try:
         files = importlib.metadata.files("example-robot-data")

@@ -21,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from lxml import etree
 
 from smc_pin.dynamics.catalog import find_shipped_robot
 from smc_pin.dynamics.interface import Array, PayloadSplit
+from smc_pin.dynamics.two_link import two_link_urdf
 from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
 
 #: URDF joint types that have nq == nv == 1 once continuous joints are read as unbounded revolute.
@@ -63,7 +65,6 @@ def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) 
     and the line (urdfdom would accept them silently or run with defaults). Returns notes on the
     other elements nothing reads (said, not refused: e.g. an ``<origin>`` directly in a link);
     the joints in ``ignore`` (locked ones) are not noted."""
-    from lxml import etree
 
     try:
         root = etree.fromstring(xml_text.encode("utf-8"))
@@ -641,8 +642,6 @@ def load_robot(
     except RuntimeError:  # "~nobody": no such user's home; the name as written
         path = Path(text)
     if text.lower().replace("-", "_") == "two_link" and not path.exists():
-        from smc_pin.dynamics.two_link import two_link_urdf
-
         name, xml_text = "two_link", two_link_urdf()
         source_dir: Path | None = None
     elif path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:

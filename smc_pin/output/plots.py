@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
@@ -171,7 +172,6 @@ FIGURES = ("tracking", "identification")
 def warm_up() -> None:
     """Load what the first figure of a process pays for (fonts, glyph caches, the PNG writer)
     by drawing a small figure into memory."""
-    import io
 
     fig = Figure(figsize=(2, 2))
     FigureCanvasAgg(fig)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from types import TracebackType
 from typing import Any
 
+import umsgpack
 import zmq
 
 from smc_pin.errors import SmcPinError
@@ -131,7 +132,6 @@ class _Window:
         self.zmq_socket.connect(self.zmq_url)
 
     def send(self, command: Any) -> None:
-        import umsgpack
 
         data = command.lower()
         try:

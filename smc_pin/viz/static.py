@@ -12,6 +12,7 @@ import base64
 import gzip
 import html as _html
 import importlib.resources
+import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -154,6 +155,5 @@ class RecordingWindow:
 
 
 def _js_string(text: str) -> str:
-    import json
 
     return json.dumps(text).replace("</", "<\\/")
