@@ -24,8 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from smc_pin.dynamics.inertia import inertia_problem
 from smc_pin.dynamics.interface import Array, BoolArray
-from smc_pin.dynamics.robot import RobotModel, inertia_problem
+from smc_pin.dynamics.robot import RobotModel
 
 #: names of a body's ten parameters, in order
 BODY_PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")

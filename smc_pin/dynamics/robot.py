@@ -4,159 +4,22 @@ The payload is a rigid body of mass ``m_p`` whose centre of mass and normalised 
 are fixed in the frame it is attached to. A body's 10 inertial parameters
 ``(m, m c, I)`` are then linear in ``m_p``, and CRBA/RNEA are linear in the inertial parameters, so
 ``H = H1 + m_p H2`` (eqs. 7–9 of the paper) holds exactly for any URDF. The payload is applied by
-setting the inertia of its parent joint in place (no model is rebuilt per call).
-"""
+setting the inertia of its parent joint in place (no model is rebuilt per call). Reading a URDF
+into one is :func:`smc_pin.dynamics.urdf.load_robot`."""
 
 from __future__ import annotations
 
-import contextlib
 import copy
-import difflib
-import os
-import sys
-import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from lxml import etree
 
-from smc_pin.dynamics.catalog import find_shipped_robot
+from smc_pin.dynamics.inertia import inertia_from_parameters, inertia_problem, moments
 from smc_pin.dynamics.interface import Array, PayloadSplit
-from smc_pin.dynamics.two_link import two_link_urdf
 from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
-
-#: URDF joint types that have nq == nv == 1 once continuous joints are read as unbounded revolute.
-_SUPPORTED_JOINTS = {"revolute", "continuous", "prismatic", "fixed"}
-
-#: the URDF elements each element may hold (a misspelt one is refused: urdfdom would ignore it and
-#: run with a default, e.g. a body without its mass); extensions (gazebo, mujoco, drake, ...) pass
-_CHILDREN = {
-    "link": {"inertial", "visual", "collision"},
-    "inertial": {"origin", "mass", "inertia"},
-    "joint": {"origin", "parent", "child", "axis", "limit", "dynamics", "mimic",
-              "safety_controller", "calibration"},
-}  # fmt: skip
-_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-
-
-@contextlib.contextmanager
-def _captured_stderr() -> Iterator[list[str]]:
-    """Capture what C++ code (urdfdom) writes to file descriptor 2; the text is in the list
-    once the block ends. Nothing reaches the console."""
-    out: list[str] = []
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        os.dup2(tmp.fileno(), 2)
-        try:
-            yield out
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            tmp.seek(0)
-            out.append(tmp.read().decode("utf-8", "replace"))
-
-
-def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) -> list[str]:
-    """Refuse misspelt elements and physically impossible inertials, naming the element, the link
-    and the line (urdfdom would accept them silently or run with defaults). Returns notes on the
-    other elements nothing reads (said, not refused: e.g. an ``<origin>`` directly in a link);
-    the joints in ``ignore`` (locked ones) are not noted."""
-
-    try:
-        root = etree.fromstring(xml_text.encode("utf-8"))
-    except etree.XMLSyntaxError as exc:
-        raise RobotLoadError(f"{origin}: not a well-formed URDF (XML error: {exc})") from None
-    notes: list[str] = []
-    for element in root.iter():
-        allowed = _CHILDREN.get(element.tag) if isinstance(element.tag, str) else None
-        if allowed is None or element.getparent() is None:
-            continue
-        if element.tag == "joint" and element.getparent().tag != "robot":
-            continue  # e.g. a <joint> inside <transmission>
-        for child in element:
-            if not isinstance(child.tag, str) or child.tag in allowed:
-                continue
-            owner = element.get("name", element.getparent().get("name", ""))
-            what = (
-                f"{origin}: line {child.sourceline}: <{child.tag}> is not a URDF element of "
-                f"<{element.tag}> {owner!r}"
-            )
-            close = difflib.get_close_matches(child.tag, allowed, n=1, cutoff=0.75)
-            if close:  # a misspelling: what was meant is missing, and would default
-                meant = f" Did you mean: {close[0]}?"
-                raise RobotLoadError(f"{what}.{meant} (allowed: {', '.join(sorted(allowed))})")
-            notes.append(f"{what}: nothing reads it")
-    for tag, why in (("mimic", "each such joint moves on its own here"),
-                     ("safety_controller", "not used"), ("calibration", "not used")):  # fmt: skip
-        joints = [j.get("name", "?") for j in root.iter("joint") if j.find(tag) is not None]
-        joints = [j for j in joints if j not in ignore]
-        if joints:
-            notes.append(f"{origin}: <{tag}> of joint(s) {listing(joints, 8)}: {why}")
-    for link in root.iter("link"):
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        name, where = link.get("name", "?"), f"{origin}: line {inertial.sourceline}: link"
-        mass = inertial.find("mass")
-        if mass is None or mass.get("value") is None:
-            raise RobotLoadError(f"{where} {name!r}: <inertial> has no <mass value=...>")
-        try:
-            m = float(mass.get("value"))
-            inertia = inertial.find("inertia")
-            values = (
-                {k: float(inertia.get(k, "0")) for k in _INERTIA} if inertia is not None else {}
-            )
-        except (TypeError, ValueError) as exc:
-            raise RobotLoadError(f"{where} {name!r}: {exc}") from None
-        if not np.isfinite(m) or m < 0:
-            raise RobotLoadError(f"{where} {name!r}: mass {m:g} kg is negative or not finite")
-        if not values:
-            continue
-        I = np.array([[values["ixx"], values["ixy"], values["ixz"]],
-                      [values["ixy"], values["iyy"], values["iyz"]],
-                      [values["ixz"], values["iyz"], values["izz"]]])  # fmt: skip
-        problem = inertia_problem(I)
-        if problem.startswith("violates"):  # common in the wild (point-like bodies): said
-            notes.append(f"{where} {name!r}: its inertia {problem}: not a physical body")
-        elif problem:
-            raise RobotLoadError(f"{where} {name!r}: its inertia {problem}")
-    return notes
-
-
-def inertia_problem(I: Array) -> str:
-    """Why a rotational inertia about the COM is not physical, or ``""``: it must be positive
-    semi-definite and its principal moments must satisfy the triangle inequality."""
-    if not np.all(np.isfinite(I)):
-        return "is not finite"
-    eig = np.linalg.eigvalsh(0.5 * (I + I.T))
-    tol = 1e-9 * max(1.0, float(np.abs(eig).max()))
-    if eig[0] < -tol:
-        return f"is not positive semi-definite (principal moments {_moments(eig)} kg·m²)"
-    a, b, c = eig
-    if a + b < c - tol:
-        return (
-            f"violates the triangle inequality: principal moments {_moments(eig)} kg·m², "
-            f"{a:.4g} + {b:.4g} < {c:.4g}"
-        )
-    return ""
-
-
-def inertia_from_parameters(params: Array) -> pin.Inertia:
-    """``pin.Inertia.FromDynamicParameters`` that also takes a massless body (its COM is then
-    undefined and Pinocchio's conversion gives NaN): zero mass, the rotational inertia kept."""
-    if params[0] > 0:
-        return pin.Inertia.FromDynamicParameters(params)
-    ixx, ixy, iyy, ixz, iyz, izz = params[4:]
-    rotational = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    return pin.Inertia(0.0, np.zeros(3), rotational)
-
-
-def _moments(eig: Array) -> str:
-    return ", ".join(f"{x:.4g}" for x in eig)
 
 
 def _as_vector(x: Sequence[float] | Array | float, n: int, what: str) -> Array:
@@ -166,43 +29,6 @@ def _as_vector(x: Sequence[float] | Array | float, n: int, what: str) -> Array:
     if arr.shape != (n,):
         raise ValueError(f"{what}: expected {n} values, got shape {arr.shape}")
     return arr.copy()
-
-
-def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
-    """Check the URDF's joints and read continuous joints as unbounded revolute ones.
-
-    A continuous joint has the same dynamics as a revolute joint; Pinocchio would represent its
-    angle by (cos, sin) (nq = 2, nv = 1), which the paper's state space x1 = q ∈ R^n cannot hold.
-    Reading it as revolute with infinite position limits keeps q an angle, exactly.
-    """
-    try:
-        root = ET.fromstring(xml_text)
-    except ET.ParseError as exc:
-        raise RobotLoadError(f"{origin}: not a well-formed URDF (XML error: {exc})") from exc
-    if root.tag != "robot":
-        raise RobotLoadError(f"{origin}: the root element is <{root.tag}>, a URDF needs <robot>")
-    continuous: list[str] = []
-    for joint in root.iter("joint"):
-        if joint.get("type") is None and joint.find("parent") is None:
-            continue  # e.g. a <joint> inside <transmission>
-        name, jtype = joint.get("name", "?"), joint.get("type", "")
-        if jtype not in _SUPPORTED_JOINTS:
-            raise RobotLoadError(
-                f"{origin}: joint {name!r} is of type {jtype!r}; smc-pin supports "
-                f"{', '.join(sorted(_SUPPORTED_JOINTS))} joints (a floating or planar joint has "
-                "a configuration that is not a vector of joint coordinates)"
-            )
-        if jtype == "continuous":
-            continuous.append(name)
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit")
-            limit.set("lower", "-1e10")
-            limit.set("upper", "1e10")
-            limit.set("effort", limit.get("effort", "0"))
-            limit.set("velocity", limit.get("velocity", "0"))
-    return ET.tostring(root, encoding="unicode"), continuous
 
 
 class RobotModel:
@@ -256,7 +82,7 @@ class RobotModel:
         urdf_damping = np.array(model.damping, dtype=np.float64)
         if friction is not None and np.any(urdf_damping != self.friction) and urdf_damping.any():
             self.notes.append(
-                f"robot {name!r}: the URDF's <dynamics damping> ({_moments(urdf_damping)}) is "
+                f"robot {name!r}: the URDF's <dynamics damping> ({moments(urdf_damping)}) is "
                 "replaced by robot.friction"
             )
         #: dry (Coulomb) friction per joint, N·m: the URDF's ``<dynamics friction>``. The
@@ -604,135 +430,3 @@ class RobotModel:
     def __repr__(self) -> str:
         payload = f", payload on {self.payload_frame!r}" if self.has_payload else ""
         return f"RobotModel({self.name!r}, nv={self.nv}{payload})"
-
-
-def load_robot(
-    source: str | Path,
-    payload_frame: str | None = None,
-    payload_com: Sequence[float] = (0.0, 0.0, 0.0),
-    payload_inertia: Sequence[Sequence[float]] | Array | None = None,
-    package_dirs: Sequence[str | Path] | None = None,
-    locked_joints: Sequence[str] = (),
-    *,
-    friction: Sequence[float] | Array | float | None = None,
-    torque_limit: Sequence[float] | Array | float | None = None,
-) -> RobotModel:
-    """Load a URDF robot into Pinocchio, with a payload of known shape on ``payload_frame``.
-
-    Args:
-        source: a URDF path, ``"two_link"`` (the paper's arm, generated in memory), or the name of a
-            robot shipped by example-robot-data (``"ur5"``, ``"panda"``, a URDF file stem, ...).
-        payload_frame: any Pinocchio frame (link, joint or fixed frame) the payload is attached to.
-        payload_com: the payload's centre of mass in that frame's coordinates (m).
-        payload_inertia: its rotational inertia per kilogram about its COM (default: point mass).
-        package_dirs: folders that ``package://`` mesh URIs resolve against (for the viewer).
-        locked_joints: joint names fixed at their neutral value (e.g. a gripper's fingers).
-        friction: viscous friction per joint, overriding the URDF's ``<dynamics damping>``.
-        torque_limit: per-joint torque bound, overriding the URDF's ``<limit effort>``.
-
-    Raises:
-        RobotLoadError: missing or malformed URDF, unsupported joint, no movable joint.
-        UnknownRobotError: an unknown robot name (the message lists close matches).
-        FrameError: an unknown payload frame or locked joint (the message lists what exists).
-    """
-    dirs = [Path(p) for p in (package_dirs or ())]
-    text = str(source)
-    try:
-        path = Path(text).expanduser()
-    except RuntimeError:  # "~nobody": no such user's home; the name as written
-        path = Path(text)
-    if text.lower().replace("-", "_") == "two_link" and not path.exists():
-        name, xml_text = "two_link", two_link_urdf()
-        source_dir: Path | None = None
-    elif path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
-        if not path.is_file():
-            raise RobotLoadError(f"URDF file not found: {path}")
-        try:
-            xml_text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RobotLoadError(f"cannot read URDF file {path}: {exc}") from exc
-        name = path.stem
-        source_dir = path.resolve().parent
-        dirs.append(path.resolve().parent)
-    else:
-        shipped = find_shipped_robot(text)
-        name, xml_text = shipped.name, shipped.urdf.read_text(encoding="utf-8")
-        source_dir = shipped.urdf.parent
-        dirs.append(shipped.package_dir)
-
-    prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}")
-    notes = check_urdf_elements(xml_text, f"URDF of {name!r}", ignore=list(locked_joints))
-    try:
-        with _captured_stderr() as noise:  # urdfdom's C++ messages, for the error only
-            full = pin.buildModelFromXML(prepared)
-    except (RuntimeError, ValueError) as exc:
-        said = " ".join(line.strip() for line in "".join(noise).splitlines() if line.strip())
-        raise RobotLoadError(
-            f"Pinocchio cannot build a model from the URDF of {name!r}: {exc}"
-            + (f" (urdfdom: {said})" if said else "")
-        ) from None
-    said = "".join(noise).strip()
-    if said:  # urdfdom complained and went on: the model is not what the file says
-        raise RobotLoadError(
-            f"the URDF of {name!r} is malformed: "
-            + " ".join(line.strip() for line in said.splitlines() if line.strip())
-        )
-    for jname in continuous:
-        if full.existJointName(jname):
-            jid = full.getJointId(jname)
-            idx = full.joints[jid].idx_q
-            full.lowerPositionLimit[idx] = -np.inf
-            full.upperPositionLimit[idx] = np.inf
-
-    locked = list(locked_joints)
-    if locked:
-        names = [full.names[i] for i in range(1, full.njoints)]
-        unknown = [j for j in locked if j not in names]
-        if unknown:
-            raise FrameError(
-                f"robot {name!r} has no joint {unknown[0]!r} to lock.{suggest(unknown[0], names)} "
-                f"Joints: {listing(names, 60)}.",
-                argument="locked_joints",
-            )
-        ids = [full.getJointId(j) for j in locked]
-        model = pin.buildReducedModel(full, ids, pin.neutral(full))
-    else:
-        model = full
-    if model.nv == 0:
-        raise RobotLoadError(f"robot {name!r} has no movable joint (after locking {locked})")
-    if not np.all(np.isfinite([model.inertias[j].mass for j in range(model.njoints)])):
-        raise RobotLoadError(f"robot {name!r}: a body's inertial parameters are not finite")
-    if model.nq != model.nv:  # pragma: no cover - excluded by _prepare_urdf
-        raise RobotLoadError(f"robot {name!r}: nq={model.nq} != nv={model.nv} is not supported")
-
-    try:
-        robot = RobotModel(
-            model,
-            name=name,
-            urdf_xml=xml_text,
-            package_dirs=dirs,
-            payload_frame=payload_frame,
-            payload_com=payload_com,
-            payload_inertia=payload_inertia,
-            friction=friction,
-            torque_limit=torque_limit,
-            locked_joints=locked,
-            continuous_joints=continuous,
-            prepared_xml=prepared,
-            source_dir=source_dir,
-        )
-    except ValueError as exc:
-        # RobotModel's checks start their message with the argument's name
-        first = str(exc).split(":")[0].split()[0] if str(exc) else ""
-        known = ("payload_com", "payload_inertia", "friction", "torque_limit")
-        argument = first if first in known else None
-        raise RobotLoadError(f"robot {name!r}: {exc}", argument=argument) from exc
-    robot.notes = notes + robot.notes
-    singular = robot.singular_joint()
-    if singular is not None:
-        raise RobotLoadError(
-            f"robot {name!r}: H(q) is singular at q = 0: joint {singular!r} moves no inertia (its "
-            "link and everything beyond it have no <inertial>, or zero mass and inertia); a "
-            "massless leaf on a fixed joint is fine, a massless body on a moving joint is not"
-        )
-    return robot
