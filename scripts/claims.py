@@ -258,7 +258,7 @@ def main(out: str = "docs/claims.md") -> None:
     # 8 (written after 7). calibration --------------------------------------------------------
     import tempfile
 
-    from smc_pin.apps.calibrate import calibrate
+    from smc_pin.apps.calibration import calibrate
 
     calibrated_lines = [
         "## 8. Calibrated first: the same scheme with the robot identified",

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from smc_pin import ConfigError, load_robot
-from smc_pin.apps.calibrate import calibrate, prepare
+from smc_pin.apps.calibration import calibrate, prepare
 from smc_pin.apps.run import run
 from smc_pin.setup.build import load_setup
 from smc_pin.sim.plants.mujoco import mujoco_urdf

@@ -80,7 +80,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from smc_pin.apps.calibrate import calibrate
+    from smc_pin.apps.calibration import calibrate
 
     calibrate(
         Path(args.config), args.out, overrides=args.set or [],
