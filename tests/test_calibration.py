@@ -203,3 +203,11 @@ def test_a_first_order_mujoco_integrator_is_named(tmp_path):
     with pytest.raises(ConfigError, match=r"plant\.mujoco\.integrator = implicitfast is first"):
         calibrate(CONFIG, tmp_path / "d", [*overrides, "calibration.excitations=1"],
                   echo=lambda s: None, progress=False)  # fmt: skip
+
+
+def test_a_calibration_that_fails_before_writing_leaves_no_folder(tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ConfigError, match="no such file"):
+        calibrate(REPO / "configs" / "two_link.yaml", out, from_log=tmp_path / "missing.csv",
+                  echo=lambda s: None, progress=False)  # fmt: skip
+    assert not out.exists()

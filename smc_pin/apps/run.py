@@ -252,13 +252,20 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def prepare_out_dir(out: str | Path | None, config_path: Path) -> Path:
-    """The results folder; an existing non-empty folder is refused (never overwritten)."""
+def check_out_dir(out: str | Path | None, config_path: Path) -> Path:
+    """The results folder, not created yet; an existing non-empty folder is refused (never
+    overwritten)."""
     out_dir = Path(out) if out is not None else default_out_dir(config_path)
     if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
         raise ConfigError(
             f"results folder {out_dir} already exists and is not empty; choose another --out"
         )
+    return out_dir
+
+
+def prepare_out_dir(out: str | Path | None, config_path: Path) -> Path:
+    """The results folder (:func:`check_out_dir`), created."""
+    out_dir = check_out_dir(out, config_path)
     out_dir.mkdir(parents=True, exist_ok=True)
     return out_dir
 

@@ -39,9 +39,10 @@ from smc_pin.apps.calibration.report import (
     validation_figure,
     write_calibration,
 )
-from smc_pin.apps.run import prepare_out_dir, run
+from smc_pin.apps.run import check_out_dir, run
 from smc_pin.dynamics.interface import Array, BoolArray
 from smc_pin.dynamics.parameters import (
+    Fit,
     Layout,
     body_problems,
     clip_noise,
@@ -86,6 +87,9 @@ def plant_parameters(cfg: Config, setup: Any, lay: Layout) -> Array:
     return params
 
 
+Datasets = dict[str, tuple[Array, Array, BoolArray]]
+
+
 def calibrate(
     config: Path,
     out: str | Path,
@@ -94,8 +98,9 @@ def calibrate(
     echo: Callable[[str], None] = print,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary."""
+    """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary.
 
+    The results folder is checked first and created only when there is something to write."""
     cfg, base = load_config(config, list(overrides))
     if cfg.model.calibration:
         raise ConfigError("model.calibration: calibrate from the nominal model (set it to null)")
@@ -107,73 +112,22 @@ def calibrate(
         )
     cc = cfg.calibration
     lay = layout(model, cc.armature)
-    out_dir = prepare_out_dir(out, config)
+    out_dir = check_out_dir(out, config)
     # the excitations, in the order they are drawn: the validation one is the second whatever
     # the number fitted (its data do not depend on calibration.excitations)
     names = ["fit", "validation", *(f"fit_{i}" for i in range(2, cc.excitations + 1))]
     steps = 2 * len(names) + 1 if from_log is None else 2
     bar = tqdm(total=steps, desc="calibrating", leave=False, disable=not progress)
-    rng = np.random.default_rng(cc.seed)
-    datasets: dict[str, tuple[Array, Array, BoolArray]] = {}
     plans: dict[str, tuple[list[str], float]] = {}
     simulated = from_log is None
-    if simulated:
-        for name in names:
-            expressions, cond, c = plan_excitation(cfg, robot, model, setup.q0, rng)
-            if cond > cc.max_condition:
-                raise ConfigError(
-                    f"calibration: the best of {cc.candidates} excitations has a condition "
-                    f"number of {cond:.3g} (at most calibration.max_condition = "
-                    f"{cc.max_condition:g}): raise calibration.candidates or harmonics, or widen "
-                    "the motion (calibration.amplitude)"
-                )
-            plans[name] = (expressions, cond)
-            ref_t = np.zeros(1)
-
-            y0, dy0, _ = ExpressionReference(expressions).sample(ref_t)
-            log = _simulate(config, [*overrides, *excitation_overrides(cfg, expressions, y0[0],
-                                                                      dy0[0])])  # fmt: skip
-            bar.update(1)
-            samples = prepare(*measurements_of_log(log), cc.filter_hz)
-            period = samples.period
-            datasets[name] = stack(model, samples, cc.payload_mass, cc.armature,
-                                   cc.min_velocity)  # fmt: skip
-            bar.update(1)
+    if from_log is None:
+        datasets, period = _simulated(
+            config, overrides, cfg, setup, model, names, plans, bar.update
+        )
     else:
-        assert from_log is not None
-        path = Path(from_log)
-        if not path.is_file():
-            raise ConfigError(f"--from-log {path}: no such file")
-        if path.suffix == ".npz":
-            with np.load(path) as data:
-                log = {k: data[k] for k in data.files}
-            if log.get("q", np.zeros((0, 0))).shape[1:] != (robot.nv,):
-                raise ConfigError(
-                    f"--from-log {path}: the log's joints do not match the robot "
-                    f"({robot.name}: {robot.nv} joints)"
-                )
-            t, q_m, u = measurements_of_log(log)
-        else:
-            t, q_m, u = measurements_of_csv(path, robot.joint_names)
-        samples = prepare(t, q_m, u, cc.filter_hz)
-        period = samples.period
-        Y, taus, used = stack(model, samples, cc.payload_mass, cc.armature,
-                              cc.min_velocity)  # fmt: skip
-        half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
-        datasets = {"fit": (Y[:half], taus[:half], used[:half]),
-                    "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
+        datasets, period = _logged(Path(from_log), robot, model, cfg)
         bar.update(1)
-    shares = {
-        name: used.reshape(-1, robot.nv).mean(axis=0) for name, (*_, used) in datasets.items()
-    }
-    for name, share in shares.items():
-        if np.any(share < 0.1):
-            j = int(np.argmin(share))
-            raise ConfigError(
-                f"calibration: joint {robot.joint_names[j]!r} moves faster than "
-                f"calibration.min_velocity = {cc.min_velocity:g} rad/s in only "
-                f"{100 * share[j]:.0f}% of the {name} data: lower it, or widen the motion"
-            )
+    _check_motion(datasets, robot.joint_names, cc.min_velocity)
     fitted = [name for name in datasets if name.startswith("fit")]
     # the fitted excitations stacked: the systematic errors of one trajectory (without sensor
     # noise, a floor of their own) are then less of a pattern the parameters can take up
@@ -189,35 +143,15 @@ def calibrate(
     bar.update(1)
     bar.close()
     validation = datasets["validation"]
-    summary: dict[str, Any] = {
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        "source": "simulation" if simulated else str(from_log),
-        "condition_number": result.condition_number,
-        # the worst of the fitted excitations
-        "excitation_condition_number": (max(plans[n][1] for n in fitted) if simulated else None),
-        "n_base_parameters": result.rank,
-        "physically_consistent": not problems,
-        "physical_problems": problems,
-        "residual_rms_nominal": result.residual_rms_nominal.tolist(),
-        "residual_rms_calibrated": result.residual_rms.tolist(),
-        "validation_residual_rms_nominal": residual_rms(validation, nominal, robot.nv).tolist(),
-        "validation_residual_rms_calibrated": residual_rms(
-            validation, result.parameters, robot.nv
-        ).tolist(),
-        # of each joint's equations, those fitted: not near rest, not around an outlier
-        "share_fitted": (used & ~result.outliers).reshape(-1, robot.nv).mean(axis=0).tolist(),
-        "share_outliers": float(result.outliers.reshape(-1, robot.nv)[:, 0].mean()),
-        "min_velocity": cc.min_velocity,
-        "filter_hz": cc.filter_hz,
-        "outlier_threshold": cc.outlier_threshold,
-    }
+    summary = _summary(cfg, robot.name, robot.joint_names, result, nominal, used, validation,
+                       problems, plans if simulated else None, from_log)  # fmt: skip
     if simulated:
         truth = plant_parameters(cfg, setup, lay)
         summary["validation_residual_rms_plant"] = residual_rms(
             validation, truth, robot.nv
         ).tolist()
     summary["warnings"] = _plant_warnings(cfg) if simulated else []
+    out_dir.mkdir(parents=True, exist_ok=True)
     if problems:
         write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         raise ConfigError(
@@ -226,13 +160,120 @@ def calibrate(
             + f" (the data identify {result.rank} combinations; excite more, or calibrate with "
             "a payload; summary.json was written)" + "".join(f"; {w}" for w in summary["warnings"])
         )
-    files = write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
-    files.append(validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters))
+    write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
+    validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters)
     echo(format_calibration(summary))
     for warning in summary["warnings"]:
         echo(f"warning: {warning}")
     echo(f"results: {out_dir}")
     return summary
+
+
+def _simulated(
+    config: Path, overrides: Sequence[str], cfg: Config, setup: Any, model: RobotModel,
+    names: list[str], plans: dict[str, tuple[list[str], float]], tick: Callable[[int], Any],
+) -> tuple[Datasets, float]:  # fmt: skip
+    """Each excitation planned (into ``plans``), run on the config's plant and made into
+    equations; and the sampling period."""
+    cc, robot = cfg.calibration, setup.robot
+    rng = np.random.default_rng(cc.seed)
+    datasets: Datasets = {}
+    period = cfg.sim.control_dt
+    for name in names:
+        expressions, cond, _ = plan_excitation(cfg, robot, model, setup.q0, rng)
+        if cond > cc.max_condition:
+            raise ConfigError(
+                f"calibration: the best of {cc.candidates} excitations has a condition "
+                f"number of {cond:.3g} (at most calibration.max_condition = "
+                f"{cc.max_condition:g}): raise calibration.candidates or harmonics, or widen "
+                "the motion (calibration.amplitude)"
+            )
+        plans[name] = (expressions, cond)
+        y0, dy0, _ = ExpressionReference(expressions).sample(np.zeros(1))
+        extra = excitation_overrides(cfg, expressions, y0[0], dy0[0])
+        log = _simulate(config, [*overrides, *extra])
+        tick(1)
+        samples = prepare(*measurements_of_log(log), cc.filter_hz)
+        period = samples.period
+        datasets[name] = stack(model, samples, cc.payload_mass, cc.armature, cc.min_velocity)
+        tick(1)
+    return datasets, period
+
+
+def _logged(
+    path: Path, robot: RobotModel, model: RobotModel, cfg: Config
+) -> tuple[Datasets, float]:
+    """A recorded log (a run's log.npz or a CSV) made into equations, fitted on its first half
+    and validated on the rest; and its sampling period."""
+    cc = cfg.calibration
+    if not path.is_file():
+        raise ConfigError(f"--from-log {path}: no such file")
+    if path.suffix == ".npz":
+        with np.load(path) as data:
+            log = {k: data[k] for k in data.files}
+        if log.get("q", np.zeros((0, 0))).shape[1:] != (robot.nv,):
+            raise ConfigError(
+                f"--from-log {path}: the log's joints do not match the robot "
+                f"({robot.name}: {robot.nv} joints)"
+            )
+        t, q_m, u = measurements_of_log(log)
+    else:
+        t, q_m, u = measurements_of_csv(path, robot.joint_names)
+    samples = prepare(t, q_m, u, cc.filter_hz)
+    Y, taus, used = stack(model, samples, cc.payload_mass, cc.armature, cc.min_velocity)
+    half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
+    datasets = {"fit": (Y[:half], taus[:half], used[:half]),
+                "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
+    return datasets, samples.period
+
+
+def _check_motion(datasets: Datasets, joint_names: list[str], min_velocity: float) -> None:
+    """Each joint moves (faster than ``min_velocity``) in at least a tenth of each dataset."""
+    n = len(joint_names)
+    for name, (*_, used) in datasets.items():
+        share = used.reshape(-1, n).mean(axis=0)
+        if np.any(share < 0.1):
+            j = int(np.argmin(share))
+            raise ConfigError(
+                f"calibration: joint {joint_names[j]!r} moves faster than "
+                f"calibration.min_velocity = {min_velocity:g} rad/s in only "
+                f"{100 * share[j]:.0f}% of the {name} data: lower it, or widen the motion"
+            )
+
+
+def _summary(
+    cfg: Config, robot_name: str, joint_names: list[str], result: Fit, nominal: Array,
+    used: BoolArray, validation: tuple[Array, Array, BoolArray], problems: list[str],
+    plans: dict[str, tuple[list[str], float]] | None, from_log: Path | None,
+) -> dict[str, Any]:  # fmt: skip
+    """The calibration's summary.json (the plant's floor is added by the caller)."""
+    cc, n = cfg.calibration, len(joint_names)
+    fitted = [name for name in (plans or {}) if name.startswith("fit")]
+    return {
+        "robot": robot_name,
+        "joint_names": joint_names,
+        "source": "simulation" if from_log is None else str(from_log),
+        "condition_number": result.condition_number,
+        # the worst of the fitted excitations
+        "excitation_condition_number": (
+            max(plans[f][1] for f in fitted) if plans is not None else None
+        ),
+        "n_base_parameters": result.rank,
+        "physically_consistent": not problems,
+        "physical_problems": problems,
+        "residual_rms_nominal": result.residual_rms_nominal.tolist(),
+        "residual_rms_calibrated": result.residual_rms.tolist(),
+        "validation_residual_rms_nominal": residual_rms(validation, nominal, n).tolist(),
+        "validation_residual_rms_calibrated": residual_rms(
+            validation, result.parameters, n
+        ).tolist(),
+        # of each joint's equations, those fitted: not near rest, not around an outlier
+        "share_fitted": (used & ~result.outliers).reshape(-1, n).mean(axis=0).tolist(),
+        "share_outliers": float(result.outliers.reshape(-1, n)[:, 0].mean()),
+        "min_velocity": cc.min_velocity,
+        "filter_hz": cc.filter_hz,
+        "outlier_threshold": cc.outlier_threshold,
+    }
 
 
 def _plant_warnings(cfg: Config) -> list[str]:
