@@ -15,12 +15,13 @@ import smc_pin
 from smc_pin import __version__
 from smc_pin.control import CONTROLLERS, VELOCITY_SOURCES
 from smc_pin.dynamics import load_robot, shipped_robot_names
-from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
 from smc_pin.errors import SmcPinError
 from smc_pin.files import write_text_atomic
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
+    # yourdfpy (and its trimesh) only for this command
+    from smc_pin.dynamics.two_link import fit_table, format_fit_table, two_link_urdf
 
     path = write_text_atomic(Path(args.output), two_link_urdf())
     print(f"wrote {path}")

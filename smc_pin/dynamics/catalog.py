@@ -9,7 +9,6 @@ example-robot-data is a data-only distribution: its URDFs and meshes live under
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,6 +67,7 @@ class ShippedRobot:
 
 @functools.lru_cache(maxsize=1)
 def _robots_root() -> Path:
+    import importlib.metadata  # here: 20 ms that only a robot lookup needs
 
     try:
         files = importlib.metadata.files("example-robot-data")

@@ -21,7 +21,6 @@ from smc_pin.dynamics.catalog import find_shipped_robot
 from smc_pin.dynamics.inertia import inertia_problem
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
-from smc_pin.dynamics.two_link import two_link_urdf
 from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
 
 #: URDF joint types that have nq == nv == 1 once continuous joints are read as unbounded revolute.
@@ -242,6 +241,9 @@ def _read_source(
     except RuntimeError:  # "~nobody": no such user's home; the name as written
         path = Path(text)
     if text.lower().replace("-", "_") == "two_link" and not path.exists():
+        # imported here: yourdfpy imports trimesh (0.4 s), which only the paper's arm needs
+        from smc_pin.dynamics.two_link import two_link_urdf
+
         return "two_link", two_link_urdf(), None, dirs
     if path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
         if not path.is_file():
