@@ -8,6 +8,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from smc_pin.control import CONTROLLERS, VELOCITY_SOURCES
 from smc_pin.dynamics import load_robot, shipped_robot_names
 from smc_pin.errors import SmcPinError
 from smc_pin.files import write_text_atomic
+from smc_pin.sim.plants import PLANTS
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
@@ -134,16 +136,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="smc-pin",
-        description="Adaptive smooth sliding-mode observer-controller with payload identification "
-        "on any URDF robot (Pinocchio).",
-    )
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
-    parser.add_argument("--version", action="version", version=f"smc-pin {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_run(sub: Any) -> None:
+    """``smc-pin run``."""
     run = sub.add_parser("run", help="simulate a config and write its results")
     run.add_argument("config", help="YAML config file")
     run.add_argument("--out", help="results folder (default runs/<config>-<UTC time>)")
@@ -160,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-html", action="store_true", help="do not write animation.html")
     run.set_defaults(func=_cmd_run)
 
+
+def _add_view(sub: Any) -> None:
+    """``smc-pin view``."""
     view = sub.add_parser("view", help="replay a saved run in a live MeshCat viewer")
     view.add_argument("run_dir", help="a results folder of smc-pin run")
     view.add_argument("--speed", type=float, default=1.0, help="replay speed (1 = real time)")
@@ -171,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     view.set_defaults(func=_cmd_view)
 
+
+def _add_calibrate(sub: Any) -> None:
+    """``smc-pin calibrate``."""
     cal = sub.add_parser("calibrate", help="identify the robot's own dynamics (base parameters)")
     cal.add_argument("config", help="YAML config file (its robot, plant, sensor, calibration)")
     cal.add_argument("--out", required=True, help="results folder (must not exist or be empty)")
@@ -183,11 +183,17 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     cal.set_defaults(func=_cmd_calibrate)
 
+
+def _add_export(sub: Any) -> None:
+    """``smc-pin export``."""
     export = sub.add_parser("export", help="write a run's log.npz as a CSV (log.csv)")
     export.add_argument("run_dir", help="a results folder of smc-pin run")
     export.add_argument("-o", "--output", help="the CSV file (default RUN_DIR/log.csv)")
     export.set_defaults(func=_cmd_export)
 
+
+def _add_compare(sub: Any) -> None:
+    """``smc-pin compare``."""
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario")
     cmp_.add_argument("config", help="YAML config file")
     cmp_.add_argument(
@@ -201,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", help="results folder (default runs/<config>-compare-<UTC time>)")
     cmp_.set_defaults(func=_cmd_compare)
 
+
+def _add_sweep(sub: Any) -> None:
+    """``smc-pin sweep``."""
     sw = sub.add_parser("sweep", help="grids and Monte Carlo draws of runs on Dask")
     sw.add_argument("config", help="YAML config file")
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...", help="a swept key")
@@ -218,11 +227,17 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--metric", default="tracking_max_max", help="main metric (sweep.md, plots)")
     sw.set_defaults(func=_cmd_sweep)
 
+
+def _add_urdf(sub: Any) -> None:
+    """``smc-pin urdf``."""
     urdf = sub.add_parser("urdf", help="generate a URDF")
     urdf.add_argument("which", choices=["two-link"], help="which robot")
     urdf.add_argument("-o", "--output", default="urdf/two_link.urdf", help="output path")
     urdf.set_defaults(func=_cmd_urdf)
 
+
+def _add_robots(sub: Any) -> None:
+    """``smc-pin robots``."""
     robots = sub.add_parser("robots", help="list robots shipped by example-robot-data")
     robots.add_argument("name", nargs="?", help="show one robot's joints, limits and frames")
     robots.add_argument(
@@ -230,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     robots.set_defaults(func=_cmd_robots)
 
+
+def _add_bench(sub: Any) -> None:
+    """``smc-pin bench``."""
     bench = sub.add_parser("bench", help="step-cost benchmark against the Pinocchio floor")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--steps", type=int, default=3000, help="timed steps per robot")
@@ -237,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--chains", default="2,6,12,24,40", help="joint counts of generated chains")
     bench.add_argument("--cpu", type=int, help="pin the process to this CPU (Linux)")
     bench.add_argument(
-        "--plant", default="pinocchio", choices=["pinocchio", "mujoco"],
+        "--plant", default="pinocchio", choices=list(PLANTS.names()),
         help="the plant engine the full step integrates (default pinocchio)",
     )  # fmt: skip
     bench.add_argument(
@@ -245,6 +263,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a value of every benchmarked config (repeatable)",
     )  # fmt: skip
     bench.set_defaults(func=_cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="smc-pin",
+        description="Adaptive smooth sliding-mode observer-controller with payload identification "
+        "on any URDF robot (Pinocchio).",
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    parser.add_argument("--version", action="version", version=f"smc-pin {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _add_run,
+        _add_view,
+        _add_calibrate,
+        _add_export,
+        _add_compare,
+        _add_sweep,
+        _add_urdf,
+        _add_robots,
+        _add_bench,
+    ):
+        add(sub)
     return parser
 
 

@@ -154,16 +154,7 @@ class ObserverController:
         compensate_residual: bool = False,
         events: PayloadChangeDetector | None = None,
     ) -> None:
-        if velocity_source not in VELOCITY_SOURCES:
-            raise ValueError(
-                f"velocity source {velocity_source!r}: allowed {', '.join(VELOCITY_SOURCES)}"
-            )
-        if pairing not in PAIRINGS:
-            raise ValueError(f"pairing {pairing!r}: allowed {', '.join(PAIRINGS)}")
-        if not period > 0:
-            raise ValueError(f"period must be positive, got {period}")
-        if not velocity_cutoff_hz > 0:
-            raise ValueError("velocity cutoff_hz must be positive")
+        _check_settings(velocity_source, pairing, period, velocity_cutoff_hz)
         n = observer.n
         n_p = 1 + observer.disturbance_input.shape[1]
         if controller.model.nv != n:
@@ -172,10 +163,7 @@ class ObserverController:
         self.reference = reference
         self.period = float(period)
         self.n, self.n_p = n, n_p
-        limit = np.asarray(torque_limit, dtype=np.float64)
-        self.torque_limit = np.full(n, float(limit)) if limit.ndim == 0 else limit.copy()
-        if self.torque_limit.shape != (n,) or np.any(~(self.torque_limit > 0)):
-            raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
+        self.torque_limit = _torque_limit(torque_limit, n)
         self._neg_limit = -self.torque_limit
         if p0 is None:
             p0 = feedback.p0 if feedback is not None else np.zeros(n_p)
@@ -201,26 +189,31 @@ class ObserverController:
         self.residual, self.compensate_residual, self.events = (
             residual, compensate_residual, events,
         )  # fmt: skip
-        self.residual_torque = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
         self._momentum_path = self._momentum or residual is not None
         self._after_observer = self._choose_path()
         self.event: PayloadEvent | None = None  # a payload change detected at the last sample
-        self._applied_prev = np.zeros(n)
         self.t0 = math.nan  # the time of sample 0: none before reset
-        self.k = 0
-        self.u = np.zeros(n)
-        self.u_cmd = np.zeros(n)
         self.velocity = np.zeros(n)
-        self.well_conditioned = True
         self._velocity_filter: FilteredDifference | None = None
-        self._previous: tuple[Array, Array, Array] | None = None
-        self._dq_hat_prev = np.zeros(n)
-        self._ref_first, self._ref_len = 0, 0
-        self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
         self.p_hat: Array = self.p0
         self.p_fed: Array = self.p0
+        self._clear_samples()
         self._refresh_estimates()
+
+    def _clear_samples(self) -> None:
+        """No sample yet: the loop's memory of the last one, and the reference block."""
+        n = self.n
+        self.k = 0
+        self.u, self.u_cmd = np.zeros(n), np.zeros(n)
+        self.well_conditioned = True
+        self._previous: tuple[Array, Array, Array] | None = None
+        self._dq_hat_prev = np.zeros(n)
+        self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
+        self._ref_first, self._ref_len = 0, 0
+        self.residual_torque = np.zeros(n)
+        self._applied_prev = np.zeros(n)
+        self.event = None
 
     # -- construction from a config ----------------------------------------------------------
     #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package
@@ -306,20 +299,13 @@ class ObserverController:
             if self.velocity_source == "finite_difference"
             else None
         )
-        self.t0, self.k = float(t0), 0
-        self.u, self.u_cmd = np.zeros(self.n), np.zeros(self.n)
-        self.well_conditioned = True
-        self._previous = None
+        self.t0 = float(t0)
+        self._clear_samples()
         self._dq_hat_prev = self.observer.dq_hat
-        self._ref = (np.empty((0, self.n)),) * 3
-        self._ref_first, self._ref_len = 0, 0
         if self.residual is not None:
             self.residual.reset()
         if self.events is not None:
             self.events.reset()
-        self.residual_torque = np.zeros(self.n)
-        self._applied_prev = np.zeros(self.n)
-        self.event = None
         self._refresh_estimates()
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
@@ -487,3 +473,27 @@ class ObserverController:
             f"period T = {self.period:g} s apart, starting at t0 = {self.t0:g} s "
             f"(sample {self.k})"
         )
+
+
+def _check_settings(
+    velocity_source: str, pairing: str, period: float, velocity_cutoff_hz: float
+) -> None:
+    if velocity_source not in VELOCITY_SOURCES:
+        raise ValueError(
+            f"velocity source {velocity_source!r}: allowed {', '.join(VELOCITY_SOURCES)}"
+        )
+    if pairing not in PAIRINGS:
+        raise ValueError(f"pairing {pairing!r}: allowed {', '.join(PAIRINGS)}")
+    if not period > 0:
+        raise ValueError(f"period must be positive, got {period}")
+    if not velocity_cutoff_hz > 0:
+        raise ValueError("velocity cutoff_hz must be positive")
+
+
+def _torque_limit(torque_limit: GainLike, n: int) -> Array:
+    """u_max per joint: one value for all, or n; each positive (inf for no limit)."""
+    limit = np.asarray(torque_limit, dtype=np.float64)
+    out = np.full(n, float(limit)) if limit.ndim == 0 else limit.copy()
+    if out.shape != (n,) or np.any(~(out > 0)):
+        raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
+    return out
