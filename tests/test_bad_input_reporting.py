@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from smc_pin import ConfigError, RobotLoadError, load_robot
-from smc_pin.apps.run import format_summary, run
+from smc_pin.apps.results import format_summary
+from smc_pin.apps.run import run
 from smc_pin.apps.sweep import run_sweep
 from smc_pin.setup.build import load_setup
 from smc_pin.setup.loading import apply_overrides, load_config

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from smc_pin.apps.run import build, prepare_out_dir, run
+from smc_pin.apps.results import prepare_out_dir
+from smc_pin.apps.run import build, run
 from smc_pin.control.base import CONTROLLERS
 from smc_pin.control.velocity import VELOCITY_SOURCES
 from smc_pin.errors import ConfigError

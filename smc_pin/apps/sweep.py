@@ -26,7 +26,8 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
-from smc_pin.apps.run import build, run, write_results
+from smc_pin.apps.results import write_results
+from smc_pin.apps.run import build, run
 from smc_pin.errors import ConfigError, SmcPinError, listing, suggest
 from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
 from smc_pin.setup.build import load_setup

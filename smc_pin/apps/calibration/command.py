@@ -39,7 +39,8 @@ from smc_pin.apps.calibration.report import (
     validation_figure,
     write_calibration,
 )
-from smc_pin.apps.run import check_out_dir, run
+from smc_pin.apps.results import check_out_dir
+from smc_pin.apps.run import run
 from smc_pin.dynamics.interface import Array, BoolArray
 from smc_pin.dynamics.parameters import (
     Fit,
