@@ -6,7 +6,9 @@ import json
 import subprocess
 import sys
 
-from smc_pin.apps.bench import CallCounts, _config_setup, _Floor, _loop, bench_setup, count_calls
+from smc_pin.apps.bench import _config_setup, _loop, bench_setup
+from smc_pin.apps.bench_floor import CallCounts, count_calls
+from smc_pin.apps.bench_floor import Floor as _Floor
 
 
 def test_count_calls_finds_the_steps_pinocchio_work():
