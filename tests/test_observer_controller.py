@@ -138,3 +138,16 @@ def test_slotine_li_adapts_without_an_identifier():
     assert oc.identifier is None
     setup.closed_loop().run()
     assert np.any(oc.p_hat != oc.controller.p0)
+
+
+def test_from_config_builds_no_plant(monkeypatch):
+    """A robot's loop has its own plant: from_config compiles no MuJoCo model."""
+    import smc_pin.setup.build as build_module
+    from smc_pin import ObserverController
+
+    def refuse(*_args, **_kwargs):
+        raise AssertionError("from_config built a plant")
+
+    monkeypatch.setattr(build_module, "build_plant", refuse)
+    oc = ObserverController.from_config(CONFIGS / "ur5_mujoco.yaml")
+    assert oc.n == 6 and oc.t == 0.0

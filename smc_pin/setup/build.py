@@ -108,8 +108,9 @@ def build_settings(cfg: Config, n: int) -> LoopSettings:
     )
 
 
-def build(cfg: Config, base_dir: Path) -> Setup:
-    """Load the robot and build the controller side, the plant and the loop's settings."""
+def build_parts(cfg: Config, base_dir: Path) -> tuple[Parts, Reference, Array]:
+    """What the controller side and the plant are built from: the robot, its models, the
+    scenario, the reference, the start (q0, dq0 checked) and the parameter bounds."""
     robot = build_robot(cfg, base_dir)
     n = robot.nv
     plant_model, controller_model = build_models(cfg, robot, base_dir)
@@ -122,40 +123,52 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     _check_signals(cfg, scenario, reference)
     p0, p_min, p_max = parameter_bounds(cfg, scenario.disturbance_input.shape[1])
     parts = Parts(cfg, robot, plant_model, controller_model, scenario, q0, p0, p_min, p_max)
+    return parts, reference, dq0
+
+
+def build(cfg: Config, base_dir: Path) -> Setup:
+    """Load the robot and build the controller side, the plant and the loop's settings."""
+    parts, reference, dq0 = build_parts(cfg, base_dir)
+    robot, q0 = parts.robot, parts.q0
     controller, warnings = build_observer_controller(parts, reference)
     plant, plant_warnings = build_plant(parts)
-    settings = build_settings(cfg, n)
+    settings = build_settings(cfg, robot.nv)
     resolved = cfg.to_dict()
     resolved["robot"]["urdf"] = resolved_urdf(cfg, base_dir)
     resolved["robot"]["package_dirs"] = resolved_package_dirs(cfg, base_dir)
     q_hat0 = q0 if cfg.observer.q_hat0 is None else cfg.observer.q_hat0
     resolved["observer"]["q_hat0"] = np.asarray(q_hat0, dtype=float).tolist()
     resolved["plant"]["q0"] = q0.tolist()
-    resolved["identifier"].update(p0=p0, p_min=p_min, p_max=p_max)
+    resolved["identifier"].update(p0=parts.p0, p_min=parts.p_min, p_max=parts.p_max)
     return Setup(
-        config=cfg, robot=robot, controller_model=controller_model, scenario=scenario,
+        config=cfg, robot=robot, controller_model=parts.model, scenario=parts.scenario,
         reference=reference, controller=controller, plant=plant, events=build_events(cfg),
         settings=settings, q0=q0, dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
         notes=list(robot.notes),
     )  # fmt: skip
 
 
+def _read(path: str | Path | dict[str, Any], overrides: Sequence[str]) -> tuple[Config, Path]:
+    """A config file, or a mapping (its paths resolve against the current folder)."""
+    if isinstance(path, dict):
+        return parse_config(apply_overrides(path, list(overrides)), "config"), Path.cwd()
+    return load_config(path, list(overrides))
+
+
 def load_setup(path: str | Path | dict[str, Any], overrides: Sequence[str] = ()) -> Setup:
     """:func:`build` from a config file, or from a mapping (paths resolve against the
     current folder)."""
-    if isinstance(path, dict):
-        cfg = parse_config(apply_overrides(path, list(overrides)), "config")
-        return build(cfg, Path.cwd())
-    cfg, base = load_config(path, list(overrides))
-    return build(cfg, base)
+    return build(*_read(path, overrides))
 
 
 def observer_controller_from_config(
     path: str | Path | dict[str, Any], overrides: Sequence[str] = ()
 ) -> ObserverController:
     """The ObserverController of a config, as ``smc-pin run`` builds it, reset at the config's
-    q0 (the plant's ``plant.q0``, or the reference at t = 0)."""
-    setup = load_setup(path, overrides)
-    setup.controller.events = setup.events  # on-line: a robot's loop has no log to scan
-    setup.controller.reset(setup.q0)
-    return setup.controller
+    q0 (the plant's ``plant.q0``, or the reference at t = 0); with its payload-change detector
+    on-line (a robot's loop has no log to scan). No plant is built."""
+    parts, reference, _ = build_parts(*_read(path, overrides))
+    controller, _ = build_observer_controller(parts, reference)
+    controller.events = build_events(parts.cfg)
+    controller.reset(parts.q0)
+    return controller
