@@ -71,7 +71,7 @@ def test_from_config_is_ready_and_reports_its_state():
 def test_calls_must_be_one_period_apart():
     oc = ObserverController.from_config(CONFIGS / "two_link.yaml")
     oc.update(0.0, np.zeros(2))
-    with pytest.raises(ValueError, match=r"expected t = 0.001 s.*one period T = 0.001 s apart"):
+    with pytest.raises(ValueError, match=r"expected t = 0.001 s.*between two samples"):
         oc.update(0.0025, np.zeros(2))
     oc.update(0.001, np.zeros(2))  # the right time still works after a refused call
 

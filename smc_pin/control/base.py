@@ -90,6 +90,10 @@ class Identifier(ABC):
     def step(self, q: Array, v: Array, a: Array | None, u: Array) -> Array:
         """One sample; returns the estimate ``p_hat``."""
 
+    def skip(self) -> None:  # noqa: B027 - optional: most identifiers need nothing
+        """A sample without a measurement (missed, or a sensor fault): the next ``step`` must
+        not take it for the one before. The estimate is kept."""
+
 
 #: ``controller.type`` -> the controller class
 CONTROLLERS: Registry[type[Controller]] = Registry("controller")

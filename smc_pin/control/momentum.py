@@ -72,6 +72,12 @@ class MomentumRegression:
         self.y_f: Array | None = None  # filtered
         self.phi_m_f: Array | None = None
 
+    def skip(self) -> None:
+        """A sample missed: the next one starts the difference anew (the filters keep their
+        state)."""
+        self._prev = None
+        self.valid = False
+
     def step(self, q: Array, v: Array, u_prev: Array) -> bool:
         """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
         p1, p2, f1, f2 = self.model.momentum_affine(q, v)
@@ -143,6 +149,10 @@ class MomentumIdentifier(ProjectedEstimate):
         self._grams: deque[Array] = deque()
         self._gram_sum = np.zeros((self.n_p + 1, self.n_p + 1))
 
+    def skip(self) -> None:
+        """A sample missed: the momentum's next difference starts anew."""
+        self.regression.skip()
+
     def step(self, q: Array, v: Array, a: Array | None, u_prev: Array) -> Array:
         """One sample: q[k], the velocity q̇[k] (any source), and u[k−1], the torque held over
         [t_{k−1}, t_k] (``a`` is not used: nothing is differentiated)."""
@@ -191,6 +201,12 @@ class MomentumResidual:
         if not self.shared:
             self.regression.reset()
         self.r = np.zeros_like(self.r)
+
+    def skip(self) -> None:
+        """A sample missed: r is held, its regression restarts (a shared one is the
+        identifier's to restart)."""
+        if not self.shared:
+            self.regression.skip()
 
     def step(self, q: Array, v: Array, u_prev: Array, p_hat: Array) -> Array:
         """Advance one sample; ``p_hat`` is the estimate the controller compensates."""

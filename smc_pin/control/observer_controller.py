@@ -24,7 +24,7 @@ or a replay of recorded data are all clients of it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -33,6 +33,7 @@ import numpy as np
 
 from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.controller import saturate
+from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identifier import EstimateFilter
@@ -81,7 +82,20 @@ class ObserverController:
         pairing: ``consistent`` | ``current``, see :mod:`smc_pin.control.identifier`.
         observer_start: the observer's initial state, applied by :meth:`reset`.
         p0: p̂(0) when there is no identifier (default: the feedback filter's initial value).
-        time_tolerance: how far (a fraction of T) a call's t may be from t0 + k T.
+        time_tolerance: how far (a fraction of T) a call's t may be from t0 + k T and still be
+            that sample (scheduling jitter).
+        max_missed_samples: missed samples (a call's t a few periods on) bridged by the observer
+            with the torque held; a longer gap is an error.
+        max_bad_samples: consecutive non-finite measurements ridden through (the observer
+            predicts with the torque held) before the ``sensor`` reaction applies.
+        detector: the fault detector on the momentum residual (needs ``residual``); None for no
+            detection of collisions, payload changes and actuator faults (non-finite, frozen and
+            jumping measurements are detected always).
+        reactions: per detection kind, ``none`` | ``hold`` (the reference frozen at the current
+            position) | ``compliant`` (gravity and payload compensation only) | ``stop`` (zero
+            torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
+        accommodate: compensate an actuator's identified gain (within the torque limits).
+        on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
     """
 
     # slots: more than 30 instance attributes would leave CPython's attribute lookups on the
@@ -129,6 +143,28 @@ class ObserverController:
         "_momentum",
         "_momentum_path",
         "_after_observer",
+        "max_missed_samples",
+        "max_bad_samples",
+        "detector",
+        "reactions",
+        "accommodate",
+        "on_detection",
+        "detections",
+        "missed_samples",
+        "repeated_samples",
+        "bad_samples",
+        "_bad_run",
+        "_sensor_detection",
+        "_dt_velocity",
+        "mode",
+        "stopped",
+        "_hold",
+        "_gain",
+        "_special",
+        "_shape",
+        "_zeros",
+        "_frozen",
+        "_jump_floor",
         "_applied_prev",
         "event",
     )
@@ -149,10 +185,16 @@ class ObserverController:
         pairing: str = "consistent",
         observer_start: ObserverStart | None = None,
         p0: Sequence[float] | Array | None = None,
-        time_tolerance: float = 1e-6,
+        time_tolerance: float = 0.25,
         residual: MomentumResidual | None = None,
         compensate_residual: bool = False,
         events: PayloadChangeDetector | None = None,
+        max_missed_samples: int = 5,
+        max_bad_samples: int = 10,
+        detector: FaultDetector | None = None,
+        reactions: Mapping[str, str] | None = None,
+        accommodate: bool = True,
+        on_detection: Callable[[Detection], None] | None = None,
     ) -> None:
         _check_settings(velocity_source, pairing, period, velocity_cutoff_hz)
         n = observer.n
@@ -189,6 +231,20 @@ class ObserverController:
         self.residual, self.compensate_residual, self.events = (
             residual, compensate_residual, events,
         )  # fmt: skip
+        if detector is not None and residual is None:
+            raise ValueError("detector needs a residual (a MomentumResidual)")
+        if not 0 < time_tolerance < 0.5:
+            raise ValueError(f"time_tolerance must be in (0, 0.5) periods, got {time_tolerance}")
+        if max_missed_samples < 0 or max_bad_samples < 0:
+            raise ValueError("max_missed_samples and max_bad_samples must be >= 0")
+        self.max_missed_samples, self.max_bad_samples = (
+            int(max_missed_samples),
+            int(max_bad_samples),
+        )
+        self.detector, self.accommodate, self.on_detection = detector, accommodate, on_detection
+        self.reactions = _reactions(reactions)
+        self._shape = (n,)
+        self._zeros = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
         self._momentum_path = self._momentum or residual is not None
         self._after_observer = self._choose_path()
@@ -198,6 +254,7 @@ class ObserverController:
         self._velocity_filter: FilteredDifference | None = None
         self.p_hat: Array = self.p0
         self.p_fed: Array = self.p0
+        self.detections: list[Detection] = []
         self._clear_samples()
         self._refresh_estimates()
 
@@ -214,6 +271,16 @@ class ObserverController:
         self.residual_torque = np.zeros(n)
         self._applied_prev = np.zeros(n)
         self.event = None
+        self.detections = []
+        self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
+        self._sensor_detection: Detection | None = None
+        self._dt_velocity = self.period
+        self.mode, self.stopped = "normal", False
+        self._hold: Array | None = None
+        self._gain: Array | None = None
+        self._special = False  # a reaction or an accommodation is active
+        self._frozen = np.zeros(n, dtype=np.int64)  # consecutive samples a joint's q repeated
+        self._jump_floor = 0.0
 
     # -- construction from a config ----------------------------------------------------------
     #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package
@@ -306,6 +373,8 @@ class ObserverController:
             self.residual.reset()
         if self.events is not None:
             self.events.reset()
+        if self.detector is not None:
+            self.detector.reset()
         self._refresh_estimates()
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
@@ -325,36 +394,61 @@ class ObserverController:
     def update(
         self,
         t: float,
-        q: Array,
+        q: Sequence[float] | Array,
         *,
-        velocity: Array | None = None,
-        applied_torque: Array | None = None,
+        velocity: Sequence[float] | Array | None = None,
+        applied_torque: Sequence[float] | Array | None = None,
     ) -> Array:
         """One control sample from the measured position ``q`` at time ``t``; returns the
         saturated torque to hold until the next sample.
 
-        ``velocity``: the measured velocity, required with ``velocity_source="measured"`` and
-        ignored otherwise. ``applied_torque``: the torque that acts over this period when it is
-        not the one returned (a known actuation delay, or a measured torque); the observer and
-        the identifier use it.
+        ``q`` (and ``velocity``, ``applied_torque``) may be any array-like of the controller's
+        n joints. ``velocity``: the measured velocity, required with
+        ``velocity_source="measured"`` and ignored otherwise. ``applied_torque``: the torque that
+        acts over this period when it is not the one returned (a known actuation delay, or a
+        measured torque); the observer and the identifier use it.
+
+        What a real loop does is part of the contract: a ``t`` within ``time_tolerance`` periods
+        of the next sample is that sample; a repeated ``t`` gets the torque already computed; a
+        ``t`` up to ``max_missed_samples`` periods late bridges the missed samples (the observer
+        propagates with the torque held; they are counted in ``missed_samples``); a NaN or
+        infinite measurement is a sensor fault, ridden through with the torque held and the
+        observer predicting (``bad_samples``; after ``max_bad_samples`` in a row the
+        ``sensor`` reaction applies).
 
         Raises:
-            ValueError: before :meth:`reset`, or when ``t`` is not one period after the last call.
+            ValueError: before :meth:`reset`; a ``q`` of the wrong length (it names the joints);
+                ``t`` before the last sample or more than ``max_missed_samples`` periods late.
         """
         k, T = self.k, self.period
         if not abs(t - (self.t0 + k * T)) <= self._t_tol:  # also before reset: t0 is NaN
-            self._refuse(t)
+            k = self._off_schedule(t)
+            if k < 0:  # the sample of the last call, again
+                return self.u
+        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != self._shape:
+            q = self._as_joints(q, "q")
+        if velocity is not None:
+            velocity = self._as_joints(velocity, "velocity")
+        if applied_torque is not None:
+            applied_torque = self._as_joints(applied_torque, "applied_torque")
+        if not math.isfinite(q.dot(q)) or (
+            velocity is not None and not np.isfinite(velocity).all()
+        ):
+            return self._ride_through(t, q)
+        if self._bad_run:
+            self._end_bad_run(t)
         observer, controller = self.observer, self.controller
         dq_hat_k = observer.x_hat[1]  # x̂2[k] (the row: the property costs a call); step replaces it
         if self._from_observer:
             v_c = dq_hat_k
         elif self._velocity_filter is not None:
-            v_c = self._velocity_filter.step(q, T)
+            v_c = self._velocity_filter.step(q, self._dt_velocity)
+            self._dt_velocity = T
         else:
             if velocity is None:
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
-        r = self._before_control(q, v_c) if self._momentum_path else self.residual_torque
+        r = self._before_control(t, q, v_c) if self._momentum_path else self.residual_torque
         p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
@@ -362,12 +456,17 @@ class ObserverController:
             y_r, dy_r, ddy_r = y[i], dy[i], ddy[i]
         else:
             y_r, dy_r, ddy_r = self.reference_at(k)
+        if self._hold is not None:  # the reaction "hold": the reference frozen
+            y_r, dy_r, ddy_r = self._hold, self._zeros, self._zeros
         u_cmd = controller.step(q, v_c, y_r, dy_r, ddy_r, T, p_ctrl[0], p_ctrl[1:])
         if self.compensate_residual:
             u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
-        u = saturate(u_cmd, self.torque_limit, self._neg_limit)
+        if self._special:
+            u, acting = self._reacted(q, u_cmd, p_ctrl)
+        else:
+            u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
         self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
-        applied = u if applied_torque is None else applied_torque
+        applied = acting if applied_torque is None else applied_torque
 
         # the observer is told the torque r estimates, as it is told d̂: r then integrates the
         # observer's correction (an extended state), which removes the observer's lag on what
@@ -386,6 +485,157 @@ class ObserverController:
             self.event = self.events.step(t, float(self.p_hat[0]))
         return u
 
+    # -- the loop's contract: off-schedule calls, bad measurements ----------------------------
+    def _as_joints(self, x: Sequence[float] | Array, what: str) -> Array:
+        """``x`` as n float64 values, or a ValueError that names the joints expected."""
+        try:
+            arr = np.asarray(x, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"update: {what} is not an array of numbers ({exc})") from None
+        if arr.shape != self._shape:
+            names = ", ".join(self.controller.model.joint_names)
+            raise ValueError(
+                f"update: {what} has shape {arr.shape}, expected {self.n} values, one per joint "
+                f"({names})"
+            )
+        return arr
+
+    def _off_schedule(self, t: float) -> int:
+        """The sample a call at ``t`` is: −1 for the last one again, else k after bridging the
+        samples missed since the last call (counted, and said once as a warning-free count)."""
+        if math.isnan(self.t0):
+            raise ValueError("ObserverController.update before reset(q0): the state is not set")
+        T = self.period
+        j = round((t - self.t0) / T)
+        if abs(t - (self.t0 + j * T)) > self._t_tol:
+            self._refuse(t, "it is between two samples")
+        if j == self.k - 1:
+            self.repeated_samples += 1
+            return -1
+        if j < self.k:
+            self._refuse(t, "it is before the last sample")
+        missed = j - self.k
+        if missed > self.max_missed_samples:
+            self._refuse(
+                t, f"{missed} samples were missed, more than max_missed_samples = "
+                f"{self.max_missed_samples} (reset at the robot's state to go on)",
+            )  # fmt: skip
+        for _ in range(missed):
+            self._predict()
+        self.missed_samples += missed
+        return self.k
+
+    def _predict(self) -> None:
+        """One sample without a measurement: the observer propagates with the torque held
+        (its own x̂1 as the measurement, so it integrates its model); the identification
+        restarts at the next measured sample."""
+        observer, T = self.observer, self.period
+        p_obs = self.observer_feedback.value
+        observer.step(observer.q_hat, self._applied_prev, T, p_obs[0], p_obs[1:])
+        if self.identifier is not None:
+            self.identifier.skip()
+        if self.residual is not None:
+            self.residual.skip()
+        self._previous = None
+        self._dt_velocity += T
+        self._dq_hat_prev = observer.x_hat[1]
+        self.k += 1
+
+    def _ride_through(self, t: float, q: Array) -> Array:
+        """A non-finite measurement: a sensor fault. The observer predicts through it (the good
+        joints still measured), the torque is held; after ``max_bad_samples`` in a row the
+        ``sensor`` reaction applies."""
+        self.bad_samples += 1
+        self._bad_run += 1
+        if self._bad_run == 1:
+            bad = np.flatnonzero(~np.isfinite(q))
+            joint = int(bad[0]) if bad.size else None
+            self._sensor_detection = self._detected(Detection(
+                t=t, kind="sensor", joint=joint,
+                joint_name=None if joint is None else self.controller.model.joint_names[joint],
+                magnitude=1.0, details={"mode": "non-finite"},
+            ))  # fmt: skip
+        elif self._sensor_detection is not None:
+            self._sensor_detection.magnitude = float(self._bad_run)
+        if self._bad_run == self.max_bad_samples + 1:
+            self._react("sensor", np.where(np.isfinite(q), q, self.observer.q_hat))
+        observer, T = self.observer, self.period
+        p_obs = self.observer_feedback.value
+        q_used = np.where(np.isfinite(q), q, observer.q_hat)
+        if self.mode in ("compliant", "stop"):
+            self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value)
+        observer.step(q_used, self._applied_prev, T, p_obs[0], p_obs[1:])
+        if self.identifier is not None:
+            self.identifier.skip()
+        if self.residual is not None:
+            self.residual.skip()
+        self._previous = None
+        self._dt_velocity += T
+        self._dq_hat_prev = observer.x_hat[1]
+        self.k += 1
+        return self.u
+
+    def _end_bad_run(self, t: float) -> None:
+        if self._sensor_detection is not None:
+            self._sensor_detection.end_t = t
+        self._sensor_detection = None
+        self._bad_run = 0
+
+    # -- detection and reaction -------------------------------------------------------------
+    def _detected(self, d: Detection) -> Detection:
+        self.detections.append(d)
+        if self.on_detection is not None:
+            self.on_detection(d)
+        return d
+
+    def _react(self, kind: str, q: Array) -> None:
+        """Apply the reaction configured for ``kind``."""
+        mode = self.reactions.get(kind, "none")
+        if mode == "none":
+            return
+        self.mode = mode
+        self._special = True
+        if mode == "hold" and self._hold is None:
+            self._hold = np.array(q, dtype=np.float64)
+        if mode == "stop":
+            self.stopped = True
+
+    def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
+        """(the torque returned, the torque the model says acts) under the active reaction and
+        the actuators' identified gains."""
+        mode = self.mode
+        if mode == "stop":
+            return self._zeros.copy(), self._zeros.copy()
+        if mode == "compliant":  # gravity and payload compensation only
+            u_cmd = self.controller.model.gravity(q, float(p_ctrl[0]))
+        gain = self._gain
+        if gain is None:
+            u = saturate(u_cmd, self.torque_limit, self._neg_limit)
+            return u, u
+        # an actuator delivering g times its command: ask for u/g, within the limits
+        u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
+        return u, gain * u
+
+    def _detect(self, t: float, r: Array, u_prev: Array) -> None:
+        """The detector's sample: a new detection is recorded and reacted to; an actuator fault
+        is accommodated as soon as it is classified (its gain divides the joint's command)."""
+        detector = self.detector
+        assert detector is not None and self.residual is not None
+        new = detector.step(t, r, u_prev, self.residual.regression.phi_m)
+        if new is not None:
+            self._detected(new)
+            self._react(new.kind, self.observer.q_hat)
+            return
+        active = detector.active
+        if active is None or active.kind != "actuator" or active.details.get("accommodated"):
+            return
+        active.details["accommodated"] = True
+        self._react("actuator", self.observer.q_hat)
+        if self.accommodate and active.joint is not None:
+            gain = self._gain if self._gain is not None else np.ones(self.n)
+            gain[active.joint] *= min(max(active.magnitude, 0.1), 1.0)
+            self._gain, self._special = gain, True
+
     # -- the identification paths (one chosen at construction: _choose_path) -----------------
     def _choose_path(self) -> Callable[[Array, Array, Array, Array, int], None]:
         """What runs after the observer's step: eq. (32) on x̂2 (the paper), eq. (32) on another
@@ -399,7 +649,7 @@ class ObserverController:
             return self._eq32_on_observer
         return self._eq32_on_previous
 
-    def _before_control(self, q: Array, v_c: Array) -> Array:
+    def _before_control(self, t: float, q: Array, v_c: Array) -> Array:
         """The momentum path, from sample k's velocity and u[k−1] (known before u[k]): the
         momentum identifier's step and the residual r; returns r."""
         identifier, u_prev = self.identifier, self._applied_prev  # held over [t_{k−1}, t_k]
@@ -412,8 +662,10 @@ class ObserverController:
         # too: measured against its own estimate, the residual and the adaptation integrate the
         # same error and drift apart)
         p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
-        self.residual_torque = self.residual.step(q, v_c, u_prev, p_res)
-        return self.residual_torque
+        self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
+        if self.detector is not None:
+            self._detect(t, r, u_prev)
+        return r
 
     def _eq32_on_observer(
         self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
@@ -464,14 +716,11 @@ class ObserverController:
         self.feedback.step(p_hat, T)
         self.observer_feedback.step(p_hat, T)
 
-    def _refuse(self, t: float) -> None:
-        if math.isnan(self.t0):  # never reset
-            raise ValueError("ObserverController.update before reset(q0): the state is not set")
+    def _refuse(self, t: float, why: str) -> None:
         expected = self.t0 + self.k * self.period
         raise ValueError(
-            f"update at t = {t:.9g} s, expected t = {expected:.9g} s: calls must be one "
-            f"period T = {self.period:g} s apart, starting at t0 = {self.t0:g} s "
-            f"(sample {self.k})"
+            f"update at t = {t:.9g} s, expected t = {expected:.9g} s (sample {self.k}, period "
+            f"T = {self.period:g} s from t0 = {self.t0:g} s): {why}"
         )
 
 
@@ -497,3 +746,24 @@ def _torque_limit(torque_limit: GainLike, n: int) -> Array:
     if out.shape != (n,) or np.any(~(out > 0)):
         raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
     return out
+
+
+REACTIONS = ("none", "hold", "compliant", "stop")
+
+
+def _reactions(given: Mapping[str, str] | None) -> dict[str, str]:
+    """The reaction per detection kind: the defaults, updated by ``given`` (checked)."""
+    out = {"collision": "none", "payload": "none", "actuator": "none", "sensor": "hold"}
+    for kind, mode in (given or {}).items():
+        if kind not in DETECTION_KINDS:
+            raise ValueError(
+                f"reactions: unknown kind {kind!r} (allowed {', '.join(DETECTION_KINDS)})"
+            )
+        if mode not in REACTIONS:
+            raise ValueError(f"reactions.{kind}: {mode!r} (allowed {', '.join(REACTIONS)})")
+        out[kind] = mode
+    return out
+
+
+def _finite(x: Array) -> bool:
+    return math.isfinite(x.dot(x))
