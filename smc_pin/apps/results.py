@@ -129,6 +129,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         for e in events
     )
     lines.append(f"{'payload_events':30s}{len(events)}" + (f"  ({shown})" if events else ""))
+    faults = summary.get("faults")
+    if faults is not None:
+        lines.append(_fault_line(faults))
     if summary.get("model"):
         lines.append(f"{'model':30s}{summary['model']}")
     if summary.get("plant"):
@@ -148,6 +151,29 @@ def format_summary(summary: dict[str, Any]) -> str:
         lines.append(f"WARNING: {warning}")
     if summary["diverged"]:
         lines.append(f"DIVERGED: {summary['divergence_reason']}")
+    if summary.get("stopped"):
+        lines.append(
+            f"STOPPED: the reaction 'stop' ended the run at t = {summary['sim_time_s']:.3f} s"
+        )
     if summary.get("interrupted"):
         lines.append("INTERRUPTED: results so far were written")
     return "\n".join(lines)
+
+
+def _fault_line(faults: dict[str, Any]) -> str:
+    """``faults  N injected, M detected (...), K false alarms``."""
+    events = faults["events"]
+    shown = "; ".join(
+        f"{e['kind']} t = {e['t']:.3f} s "
+        + (
+            "missed"
+            if e["detected_t"] is None
+            else f"-> {e['detected_kind']} at {e['detected_t']:.3f} s on {e['detected_joint']}"
+            + (f" ({e['magnitude_estimate']:.3g})" if e["magnitude_estimate"] is not None else "")
+        )
+        for e in events
+    )
+    found = sum(e["detected_t"] is not None for e in events)
+    text = f"{'faults':30s}{len(events)} injected, {found} detected"
+    text += f" ({shown})" if events else ""
+    return text + f", {faults['false_alarms']} false alarm(s)"

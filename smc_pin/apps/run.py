@@ -29,6 +29,7 @@ from smc_pin.files import write_text_atomic
 from smc_pin.output.replay import write_animation
 from smc_pin.setup.build import Setup, build, build_robot
 from smc_pin.setup.loading import load_config
+from smc_pin.sim.faults import fault_report
 from smc_pin.sim.metrics import summarize
 from smc_pin.sim.simulation import SimulationResult
 
@@ -82,6 +83,11 @@ def run(
         for e in excursions
     ]
     warnings += _missing_metrics(setup, result)
+    faults = _faults(setup, result)
+    if faults is not None:
+        summary["faults"] = faults
+        summary.update(_fault_metrics(faults))
+        warnings += _fault_warnings(faults)
     summary.update(
         limit_excursions=excursions,
         ill_conditioned_steps=setup.controller.ill_conditioned_steps,
@@ -93,6 +99,7 @@ def run(
         diverged=result.diverged,
         divergence_reason=result.reason if result.diverged else "",
         interrupted=result.interrupted,
+        stopped=result.stopped,
         steps=result.steps,
         sim_time_s=result.steps * setup.settings.control_dt,
         loop_wall_time_s=result.loop_wall_time_s,
@@ -102,6 +109,55 @@ def run(
         notes=list(setup.notes),
     )
     return result, summary
+
+
+def _faults(setup: Setup, result: SimulationResult) -> dict[str, Any] | None:
+    """The ``faults`` block: injected faults matched with the controller's detections, the false
+    alarms, the thresholds and the loop's counts; None when nothing is injected or detected."""
+    oc = setup.controller
+    if setup.faults is None and oc.detector is None and not oc.detections:
+        return None
+    detector = oc.detector
+    threshold = detector.threshold if detector is not None else None
+    report = fault_report(
+        setup.faults, oc.detections, result.log, setup.robot.joint_names,
+        None if threshold is None else threshold.tolist(),
+    )  # fmt: skip
+    report["thresholds"] = None if threshold is None else threshold.tolist()
+    report["bad_samples"] = oc.bad_samples
+    report["missed_samples"] = oc.missed_samples
+    report["actuator_gains"] = None if oc._gain is None else oc._gain.tolist()
+    return report
+
+
+def _fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:
+    """Scalars of the ``faults`` block, for sweeps: detected, missed, isolated, delay."""
+    events = faults["events"]
+    found = [e for e in events if e["detected_t"] is not None]
+    return {
+        "faults_injected": len(events),
+        "faults_detected": len(found),
+        "faults_isolated": sum(
+            e["detected_joint"] == e.get("loaded_joint", e["joint"]) for e in found
+        ),
+        "fault_delay_max": max((e["delay"] for e in found), default=None),
+        "false_alarms": faults["false_alarms"],
+    }
+
+
+def _fault_warnings(faults: dict[str, Any]) -> list[str]:
+    out = [
+        f"detection: the {e['kind']} fault at t = {e['t']:.3f} s was not detected"
+        for e in faults["events"] if e["detected_t"] is None
+    ]  # fmt: skip
+    if faults["false_alarms"]:
+        first = faults["false_alarm_detections"][0]
+        out.append(
+            f"detection: {faults['false_alarms']} false alarm(s), the first a {first['kind']} on "
+            f"{first['joint_name']} at t = {first['t']:.3f} s (raise detection.factor or give "
+            "detection.threshold)"
+        )
+    return out
 
 
 def _missing_metrics(setup: Setup, result: SimulationResult) -> list[str]:

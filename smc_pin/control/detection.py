@@ -33,6 +33,25 @@ from smc_pin.dynamics.interface import Array
 
 DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
 DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
+#: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
+ACTUATOR_FIT = 0.95
+#: the gains an actuator fault can have: outside, the residual is something else
+ACTUATOR_GAINS = (0.1, 1.5)
+#: an actuator fault's joint carries this many times any other joint's share of its threshold
+DOMINANCE = 3.0
+#: kg the identified mass must have moved for a residual along the payload column to be a payload
+PAYLOAD_MIN = 0.1
+#: s after a detection's onset over which a more distal joint crossing moves its isolation
+ISOLATION = 0.01
+#: s between refinements of an accommodated actuator's gain, and the largest correction
+REFIT, REFIT_STEP = 0.2, 1.25
+#: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
+HALVES_AGREE = 0.5
+#: a residual this many times its peak before the accommodation undoes it
+WORSE = 1.5
+#: s after a detection clears during which a new crossing is the same fault's tail (or the
+#: identifier settling back after it): the detection re-opens instead of a new one
+REFRACTORY = 0.3
 
 
 @dataclass
@@ -74,15 +93,19 @@ class FaultDetector:
         factor: the margin over the warm-up floor.
         min_threshold: N·m, the smallest threshold learnt.
         hysteresis: a detection clears when every residual is below this share of its threshold.
-        persist: s a single-joint residual must last to be an actuator fault.
+        persist: s a residual must last, dominated by one joint and proportional to its torque,
+            to be an actuator fault (a collision is over sooner).
         alignment: |cos| between r and the payload column above which a detection is a payload.
+        residual_lag: the residual's first-order factor per sample (1 − e^{−K_O T}): the torque
+            is lagged the same way before it is compared with r (r of an actuator fault is the
+            lagged (g − 1) u).
     """
 
     def __init__(
         self, *, joint_names: Sequence[str], period: float,
         threshold: float | Sequence[float] | None = None, warmup: tuple[float, float] = (0.5, 1.5),
         factor: float = 4.0, min_threshold: float = 0.05, hysteresis: float = 0.5,
-        persist: float = 0.1, alignment: float = 0.9,
+        persist: float = 0.03, alignment: float = 0.9, residual_lag: float = 1.0,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -101,6 +124,10 @@ class FaultDetector:
         self.factor, self.min_threshold = float(factor), float(min_threshold)
         self.hysteresis, self.alignment = float(hysteresis), float(alignment)
         self.persist_samples = max(1, int(round(persist / period)))
+        self.isolation_samples = max(1, int(round(ISOLATION / period)))
+        if not 0 < residual_lag <= 1:
+            raise ValueError(f"residual_lag must be in (0, 1], got {residual_lag}")
+        self.residual_lag = float(residual_lag)
         self.reset()
 
     def reset(self) -> None:
@@ -108,20 +135,35 @@ class FaultDetector:
         self.threshold: Array | None = None if self.given is None else self.given.copy()
         self._floor = np.zeros(self.n)
         self.active: Detection | None = None
+        self._quiet_until = -math.inf
+        self._m_hat = self._m_before = 0.0
+        self._last: Detection | None = None
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
-        self._ru = np.zeros(self.n)  # Σ r_j u_j and Σ u_j² while a detection lasts
+        self._ru = np.zeros(self.n)  # Σ r_j u_j, Σ u_j², Σ r_j² while a detection lasts
         self._uu = np.zeros(self.n)
+        self._rr = np.zeros(self.n)
+        self._half = (np.zeros(self.n), np.zeros(self.n))
+        self._half_peak = np.zeros(self.n)
+        self._u_on = np.zeros(self.n)  # the torque lagged as r is, from the detection's onset
 
     @property
     def armed(self) -> bool:
         """Whether thresholds are set (after the warm-up, or given)."""
         return self.threshold is not None
 
-    def step(self, t: float, r: Array, u: Array, phi_m: Array | None = None) -> Detection | None:
-        """One sample of the residual ``r``, the torque ``u`` it was measured under and the
-        payload column ``phi_m``; returns a detection that starts now, if any (the active one
-        is updated in place and closed when the residuals clear)."""
+    def step(
+        self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0
+    ) -> Detection | None:
+        """One sample of the residual ``r``, the torque ``u`` it was measured under, the
+        payload column ``phi_m`` and the identified payload mass ``m_hat``; returns a detection
+        that starts now, if any (the active one is updated in place and closed when the
+        residuals clear).
+
+        A residual along the payload column is a payload change when the identified mass has
+        moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
+        downward force near the tool): a collision."""
+        self._m_hat = m_hat
         threshold = self.threshold
         if threshold is None:
             start, end = self.warmup
@@ -138,40 +180,126 @@ class FaultDetector:
         above = ratio > 1.0
         if not above.any():
             return None
+        last = self._last
+        if last is not None and t < self._quiet_until and last.kind != "sensor":
+            last.end_t = None  # the same fault's tail crossing again: one detection
+            self.active = last
+            return None
         joint = int(np.flatnonzero(above)[-1])  # the most distal joint above threshold
         kind = "payload" if self._along(r, phi_m) else "collision"
+        if kind == "payload" and t < self._quiet_until:
+            return None  # the identifier re-converging after a fault, not a new payload
+
         self.active = Detection(
             t=t, kind=kind, joint=None if kind == "payload" else joint,
             joint_name=None if kind == "payload" else self.joint_names[joint],
             magnitude=float(abs(r[joint])),
         )  # fmt: skip
+        self._last = self.active
+        self._m_before = self._m_hat
         self._peak = np.abs(r).copy()
         self._run = 1
-        self._ru, self._uu = r * u, u * u
+        self._u_on = self.residual_lag * u
+        u_on = self._u_on
+        self._ru, self._uu, self._rr = r * u_on, u_on * u_on, r * r
         return self.active
 
     def _continue(self, t: float, r: Array, u: Array, ratio: Array, d: Detection) -> None:
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
+        # r of a gain fault starting now is (g − 1) u through the residual's lag: so is u_on
+        u = self._u_on = self._u_on + self.residual_lag * (u - self._u_on)
         self._ru = self._ru + r * u
         self._uu = self._uu + u * u
+        self._rr = self._rr + r * r
         if d.kind == "collision" and d.joint is not None:
+            above = np.flatnonzero(ratio > 1.0)
+            if self._run <= self.isolation_samples and above.size and above[-1] > d.joint:
+                # a more distal joint crossed as the contact builds up: the link is further out
+                # (later, the loop's own response spreads residual over the arm)
+                d.joint = int(above[-1])
+                d.joint_name = self.joint_names[d.joint]
             d.magnitude = float(self._peak[d.joint])
-            above = ratio > 1.0
-            single = int(above.sum()) == 1 and bool(above[d.joint])
-            if self._run >= self.persist_samples and single and self._uu[d.joint] > 0:
-                # persistent on one joint: proportional to its own torque?
-                j = d.joint
-                g = 1.0 + self._ru[j] / self._uu[j]
-                predicted = (g - 1.0) * u[j]
-                if abs(r[j] - predicted) < 0.5 * max(abs(r[j]), 1e-12):
-                    d.kind, d.magnitude = "actuator", float(g)
-        elif d.kind == "actuator" and d.joint is not None:
-            j = d.joint
-            d.magnitude = float(1.0 + self._ru[j] / self._uu[j]) if self._uu[j] > 0 else 1.0
+            if self._run == self.persist_samples // 2:
+                self._half = (self._ru.copy(), self._uu.copy())
+                self._half_peak = self._peak.copy()
+            if self._run == self.persist_samples:  # once: a collision lasts longer than this
+                self._classify_actuator(d, ratio)
         if np.all(ratio < self.hysteresis):
             d.end_t = t
             self.active = None
+            self._quiet_until = t + REFRACTORY
+            if d.kind == "payload":
+                change = self._m_hat - self._m_before
+                if abs(change) < PAYLOAD_MIN:  # the mass came back: a transient push
+                    j = (
+                        int(np.argmax(self._peak / self.threshold))
+                        if self.threshold is not None
+                        else 0
+                    )
+                    d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+                    d.magnitude = float(self._peak[j])
+                else:
+                    d.magnitude = float(change)
+
+    def actuator_refit(self) -> float | None:
+        """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
+        last call (g' = 1 + Σ r_j u_j / Σ u_j² of the torque the controller now believes acts),
+        for the controller to fold into its accommodation; None in between, or when the window
+        is not explained by a gain (R² below ``ACTUATOR_FIT``) or asks for more than a
+        ``REFIT_STEP`` correction (the loop's own transient after the accommodation)."""
+        d = self.active
+        if d is None or d.kind != "actuator" or d.joint is None:
+            return None
+        if self._run < max(self.persist_samples, int(round(REFIT / self.period))):
+            return None
+        j = d.joint
+        uu, rr, ru = self._uu[j], self._rr[j], self._ru[j]
+        if self._peak[j] > WORSE * d.details.get("peak", math.inf):
+            d.details["worse"] = True  # the accommodation made it worse: not an actuator
+            return None
+        self._run, self._ru = 0, np.zeros(self.n)
+        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
+        self._peak = np.zeros(self.n)
+        self._u_on = np.zeros(self.n)  # the accommodation changed the gain: a new step
+        if uu <= 0 or rr <= 0 or ru * ru / (uu * rr) < ACTUATOR_FIT:
+            return None
+        g = 1.0 + ru / uu
+        return float(min(max(g, 1.0 / REFIT_STEP), REFIT_STEP))
+
+    def _classify_actuator(self, d: Detection, ratio: Array) -> None:
+        """A detection that lasted ``persist`` is an actuator fault of joint j when j dominates
+        it (its residual the largest share of its threshold) and r_j is (g − 1) u_j: the
+        least-squares g explains r_j to ``1 − ACTUATOR_FIT`` of its energy."""
+        assert self.threshold is not None
+        # who dominates early: later the loop's own response spreads a fault over the arm
+        share = self._half_peak / self.threshold
+        j = int(np.argmax(share))
+        others = np.delete(share, j)
+        if others.size and share[j] < DOMINANCE * others.max():
+            return  # several joints loaded: a force on a link, not one actuator
+        if self._uu[j] <= 0 or self._rr[j] <= 0 or ratio[j] < 1.0:
+            return
+        explained = self._ru[j] ** 2 / (self._uu[j] * self._rr[j])  # the fit's R² (cos²)
+        g = 1.0 + self._ru[j] / self._uu[j]
+        if explained < ACTUATOR_FIT or not ACTUATOR_GAINS[0] <= g <= ACTUATOR_GAINS[1]:
+            return
+        # (g − 1) the same over both halves of the window: a loss of gain is there from its
+        # start, a contact's force grows from zero whatever the torque
+        ru1, uu1 = self._half[0][j], self._half[1][j]
+        ru2, uu2 = self._ru[j] - ru1, self._uu[j] - uu1
+        if uu1 <= 0 or uu2 <= 0:
+            return
+        c1, c2 = ru1 / uu1, ru2 / uu2
+        if c1 * c2 <= 0 or abs(c1 - c2) > HALVES_AGREE * max(abs(c1), abs(c2)):
+            return
+        d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
+        d.magnitude = float(g)
+        d.details["peak"] = float(self._peak[j])
+        self._run, self._ru = 0, np.zeros(self.n)
+        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
+        self._peak = np.zeros(self.n)
+        self._u_on = np.zeros(self.n)  # the accommodation changed the gain: a new step
 
     def _along(self, r: Array, phi_m: Array | None) -> bool:
         if phi_m is None:

@@ -27,7 +27,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal, get_args
 
 import numpy as np
 
@@ -621,20 +621,37 @@ class ObserverController:
         is accommodated as soon as it is classified (its gain divides the joint's command)."""
         detector = self.detector
         assert detector is not None and self.residual is not None
-        new = detector.step(t, r, u_prev, self.residual.regression.phi_m)
+        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, float(self.p_hat[0]))
         if new is not None:
             self._detected(new)
             self._react(new.kind, self.observer.q_hat)
             return
         active = detector.active
-        if active is None or active.kind != "actuator" or active.details.get("accommodated"):
+        if active is None or active.kind != "actuator" or active.joint is None:
             return
-        active.details["accommodated"] = True
-        self._react("actuator", self.observer.q_hat)
-        if self.accommodate and active.joint is not None:
+        if not active.details.get("accommodated"):
+            active.details["accommodated"] = True
+            self._react("actuator", self.observer.q_hat)
+            g = active.magnitude
+        else:  # refined while the residual says part of the loss is still there
+            refit = detector.actuator_refit()
+            if active.details.get("worse"):  # not an actuator after all: undo, a collision
+                if self._gain is not None:
+                    self._gain[active.joint] /= active.details.get("applied", 1.0)
+                active.kind, active.magnitude = "collision", active.details["peak"]
+                detector.active = active
+                return
+            if refit is None:
+                return
+            g = refit
+        if self.accommodate:
             gain = self._gain if self._gain is not None else np.ones(self.n)
-            gain[active.joint] *= min(max(active.magnitude, 0.1), 1.0)
+            before = gain[active.joint]
+            gain[active.joint] = min(max(before * g, 0.1), 1.0)
             self._gain, self._special = gain, True
+            applied = active.details.get("applied", 1.0) * gain[active.joint] / before
+            active.details["applied"] = applied
+            active.magnitude = float(gain[active.joint])  # the actuator's gain, identified
 
     # -- the identification paths (one chosen at construction: _choose_path) -----------------
     def _choose_path(self) -> Callable[[Array, Array, Array, Array, int], None]:
@@ -748,7 +765,9 @@ def _torque_limit(torque_limit: GainLike, n: int) -> Array:
     return out
 
 
-REACTIONS = ("none", "hold", "compliant", "stop")
+#: what the controller does on a detection
+Reaction = Literal["none", "hold", "compliant", "stop"]
+REACTIONS: tuple[str, ...] = get_args(Reaction)
 
 
 def _reactions(given: Mapping[str, str] | None) -> dict[str, str]:

@@ -25,8 +25,14 @@ from smc_pin.setup.control import build_events, build_observer_controller, param
 from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 from smc_pin.setup.plants import build_plant
 from smc_pin.setup.robot import build_models, build_robot, resolved_package_dirs, resolved_urdf
-from smc_pin.setup.scenario import _check_signals, build_reference, build_scenario
+from smc_pin.setup.scenario import (
+    _check_signals,
+    build_faults,
+    build_reference,
+    build_scenario,
+)
 from smc_pin.setup.schema import Config
+from smc_pin.sim.faults import FaultInjector
 from smc_pin.sim.plants import Plant, Scenario
 from smc_pin.sim.references import Reference
 from smc_pin.sim.simulation import ClosedLoop, LoopSettings
@@ -46,6 +52,8 @@ class Setup:
     #: the payload-change detector, run by the simulation on the logged estimate (a robot's
     #: loop runs it on-line in the ObserverController: observer_controller_from_config)
     events: PayloadChangeDetector | None
+    #: the faults injected on the plant side (``plant.faults``), None for none
+    faults: FaultInjector | None
     settings: LoopSettings
     q0: Array
     dq0: Array
@@ -62,7 +70,7 @@ class Setup:
         """The run's closed loop (controller and plant reset, its log preallocated), ready to
         ``run`` or to step by hand."""
         return ClosedLoop(self.controller, self.plant, self.settings, self.q0, self.dq0,
-                          events=self.events)  # fmt: skip
+                          events=self.events, faults=self.faults)  # fmt: skip
 
 
 # -- the whole run -----------------------------------------------------------------------------
@@ -143,6 +151,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     return Setup(
         config=cfg, robot=robot, controller_model=parts.model, scenario=parts.scenario,
         reference=reference, controller=controller, plant=plant, events=build_events(cfg),
+        faults=build_faults(cfg, robot),
         settings=settings, q0=q0, dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
         notes=list(robot.notes),
     )  # fmt: skip

@@ -25,6 +25,7 @@ from smc_pin.control import (
     TanhSMC,
 )
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
+from smc_pin.control.detection import FaultDetector
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
@@ -182,7 +183,7 @@ def build_residual(
     whenever the momentum identifier computes its regression anyway."""
     cfg = parts.cfg
     shared = identifier.regression if isinstance(identifier, MomentumIdentifier) else None
-    if not cfg.controller.residual_compensation and shared is None:
+    if not (cfg.controller.residual_compensation or cfg.detection.enabled) and shared is None:
         return None, []
     gain, T = cfg.identifier.residual_gain, cfg.sim.control_dt
     if cfg.controller.residual_compensation and gain * T > 1.0:
@@ -225,6 +226,23 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
         f"on joint {names[j]!r}; the observer fed with its own estimate is a "
         "third-order loop that is stable only for tau > 1/gamma1 (expect chattering)"
     ]
+
+
+def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
+    """The fault detector on the momentum residual (``detection``), None when off."""
+    dc = cfg.detection
+    if not dc.enabled:
+        return None
+    return _guard(
+        "detection",
+        lambda: FaultDetector(
+            joint_names=model.joint_names, period=cfg.sim.control_dt,
+            threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
+            min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
+            alignment=dc.alignment,
+            residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
+        ),
+    )  # fmt: skip
 
 
 def build_events(cfg: Config) -> PayloadChangeDetector | None:
@@ -276,6 +294,10 @@ def build_observer_controller(
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
             observer_start=start, p0=parts.p0, residual=residual,
             compensate_residual=cfg.controller.residual_compensation,
+            detector=build_detector(cfg, model), reactions=cfg.detection.reaction.model_dump(),
+            accommodate=cfg.detection.accommodate,
+            max_bad_samples=cfg.detection.max_bad_samples,
+            max_missed_samples=cfg.detection.max_missed_samples,
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings

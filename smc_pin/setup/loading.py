@@ -38,17 +38,24 @@ def _format_validation_error(exc: ValidationError, source: str) -> str:
     return "\n".join(_dedupe(lines))
 
 
+_FAULT_KINDS = {"collision", "actuator", "sensor"}
 _UNION_TAGS = {"float", "str", "int", "bool", "list", "none", "dict"}
 
 
 def _format_loc(loc: tuple[Any, ...]) -> str:
     """``('controller', 'lambda_', 'list[float]', 1)`` -> ``controller.lambda[1]``."""
     out = ""
+    after_index = False
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
+            after_index = True
             continue
         text = str(part)
+        if after_index and text in _FAULT_KINDS:  # a discriminated union's tag
+            after_index = False
+            continue
+        after_index = False
         if text in _UNION_TAGS or "[" in text or "-" in text or text.startswith("function-"):
             continue
         text = "lambda" if text == "lambda_" else text

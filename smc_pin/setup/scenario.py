@@ -7,9 +7,14 @@ import numpy as np
 
 from smc_pin.control.gains import disturbance_map
 from smc_pin.dynamics.robot import RobotModel
-from smc_pin.errors import ConfigError
+from smc_pin.errors import ConfigError, suggest
 from smc_pin.setup.common import _guard, _vector
-from smc_pin.setup.schema import Config
+from smc_pin.setup.schema import (
+    ActuatorFaultConfig,
+    CollisionFaultConfig,
+    Config,
+)
+from smc_pin.sim.faults import ActuatorFault, CollisionFault, Fault, FaultInjector, SensorFault
 from smc_pin.sim.plants import Scenario
 from smc_pin.sim.references import (
     ExpressionReference,
@@ -101,3 +106,37 @@ def _check_signals(cfg: Config, scenario: Scenario, reference: Reference) -> Non
     if np.any(m < 0):
         k = int(np.argmax(m < 0))
         raise ConfigError(f"plant.payload_mass: negative ({m[k]:.4g} kg) at t = {t[k]:.4g} s")
+
+
+def build_faults(cfg: Config, robot: RobotModel) -> FaultInjector | None:
+    """The injected faults (``plant.faults``), their joints and frames checked; None for none."""
+    if not cfg.plant.faults:
+        return None
+    names = robot.joint_names
+    faults: list[Fault] = []
+    for i, fc in enumerate(cfg.plant.faults):
+        key = f"plant.faults[{i}]"
+        if fc.t >= cfg.sim.duration:
+            raise ConfigError(
+                f"{key}.t: {fc.t:g} s is not before sim.duration = {cfg.sim.duration:g} s"
+            )
+        if isinstance(fc, CollisionFaultConfig):
+            if not robot.model.existFrame(fc.frame):
+                raise ConfigError(
+                    f"{key}.frame: robot {robot.name!r} has no frame {fc.frame!r}."
+                    f"{suggest(fc.frame, robot.frame_names)}"
+                )
+            force, point = tuple(fc.force), tuple(fc.point)
+            faults.append(CollisionFault(fc.t, fc.duration, fc.frame, force, point))  # type: ignore[arg-type]
+            continue
+        if fc.joint not in names:
+            raise ConfigError(
+                f"{key}.joint: robot {robot.name!r} has no joint {fc.joint!r} (joints: "
+                f"{', '.join(names)}).{suggest(fc.joint, names)}"
+            )
+        j = names.index(fc.joint)
+        if isinstance(fc, ActuatorFaultConfig):
+            faults.append(ActuatorFault(fc.t, j, fc.gain, fc.bias, fc.locked, fc.duration))
+        else:
+            faults.append(SensorFault(fc.t, j, fc.mode, fc.value, fc.duration))
+    return FaultInjector(faults, robot)

@@ -16,6 +16,7 @@ from pydantic import (
 )
 
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS
+from smc_pin.control.observer_controller import Reaction
 from smc_pin.control.velocity import VelocitySource
 from smc_pin.registry import Registry
 from smc_pin.sim.plants import PLANTS
@@ -181,6 +182,61 @@ class MuJoCoConfig(_Section):
     """Whether the URDF's position limits act as joint stops."""
 
 
+class CollisionFaultConfig(_Section):
+    """A collision: a force at a frame, a half-sine over ``duration``."""
+
+    kind: Literal["collision"]
+    t: float = Field(ge=0)
+    """s, the contact's start."""
+    duration: float = Field(gt=0, le=60)
+    """s, the length of the half-sine."""
+    frame: str
+    """The frame the force acts at (its origin, or ``point`` in it)."""
+    force: list[float] = Field(min_length=3, max_length=3)
+    """N, the peak force in the world frame."""
+    point: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
+    """m, where the force acts, in the frame's coordinates."""
+
+
+class ActuatorFaultConfig(_Section):
+    """An actuator delivering ``gain`` times its command plus ``bias``, or locked."""
+
+    kind: Literal["actuator"]
+    t: float = Field(ge=0)
+    """s, the fault's start."""
+    joint: str
+    """The joint, by name."""
+    gain: float = Field(1.0, ge=0, le=10)
+    """The share of the command the actuator delivers (0.5: half its torque)."""
+    bias: float = 0.0
+    """N·m, a constant torque added."""
+    locked: bool = False
+    """The joint's brake holds it where it is (the command has no effect)."""
+    duration: float | None = Field(None, gt=0)
+    """s, how long it lasts (null: to the end)."""
+
+
+class SensorFaultConfig(_Section):
+    """A joint's measurement gone wrong."""
+
+    kind: Literal["sensor"]
+    t: float = Field(ge=0)
+    """s, the fault's start."""
+    joint: str
+    """The joint, by name."""
+    mode: Literal["nan", "freeze", "offset"] = "nan"
+    """``nan`` (no value), ``freeze`` (held at its value at t) or ``offset`` (plus ``value``)."""
+    value: float = 0.0
+    """rad, the offset of ``mode: offset``."""
+    duration: float | None = Field(None, gt=0)
+    """s, how long it lasts (null: to the end)."""
+
+
+FaultConfig = Annotated[
+    CollisionFaultConfig | ActuatorFaultConfig | SensorFaultConfig, Field(discriminator="kind")
+]
+
+
 class PlantConfig(_Section):
     engine: _registered(PLANTS) = "pinocchio"  # type: ignore[valid-type]
     """The simulated robot: `pinocchio` (RK4 on the rigid-body model) or `mujoco` (the URDF compiled
@@ -200,6 +256,9 @@ class PlantConfig(_Section):
     q0: Gain | None = None  # None: start on the reference, y_r(0)
     dq0: Gain = 0.0
     """rad/s, the initial velocity."""
+    faults: list[FaultConfig] = Field(default_factory=list)
+    """Faults of the arm, its actuators and its sensors, injected on the plant side (each with
+    its ``kind``: collision, actuator, sensor)."""
 
 
 class SinusoidConfig(_Section):
@@ -410,6 +469,49 @@ class MetricsConfig(_Section):
     """s, metrics are measured over t ≥ after (past the transient)."""
 
 
+class ReactionConfig(_Section):
+    """What the controller does on a detection, per kind."""
+
+    collision: Reaction = "none"
+    """On a collision: ``none``, ``hold`` (the reference frozen where the arm is), ``compliant``
+    (gravity and payload compensation only) or ``stop`` (zero torque; the run ends, results
+    written)."""
+    payload: Reaction = "none"
+    """On a payload change (the identifier follows it in any case)."""
+    actuator: Reaction = "none"
+    """On an actuator fault (its gain is accommodated in any case, see ``accommodate``)."""
+    sensor: Reaction = "hold"
+    """After ``max_bad_samples`` non-finite measurements in a row, or a frozen or jumping one."""
+
+
+class DetectionConfig(_Section):
+    """Fault detection on the momentum residual, and the loop's tolerance of a real robot."""
+
+    enabled: bool = False
+    """Detect collisions, payload changes and actuator faults (builds the momentum residual)."""
+    threshold: PositiveGain | None = None
+    """N·m per joint; null: ``factor`` times the residual's floor over ``warmup``."""
+    warmup: list[float] = Field(default_factory=lambda: [0.5, 1.5], min_length=2, max_length=2)
+    """s, [start, end] of the fault-free window the thresholds are learnt over."""
+    factor: float = Field(4.0, gt=1, le=1000)
+    """The threshold's margin over the warm-up floor."""
+    min_threshold: float = Field(0.05, ge=0)
+    """N·m, the smallest threshold learnt."""
+    hysteresis: float = Field(0.5, gt=0, le=1)
+    """A detection clears when every residual is below this share of its threshold."""
+    persist: float = Field(0.03, gt=0, le=10)
+    """s a single-joint residual proportional to its torque must last to be an actuator fault."""
+    alignment: float = Field(0.9, gt=0, le=1)
+    """|cos| between the residual and the payload column above which it is a payload change."""
+    reaction: ReactionConfig = Field(default_factory=ReactionConfig)
+    accommodate: bool = True
+    """Compensate an actuator's identified gain, within the torque limits."""
+    max_bad_samples: int = Field(10, ge=0, le=100000)
+    """Non-finite measurements in a row ridden through before the sensor reaction."""
+    max_missed_samples: int = Field(5, ge=0, le=100000)
+    """Missed samples (a late call) bridged by the observer; a longer gap is an error."""
+
+
 class Config(_Section):
     """A whole run. ``path`` is where it was read from (relative paths resolve against it)."""
 
@@ -426,6 +528,7 @@ class Config(_Section):
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     viz: VizConfig = Field(default_factory=VizConfig)
     calibration: CalibrationConfig = Field(default_factory=CalibrationConfig)
+    detection: DetectionConfig = Field(default_factory=DetectionConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain data (aliases, e.g. ``lambda``, as in YAML)."""

@@ -28,6 +28,7 @@ import numpy as np
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.observer_controller import ObserverController
 from smc_pin.dynamics.interface import Array
+from smc_pin.sim.faults import FaultInjector
 from smc_pin.sim.plants import Plant
 from smc_pin.sim.sensors import DelayLine, PositionSensor
 
@@ -53,6 +54,8 @@ class SimulationResult:
     diverged: bool = False
     reason: str = ""
     interrupted: bool = False
+    #: the controller's reaction ``stop`` ended the run
+    stopped: bool = False
     loop_wall_time_s: float = 0.0
 
 
@@ -74,6 +77,7 @@ class ClosedLoop:
         q0: Array,
         dq0: Array,
         events: PayloadChangeDetector | None = None,
+        faults: FaultInjector | None = None,
     ) -> None:
         if abs(controller.period - settings.control_dt) > 1e-12 * settings.control_dt:
             raise ValueError(
@@ -89,6 +93,9 @@ class ClosedLoop:
         if events is not None and controller.events is not None:
             raise ValueError("events: the controller detects payload changes on-line already")
         self.events = events  # run on the logged estimate after the loop
+        self.faults = faults
+        if faults is not None:
+            faults.reset()
         T = self.T = settings.control_dt
         N = self.N = int(round(settings.duration / T))
         n = plant.nv
@@ -132,7 +139,9 @@ class ClosedLoop:
             self.log["residual"] = np.full((N, n), np.nan)
         if controller.events is not None or events is not None:
             self.log["payload_event"] = np.zeros(N, dtype=bool)  # True where one was detected
-        if self.sensor is not None or controller.velocity_source != "observer":
+        if faults is not None:
+            self.log["tau_ext"] = np.zeros((N, n))  # the true external joint torque
+        if self.sensor is not None or controller.velocity_source != "observer" or faults:
             self.log["q_meas"] = np.full((N, n), np.nan)
             self.log["dq_used"] = np.full((N, n), np.nan)
         log = self.log
@@ -143,7 +152,10 @@ class ClosedLoop:
             log.get("q_meas"), log.get("dq_used"), log.get("residual"), log.get("payload_event"),
             log["well_conditioned"],
         )  # fmt: skip
-        self._plain = self.sensor is None and not self.measured_velocity and self.delay is None
+        self._plain = (
+            self.sensor is None and not self.measured_velocity and self.delay is None
+            and faults is None
+        )  # fmt: skip
 
     @property
     def bytes_per_step(self) -> int:
@@ -166,21 +178,25 @@ class ClosedLoop:
             u = oc.update(k * self.T, q)
         else:
             q = q_true if self.sensor is None else self.sensor.measure(q_true)
+            faults, t = self.faults, k * self.T
+            if faults is not None:
+                q = faults.measure(t, q)
             delayed = self.delay.next if self.delay is not None else None
             u = oc.update(
-                k * self.T,
-                q,
-                velocity=v_true if self.measured_velocity else None,
-                applied_torque=delayed,
+                t, q, velocity=v_true if self.measured_velocity else None, applied_torque=delayed
             )
             if self.delay is not None:
                 u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
+            if faults is not None:
+                u_log[k], u_cmd_log[k] = u, oc.u_cmd
+                u, self.log["tau_ext"][k] = faults.actuate(t, u, q_true)
         q_meas_log, dq_used_log, residual_log, event_log, conditioned_log = self._extra_rows
         if q_meas_log is not None:
             q_meas_log[k], dq_used_log[k] = q, oc.velocity
         controller = oc.controller
         eta_log[k], s_c_log[k] = controller.eta, controller.s_c
-        u_log[k], u_cmd_log[k] = u, oc.u_cmd
+        if self.faults is None:
+            u_log[k], u_cmd_log[k] = u, oc.u_cmd
         if residual_log is not None:
             residual_log[k] = oc.residual_torque
         if oc.event is not None:
@@ -192,6 +208,15 @@ class ClosedLoop:
     def advance_plant(self, k: int, u: Array) -> None:
         """Integrate the plant over [t_k, t_k + T] with the torque held."""
         self.plant.advance(u)
+        if self.faults is not None:
+            self._brakes(k)
+
+    def _brakes(self, k: int) -> None:
+        """Locked actuators: their joints held where the lock caught them."""
+        assert self.faults is not None
+        held = self.faults.locked((k + 1) * self.T, self.plant.q)
+        if held:
+            self.plant.hold_joints(held)
 
     def check(self, k: int, u_cmd: Array) -> str:
         """Why the state after sample k is unacceptable, or ``""``."""
@@ -226,9 +251,15 @@ class ClosedLoop:
                 self.check,
                 self.controller,
             )
+            brakes = self._brakes if self.faults is not None else None
             for k in range(self.N):
                 advance(control(k))  # advance_plant(k, ·) without its call
+                if brakes is not None:
+                    brakes(k)
                 result.steps = k + 1
+                if oc.stopped:  # the reaction "stop": the run ends here, cleanly
+                    result.stopped = True
+                    break
                 reason = check(k, oc.u_cmd)
                 if reason:
                     result.diverged, result.reason = True, reason

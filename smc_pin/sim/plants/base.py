@@ -90,5 +90,9 @@ class Plant(ABC):
         """Set the state at ``t0``."""
 
     @abstractmethod
+    def hold_joints(self, positions: dict[int, float]) -> None:
+        """Hold joints where a brake holds them (index -> position), at rest."""
+
+    @abstractmethod
     def advance(self, u: Array) -> None:
         """Integrate over [t, t + period] with the torque ``u`` held; ``t`` moves on a period."""

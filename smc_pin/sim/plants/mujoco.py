@@ -207,6 +207,12 @@ class MuJoCoPlant(Plant):
         data.time = t0
         mujoco.mj_forward(model, data)
 
+    def hold_joints(self, positions: dict[int, float]) -> None:
+        data = self.data
+        for j, value in positions.items():
+            data.qpos[self._qpos[j]], data.qvel[self._dof[j]] = value, 0.0
+        mujoco.mj_forward(self.mj_model, data)
+
     def advance(self, u: Array) -> None:
         """``steps`` MuJoCo steps with ``qfrc_applied = u + B_d d(t)`` and m_p(t) at each."""
         model, data, n = self.mj_model, self.data, self.steps

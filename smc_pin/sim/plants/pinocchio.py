@@ -134,6 +134,12 @@ class PinocchioPlant(Plant):
         self.t0, self.k = float(t0), 0
         self._stages = StageSignals(self.scenario, self.h / 2, t0)
 
+    def hold_joints(self, positions: dict[int, float]) -> None:
+        q, v = self.q.copy(), self.v.copy()
+        for j, value in positions.items():
+            q[j], v[j] = value, 0.0
+        self.q, self.v = q, v
+
     def advance(self, u: Array) -> None:
         """Integrate over [t_k, t_k + T] with the torque held (RK4, ``substeps``)."""
         sub = self.substeps

@@ -1,0 +1,279 @@
+"""Faults injected on the plant side: what the simulated arm, its actuators and its sensors do
+that the controller is not told.
+
+- :class:`CollisionFault`: a force (N, world frame) at a frame's origin or at a point in it, a
+  half-sine over ``duration``; it acts on the joints as Jᵀ F (J the point's linear Jacobian);
+- :class:`ActuatorFault`: from ``t`` (for ``duration``, or for good) joint ``joint`` delivers
+  ``gain`` times its command plus ``bias`` (N·m), or is ``locked`` (its brake holds it where it is:
+  the plant's joint is held, a kinematic approximation of the brake's torque);
+- :class:`SensorFault`: joint ``joint``'s measurement is ``nan``, ``freeze`` (held at its value at
+  ``t``) or ``offset`` (plus ``value`` rad), for ``duration`` or for good.
+
+:class:`FaultInjector` applies them in the simulated loop: :meth:`~FaultInjector.measure` on the
+measurement, :meth:`~FaultInjector.actuate` on the torque, and gives the true external joint
+torque (the collision's Jᵀ F, logged as ``tau_ext``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.robot import RobotModel
+
+
+@dataclass(frozen=True)
+class CollisionFault:
+    t: float
+    duration: float
+    frame: str
+    force: tuple[float, float, float]
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    kind: str = "collision"
+
+    def active(self, t: float) -> bool:
+        return self.t <= t < self.t + self.duration
+
+    def scale(self, t: float) -> float:
+        """The half-sine's value at ``t`` (0 outside the contact)."""
+        return math.sin(math.pi * (t - self.t) / self.duration) if self.active(t) else 0.0
+
+
+@dataclass(frozen=True)
+class ActuatorFault:
+    t: float
+    joint: int
+    gain: float = 1.0
+    bias: float = 0.0
+    locked: bool = False
+    duration: float | None = None
+    kind: str = "actuator"
+
+    def active(self, t: float) -> bool:
+        return self.t <= t and (self.duration is None or t < self.t + self.duration)
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    t: float
+    joint: int
+    mode: str = "nan"
+    value: float = 0.0
+    duration: float | None = None
+    kind: str = "sensor"
+
+    def active(self, t: float) -> bool:
+        return self.t <= t and (self.duration is None or t < self.t + self.duration)
+
+
+Fault = CollisionFault | ActuatorFault | SensorFault
+SENSOR_MODES = ("nan", "freeze", "offset")
+
+
+class FaultInjector:
+    """The faults of a run, applied sample by sample (each a pure function of t and the state,
+    apart from a frozen sensor's held value).
+
+    Args:
+        faults: the faults, any order.
+        robot: the robot (its kinematics give a collision's Jacobian; its joint order is the
+            faults' joint indices).
+    """
+
+    def __init__(self, faults: Sequence[Fault], robot: RobotModel) -> None:
+        self.faults = list(faults)
+        self.robot = robot
+        self.n = robot.nv
+        for f in self.faults:
+            if isinstance(f, SensorFault) and f.mode not in SENSOR_MODES:
+                raise ValueError(f"sensor fault mode {f.mode!r}: allowed {', '.join(SENSOR_MODES)}")
+            if isinstance(f, CollisionFault) and not f.duration > 0:
+                raise ValueError("collision duration must be positive")
+            if isinstance(f, CollisionFault) and not robot.model.existFrame(f.frame):
+                raise ValueError(f"collision frame {f.frame!r}: the robot has no such frame")
+        self._model = pin.Model(robot.model)  # kinematics only: a copy, its inertias untouched
+        self._data = self._model.createData()
+        self.reset()
+        self.collisions = [f for f in self.faults if isinstance(f, CollisionFault)]
+        self.actuators = [f for f in self.faults if isinstance(f, ActuatorFault)]
+        self.sensors = [f for f in self.faults if isinstance(f, SensorFault)]
+
+    def link_joints(self) -> dict[str, str]:
+        """Each collision frame's link joint: the frame's parent joint, by name (a frame on a
+        link fixed to the base has none)."""
+        model = self.robot.model
+        out = {}
+        for f in self.collisions:
+            parent = model.frames[model.getFrameId(f.frame)].parentJoint
+            if parent > 0:
+                out[f.frame] = model.names[parent]
+        return out
+
+    def reset(self) -> None:
+        self._frozen: dict[int, float] = {}
+        self._locks: dict[int, float] = {}
+
+    def external_torque(self, t: float, q: Array) -> Array:
+        """The collisions' joint torque Jᵀ F at the state q (N·m)."""
+        tau = np.zeros(self.n)
+        active = [f for f in self.collisions if f.active(t)]
+        if not active:
+            return tau
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for f in active:
+            fid = model.getFrameId(f.frame)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            force = f.scale(t) * np.asarray(f.force, dtype=np.float64)
+            arm = data.oMf[fid].rotation @ np.asarray(f.point, dtype=np.float64)
+            # the point's linear Jacobian is J_lin − [arm]× J_ang:
+            # Jᵀ F = J_linᵀ F + J_angᵀ (arm × F)
+            tau += J[:3].T @ force + J[3:].T @ np.cross(arm, force)
+        return tau
+
+    def actuate(self, t: float, u: Array, q: Array) -> tuple[Array, Array]:
+        """(the torque the plant receives, the true external joint torque) for the command u."""
+        applied = np.array(u, dtype=np.float64)
+        for f in self.actuators:
+            if f.active(t):
+                applied[f.joint] = 0.0 if f.locked else f.gain * applied[f.joint] + f.bias
+        tau_ext = self.external_torque(t, q)
+        return applied + tau_ext, tau_ext
+
+    def locked(self, t: float, q: Array) -> dict[int, float]:
+        """The joints whose brake holds them now, and where (the position at the lock)."""
+        out = {}
+        for f in self.actuators:
+            if f.locked and f.active(t):
+                out[f.joint] = self._locks.setdefault(f.joint, float(q[f.joint]))
+            elif f.locked:
+                self._locks.pop(f.joint, None)
+        return out
+
+    def measure(self, t: float, q: Array) -> Array:
+        """The measurement of the true (or noisy) ``q`` under the sensor faults."""
+        if not self.sensors:
+            return q
+        out = np.array(q, dtype=np.float64)
+        for f in self.sensors:
+            if not f.active(t):
+                if f.mode == "freeze":
+                    self._frozen.pop(f.joint, None)
+                continue
+            if f.mode == "nan":
+                out[f.joint] = np.nan
+            elif f.mode == "offset":
+                out[f.joint] += f.value
+            else:  # freeze: the value at the fault's start, held
+                out[f.joint] = self._frozen.setdefault(f.joint, float(q[f.joint]))
+        return out
+
+
+#: s after an injected fault ends within which a detection still counts as its own
+MATCH_WINDOW = 0.5
+_MATCHES = {"collision": ("collision",), "actuator": ("actuator",), "sensor": ("sensor",)}
+
+
+def _end(f: Fault, t_end: float) -> float:
+    duration = getattr(f, "duration", None)
+    return t_end if duration is None else f.t + duration
+
+
+def fault_report(
+    faults: FaultInjector | None, detections: Sequence[Any], log: dict[str, Array],
+    joint_names: Sequence[str], thresholds: Sequence[float] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """``summary.json``'s ``faults``: one event per injected fault, with the detection that
+    matches it (the first of a compatible kind from its start to ``MATCH_WINDOW`` s after its end;
+    ``detected_*`` null when missed), and ``false_alarms``: the detections of kind collision,
+    actuator or sensor that match no injected fault (payload detections are the identifier's:
+    ``payload_events``).
+
+    A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
+    most distal joint it can load), its ``magnitude`` the peak of its true external torque
+    over the joints (N·m), to compare with the detection's (the residual's peak on the joint it
+    isolated), and its ``loaded_joint`` the most distal joint whose true external torque exceeds
+    that joint's detection threshold (10% of the peak without thresholds): what a residual can
+    isolate (a force along a joint's axis loads it with nothing); an actuator's magnitude is its
+    gain; a sensor's the number of samples it spoils (``mode: nan``) or its offset (rad).
+    """
+    t = log["t"]
+    t_end = float(t[-1]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0) if len(t) else 0.0
+    used: set[int] = set()
+    events = []
+    for f in sorted(faults.faults if faults is not None else [], key=lambda f: f.t):
+        truth = _truth(f, log, joint_names, t_end, faults.link_joints() if faults else None)
+        if isinstance(f, CollisionFault):
+            truth["loaded_joint"] = _loaded_joint(f, log, joint_names, thresholds)
+        event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
+        match = None
+        for i, d in enumerate(detections):
+            if i in used or d.kind not in _MATCHES[f.kind]:
+                continue
+            if f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
+                match = i
+                break
+        if match is None:
+            event.update(detected_t=None, detected_kind=None, detected_joint=None,
+                         magnitude_estimate=None, delay=None)  # fmt: skip
+        else:
+            used.add(match)
+            d = detections[match]
+            event.update(detected_t=d.t, detected_kind=d.kind, detected_joint=d.joint_name,
+                         magnitude_estimate=d.magnitude, delay=d.t - f.t)  # fmt: skip
+        events.append(event)
+    false = [d.as_dict() for i, d in enumerate(detections)
+             if i not in used and d.kind in ("collision", "actuator", "sensor")]  # fmt: skip
+    return {
+        "events": events,
+        "false_alarms": len(false),
+        "false_alarm_detections": false,
+        "detections": [d.as_dict() for d in detections],
+    }
+
+
+def _loaded_joint(
+    f: CollisionFault, log: dict[str, Array], joint_names: Sequence[str],
+    thresholds: Sequence[float] | None,
+) -> str | None:  # fmt: skip
+    t, tau = log["t"], log.get("tau_ext")
+    if tau is None or not len(t):
+        return None
+    window = (t >= f.t) & (t < f.t + f.duration)
+    if not window.any():
+        return None
+    peak = np.abs(tau[window]).max(axis=0)
+    level = np.asarray(thresholds) if thresholds is not None else 0.1 * peak.max()
+    loaded = np.flatnonzero(peak >= level) if peak.max() > 0 else np.zeros(0, dtype=int)
+    return joint_names[int(loaded[-1])] if loaded.size else None
+
+
+def _truth(
+    f: Fault, log: dict[str, Array], joint_names: Sequence[str], t_end: float,
+    link_joint: dict[str, str] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """The injected fault's joint (by name) and magnitude, from what it did."""
+    if isinstance(f, CollisionFault):
+        t, tau = log["t"], log.get("tau_ext")
+        joint = link_joint.get(f.frame) if link_joint else None
+        if tau is None or not len(t):
+            return {"joint": joint, "magnitude": None}
+        window = (t >= f.t) & (t < f.t + f.duration)
+        peak = float(np.abs(tau[window]).max()) if window.any() else 0.0
+        return {"joint": joint, "magnitude": peak}
+    if isinstance(f, ActuatorFault):
+        return {"joint": joint_names[f.joint], "magnitude": 0.0 if f.locked else f.gain}
+    assert isinstance(f, SensorFault)
+    if f.mode == "offset":
+        return {"joint": joint_names[f.joint], "magnitude": f.value}
+    t = log["t"]
+    period = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    samples = (min(_end(f, t_end), t_end) - f.t) / period
+    return {"joint": joint_names[f.joint], "magnitude": float(round(samples))}

@@ -1,0 +1,163 @@
+"""Faults injected on the plant side, detected on the controller side, reported."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from smc_pin import ConfigError, load_robot
+from smc_pin.apps.run import run
+from smc_pin.control.detection import FaultDetector
+from smc_pin.setup.build import load_setup
+from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, SensorFault
+
+from .conftest import REPO
+
+UR5_FAULTS = REPO / "configs" / "ur5_faults.yaml"
+
+
+def test_a_collision_acts_as_the_transposed_jacobian_of_its_point(rng):
+    robot = load_robot("ur5", payload_frame="tool0")
+    point = (0.03, -0.02, 0.1)
+    f = CollisionFault(t=0.0, duration=1.0, frame="wrist_1_link", force=(3.0, -4.0, 12.0),
+                       point=point)  # fmt: skip
+    injector = FaultInjector([f], robot)
+    q = rng.uniform(-1, 1, robot.nv)
+    tau = injector.external_torque(0.5, q)  # the half-sine's peak
+    # virtual work: τ · δq = F · δp for the point's displacement δp
+    model, data = pin.Model(robot.model), robot.model.createData()
+    fid = model.getFrameId("wrist_1_link")
+
+    def position(q):
+        pin.framesForwardKinematics(model, data, q)
+        return data.oMf[fid].act(np.array(point))
+
+    eps = 1e-7
+    for j in range(robot.nv):
+        dq = np.zeros(robot.nv)
+        dq[j] = eps
+        dp = (position(q + dq) - position(q - dq)) / (2 * eps)
+        assert tau[j] == pytest.approx(np.dot(f.force, dp), abs=1e-6)
+    assert np.all(injector.external_torque(1.0, q) == 0.0)  # over after its duration
+
+
+def test_actuator_and_sensor_faults_change_what_they_say():
+    robot = load_robot("ur5", payload_frame="tool0")
+    injector = FaultInjector([
+        ActuatorFault(t=1.0, joint=2, gain=0.5, bias=1.0),
+        ActuatorFault(t=1.0, joint=4, locked=True),
+        SensorFault(t=1.0, joint=0, mode="nan", duration=0.5),
+        SensorFault(t=1.0, joint=1, mode="freeze"),
+        SensorFault(t=1.0, joint=3, mode="offset", value=0.01),
+    ], robot)  # fmt: skip
+    u, q = np.full(6, 10.0), np.linspace(0.1, 0.6, 6)
+    applied, tau_ext = injector.actuate(0.5, u, q)
+    np.testing.assert_array_equal(applied, u)  # before the faults
+    applied, tau_ext = injector.actuate(1.2, u, q)
+    assert applied[2] == 6.0 and applied[4] == 0.0 and applied[0] == 10.0
+    m = injector.measure(1.2, q)
+    assert np.isnan(m[0]) and m[1] == q[1] and m[3] == pytest.approx(q[3] + 0.01)
+    m = injector.measure(1.3, q + 0.05)
+    assert m[1] == q[1]  # frozen at its value at the fault's start
+    assert np.isfinite(injector.measure(1.6, q)[0])  # the NaN lasted 0.5 s
+    assert injector.locked(1.2, q) == {4: q[4]}
+
+
+def _lagged(u, beta):
+    out, x = np.zeros_like(u), np.zeros(u.shape[1])
+    for k in range(len(u)):
+        x = x + beta * (u[k] - x)
+        out[k] = x
+    return out
+
+
+def test_the_detector_isolates_classifies_and_identifies():
+    T, n = 1e-3, 4
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 3.0, T)
+    rng = np.random.default_rng(1)
+    floor = 0.02 * rng.standard_normal((len(t), n))
+    u = 10.0 + 2.0 * np.sin(np.outer(t, [1.0, 1.3, 1.7, 2.1]))
+    beta = 1 - np.exp(-150 * T)
+
+    def detect(r, phi=None):
+        d = FaultDetector(joint_names=names, period=T, residual_lag=beta)
+        found = [d.step(tk, r[k], u[k], phi) for k, tk in enumerate(t)]
+        return [x for x in found if x is not None]
+
+    # a contact on the third link: joints 0..2 loaded, a half-sine over 0.1 s from t = 2
+    bump = np.where((t >= 2) & (t < 2.1), np.sin(np.pi * (t - 2) / 0.1), 0.0)
+    r = floor + np.outer(bump, [1.0, -0.8, 0.6, 0.0])
+    (c,) = detect(r)
+    assert (c.kind, c.joint_name) == ("collision", "j2") and 2.0 < c.t < 2.03
+    assert c.magnitude == pytest.approx(0.6, abs=0.05)
+    # an actuator of joint 1 at 60% from t = 2: r_1 = −0.4 u_1, lagged as the residual is
+    r = floor.copy()
+    r[:, 1] += _lagged(np.where(t[:, None] >= 2, -0.4 * u, 0.0), beta)[:, 1]
+    (a,) = detect(r)
+    assert (a.kind, a.joint_name) == ("actuator", "j1")
+    assert a.magnitude == pytest.approx(0.6, abs=0.06)
+    # the same pattern as the payload column: a payload change, never a collision
+    phi = np.array([1.0, 0.7, 0.3, 0.1])
+    r = floor + np.outer(np.where(t >= 2, 1.0, 0.0), phi)
+    (p,) = detect(r, phi)
+    assert p.kind == "payload" and p.joint is None
+    # no fault: nothing
+    assert detect(floor) == []
+
+
+def test_the_shipped_fault_config_detects_each_fault():
+    setup = load_setup(UR5_FAULTS)
+    result, s = run(setup)
+    faults = s["faults"]
+    assert not s["diverged"] and faults["false_alarms"] == 0
+    kinds = [(e["kind"], e["detected_kind"], e["detected_joint"]) for e in faults["events"]]
+    assert kinds == [
+        ("collision", "collision", "elbow_joint"),
+        ("actuator", "actuator", "elbow_joint"),
+        ("sensor", "sensor", "wrist_1_joint"),
+    ]
+    assert faults["events"][0]["loaded_joint"] == "elbow_joint"  # the 40 N load the elbow
+    collision, actuator, sensor = faults["events"]
+    assert collision["delay"] <= 0.03
+    assert actuator["delay"] <= 0.2 and actuator["magnitude_estimate"] == pytest.approx(
+        0.5, rel=0.1
+    )
+    assert sensor["magnitude_estimate"] == 5
+    # the true external torque is logged; after the accommodation the elbow tracks again
+    assert np.abs(result.log["tau_ext"]).max() > 1.0
+    t, e = result.log["t"], np.abs(result.log["q"] - result.log["q_ref"])
+    before, after = e[(t >= 2) & (t < 3)].max(), e[(t >= 6) & (t < 8)].max()
+    assert after <= 5 * before
+
+
+def test_the_stop_reaction_ends_the_run_with_its_results(tmp_path):
+    from smc_pin.apps.run import run_config_file
+
+    overrides = ["detection.reaction.collision=stop", "plant.faults[0].force=[0, 40, 0]"]
+    done = run_config_file(UR5_FAULTS, tmp_path / "out", overrides,
+                           progress=False, echo=lambda s: None)  # fmt: skip
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["stopped"] and 3.0 < s["sim_time_s"] < 3.1 and done.summary["stopped"]
+    assert (tmp_path / "out" / "log.npz").is_file()
+
+
+BAD_FAULTS = [
+    ("{kind: actuator, t: 1, joint: elbow}",
+     r"plant\.faults\[0\]\.joint: .*no joint 'elbow'.*Did you mean: elbow_joint"),
+    ("{kind: collision, t: 1, duration: 0.1, frame: nowhere, force: [1, 0, 0]}",
+     r"plant\.faults\[0\]\.frame: .*no frame 'nowhere'"),
+    ("{kind: sensor, t: 20, joint: elbow_joint}",
+     r"plant\.faults\[0\]\.t: 20 s is not before sim\.duration"),
+    ("{kind: sensor, t: 1, joint: elbow_joint, mode: stuck}",
+     r"plant\.faults\[0\]\.mode: Input should be 'nan', 'freeze' or 'offset'"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("fault", "words"), BAD_FAULTS)
+def test_bad_faults_name_their_key(fault, words):
+    with pytest.raises(ConfigError, match=words):
+        load_setup(UR5_FAULTS, [f"plant.faults=[{fault}]"])
