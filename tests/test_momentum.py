@@ -153,7 +153,7 @@ def test_change_detector_on_synthetic_estimates():
 def test_events_detected_after_the_run_are_the_on_line_ones():
     """The simulation scans the logged estimate after the loop; a robot's loop (the
     ObserverController from a config) detects on-line: the same samples, the same events."""
-    overrides = ["model.error=0", "plant.payload_mass='1 + 2*step(t - 3) - 2*step(t - 6)'",
+    overrides = ["model.error=0", "plant.payload_mass='2 + 2*step(t - 3) - 2*step(t - 6)'",
                  "sim.duration=8", *MOMENTUM]  # fmt: skip
     offline = load_setup(REPO / "configs" / "two_link.yaml", overrides)
     log_off = offline.closed_loop().run().log

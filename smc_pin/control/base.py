@@ -79,6 +79,8 @@ class Identifier(ABC):
 
     needs_acceleration: ClassVar[bool]
     p_hat: Array
+    #: the estimate before its projection onto [p_min, p_max] (None: never solved yet)
+    p_raw: Array | None = None
     last_well_conditioned: bool
     ill_conditioned_steps: int
 

@@ -33,12 +33,21 @@ class PayloadEvent:
 
 
 class PayloadChangeDetector:
-    """State ``events`` (a list of :class:`PayloadEvent`, the last one's ``to`` filled in once
-    the estimate has settled) and ``armed`` (whether a change would now be reported)."""
+    """State ``events`` (a list of :class:`PayloadEvent`) and ``armed`` (whether a change would
+    now be reported).
+
+    A change is reported once the estimate has settled at its new level, dated at the sample
+    it started (``t``), and only when both levels are physical: a level whose unprojected
+    value (``m_raw``, smoothed) lies more than ``threshold`` beyond ``[m_min, m_max]`` is not a
+    mass but a model error that the projection hides (the shipped two-link with its 10% error
+    swings to the bound 0 and back, which is no payload leaving and returning). The estimate's
+    transient between the levels may leave the bounds.
+    """
 
     def __init__(
         self, *, period: float, threshold: float = 0.3, window: float = 0.2,
-        smoothing: float = 0.02, noise_factor: float = 6.0,
+        smoothing: float = 0.02, noise_factor: float = 6.0, m_min: float = 0.0,
+        m_max: float = math.inf,
     ) -> None:  # fmt: skip
         if not (threshold > 0 and window > 0 and smoothing > 0):
             raise ValueError("events: threshold, window and smoothing must be positive")
@@ -49,27 +58,36 @@ class PayloadChangeDetector:
         self.noise_factor = float(noise_factor)
         self.confirm = max(1, self.lag // 4)  # samples a change must last to be one
         self._wander_alpha = 1.0 - math.exp(-self.period / 1.0)  # over about a second
+        self.low, self.high = float(m_min) - self.threshold, float(m_max) + self.threshold
         self.reset()
 
     def reset(self) -> None:
         self.events: list[PayloadEvent] = []
         self.armed = False
         self._smooth: float | None = None
+        self._raw: float | None = None
         self._history: deque[float] = deque(maxlen=self.lag + 1)
-        self._settling = True  # waiting for the estimate to settle (start-up, after an event)
+        self._raw_history: deque[float | None] = deque(maxlen=self.lag + 1)
+        self._settling = True  # waiting for the estimate to settle (start-up, after a change)
         self._quiet = 0  # consecutive quiet samples while settling
         self._quiet_sum = 0.0
         self._wander = 0.0  # mean |change within a window| while armed and quiet
         self._crossed: tuple[float, float, float] | None = None  # (t, before, sign) of a crossing
         self._persist = 0
-        self._before = 0.0
+        self._pending: PayloadEvent | None = None  # a change waiting for its new level
+        self._physical = True  # the level before the pending change was a mass
 
-    def step(self, t: float, m_hat: float) -> PayloadEvent | None:
-        """One sample of the raw estimate; returns the event detected now, if any."""
+    def step(self, t: float, m_hat: float, m_raw: float | None = None) -> PayloadEvent | None:
+        """One sample of the estimate (and of its unprojected value, when there is one); returns
+        the event reported now, if any."""
         s = m_hat if self._smooth is None else self._smooth + self.alpha * (m_hat - self._smooth)
         self._smooth = s
+        if m_raw is not None and math.isfinite(m_raw):  # (NaN: not solved yet)
+            raw = m_raw if self._raw is None else self._raw + self.alpha * (m_raw - self._raw)
+            self._raw = raw
         history = self._history
         history.append(s)
+        self._raw_history.append(self._raw)
         if len(history) <= self.lag:
             return None
         change = s - history[0]
@@ -79,33 +97,47 @@ class PayloadChangeDetector:
             self._quiet = self._quiet + 1 if quiet else 0
             self._quiet_sum = self._quiet_sum + abs(change) if quiet else 0.0
             if self._quiet >= self.lag:
-                self._settling = False
-                self.armed = True
-                self._wander = max(self._wander, self._quiet_sum / self._quiet)
-                if self.events and math.isnan(self.events[-1].to_mass):
-                    self.events[-1].to_mass = s
+                return self._settled(s)
             return None
         # the estimate's own wander within a window, learnt while nothing happens: a noisy
         # estimate needs a larger change to be believed
         if abs(change) >= max(self.threshold, self.noise_factor * self._wander):
             if self._crossed is None:  # the first sample of a possible change
                 self._crossed = (t, history[0], math.copysign(1.0, change))
+                self._physical = self._is_mass(self._raw_history[0])  # the level before
             t0, before, sign = self._crossed
             self._persist = self._persist + 1 if math.copysign(1.0, change) == sign else 0
             if self._persist >= self.confirm:  # it lasted: a change, not a noise burst
-                event = PayloadEvent(t=t0, from_mass=before, to_mass=math.nan)
-                self.events.append(event)
+                self._pending = PayloadEvent(t=t0, from_mass=before, to_mass=math.nan)
                 self._settling, self.armed, self._quiet = True, False, 0
                 self._crossed, self._persist = None, 0
-                return event
             return None
         self._crossed, self._persist = None, 0
         self._wander += self._wander_alpha * (abs(change) - self._wander)
         return None
 
-    def scan(self, t: Sequence[float] | Array, m_hat: Sequence[float] | Array) -> list[int]:
+    def _is_mass(self, raw: float | None) -> bool:
+        return raw is None or self.low <= raw <= self.high
+
+    def _settled(self, level: float) -> PayloadEvent | None:
+        """The estimate settled: arm again; a pending change between physical levels is one."""
+        self._settling = False
+        self.armed = True
+        self._wander = max(self._wander, self._quiet_sum / self._quiet)
+        event, self._pending = self._pending, None
+        if event is None or not (self._physical and self._is_mass(self._raw)):
+            return None
+        event.to_mass = level
+        self.events.append(event)
+        return event
+
+    def scan(
+        self, t: Sequence[float] | Array, m_hat: Sequence[float] | Array,
+        m_raw: Sequence[float] | Array | None = None,
+    ) -> list[int]:  # fmt: skip
         """From the start (:meth:`reset`), :meth:`step` over a recorded estimate: the samples at
-        which an event was detected (``events`` holds them). The same events as on-line."""
+        which an event was reported (``events`` holds them). The same events as on-line."""
         self.reset()
-        return [k for k, (tk, mk) in enumerate(zip(t, m_hat, strict=True))
-                if self.step(float(tk), float(mk)) is not None]  # fmt: skip
+        raw = [None] * len(t) if m_raw is None else [float(x) for x in m_raw]
+        return [k for k, (tk, mk, rk) in enumerate(zip(t, m_hat, raw, strict=True))
+                if self.step(float(tk), float(mk), rk) is not None]  # fmt: skip

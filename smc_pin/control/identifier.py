@@ -66,6 +66,7 @@ class ProjectedEstimate(Identifier):
             self.ill_conditioned_steps += 1
             self.last_well_conditioned = False
         else:
+            self.p_raw = p
             self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)
             self.last_well_conditioned = True
         return self.p_hat

@@ -482,7 +482,10 @@ class ObserverController:
         else:  # the common case, inline
             self.p_hat, self.p_fed = self.identifier.p_hat, self.feedback.value
         if self.events is not None:
-            self.event = self.events.step(t, float(self.p_hat[0]))
+            raw = self.identifier.p_raw if self.identifier is not None else None
+            self.event = self.events.step(
+                t, float(self.p_hat[0]), None if raw is None else float(raw[0])
+            )
         return u
 
     # -- the loop's contract: off-schedule calls, bad measurements ----------------------------

@@ -138,7 +138,11 @@ class ClosedLoop:
         if controller.residual is not None:
             self.log["residual"] = np.full((N, n), np.nan)
         if controller.events is not None or events is not None:
-            self.log["payload_event"] = np.zeros(N, dtype=bool)  # True where one was detected
+            self.log["payload_event"] = np.zeros(N, dtype=bool)  # True where one was reported
+        if events is not None and controller.identifier is not None:
+            # the unprojected m̂_p after each sample (NaN before the first solve): whether the
+            # estimate is a mass at all (PayloadChangeDetector)
+            self.log["m_raw"] = np.full(N, np.nan)
         if faults is not None:
             self.log["tau_ext"] = np.zeros((N, n))  # the true external joint torque
         if self.sensor is not None or controller.velocity_source != "observer" or faults:
@@ -152,6 +156,7 @@ class ClosedLoop:
             log.get("q_meas"), log.get("dq_used"), log.get("residual"), log.get("payload_event"),
             log["well_conditioned"],
         )  # fmt: skip
+        self._m_raw_log = log.get("m_raw")
         self._plain = (
             self.sensor is None and not self.measured_velocity and self.delay is None
             and faults is None
@@ -203,6 +208,10 @@ class ClosedLoop:
             event_log[k] = True
         if not oc.well_conditioned:
             conditioned_log[k] = False
+        if self._m_raw_log is not None:
+            raw = oc.identifier.p_raw if oc.identifier is not None else None
+            if raw is not None:
+                self._m_raw_log[k] = raw[0]
         return u
 
     def advance_plant(self, k: int, u: Array) -> None:
@@ -286,9 +295,11 @@ class ClosedLoop:
         controller's last)."""
         assert self.events is not None
         m_after = np.append(self.log["p_hat"][1:steps, 0], self.controller.p_hat[0])
+        raw = self.log.get("m_raw")
         flags = self.log["payload_event"]
         flags[:] = False
-        flags[self.events.scan(self.log["t"][:steps], m_after[:steps])] = True
+        flags[self.events.scan(self.log["t"][:steps], m_after[:steps],
+                               None if raw is None else raw[:steps])] = True  # fmt: skip
 
 
 def _check(bound: float, t: float, joints: list[str], values: dict[str, Array]) -> str:
