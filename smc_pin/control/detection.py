@@ -34,7 +34,7 @@ from smc_pin.dynamics.interface import Array
 DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
 DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
 #: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
-ACTUATOR_FIT = 0.95
+ACTUATOR_FIT = 0.9
 #: the gains an actuator fault can have: outside, the residual is something else
 ACTUATOR_GAINS = (0.1, 1.5)
 #: an actuator fault's joint carries this many times any other joint's share of its threshold
@@ -46,8 +46,9 @@ ISOLATION = 0.01
 #: s between refinements of an accommodated actuator's gain, and the largest correction
 REFIT, REFIT_STEP = 0.2, 1.25
 #: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
-HALVES_AGREE = 0.5
-#: a residual this many times its peak before the accommodation undoes it
+HALVES_AGREE = 0.6
+#: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
+#: undoes it
 WORSE = 1.5
 #: s after a detection clears during which a new crossing is the same fault's tail (or the
 #: identifier settling back after it): the detection re-opens instead of a new one
@@ -255,7 +256,8 @@ class FaultDetector:
             return None
         j = d.joint
         uu, rr, ru = self._uu[j], self._rr[j], self._ru[j]
-        if self._peak[j] > WORSE * d.details.get("peak", math.inf):
+        c_before = d.details.get("c", 0.0)
+        if uu > 0 and abs(ru / uu) > WORSE * abs(c_before):
             d.details["worse"] = True  # the accommodation made it worse: not an actuator
             return None
         self._run, self._ru = 0, np.zeros(self.n)
@@ -296,6 +298,7 @@ class FaultDetector:
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
         d.magnitude = float(g)
         d.details["peak"] = float(self._peak[j])
+        d.details["c"] = float(g - 1.0)  # r_j / u_j before the accommodation
         self._run, self._ru = 0, np.zeros(self.n)
         self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
         self._peak = np.zeros(self.n)
