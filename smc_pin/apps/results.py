@@ -29,7 +29,7 @@ def write_results(
     setup: Setup,
     result: SimulationResult,
     summary: dict[str, Any],
-    figures: tuple[str, ...] = ("tracking", "identification"),
+    figures: tuple[str, ...] = ("tracking", "identification", "faults"),
 ) -> list[Path]:
     """Write config.yaml, summary.json, log.npz and the figures, each whole or not at all."""
     files = [
@@ -54,6 +54,7 @@ def write_results(
             title,
             figures,
             units=setup.robot.joint_units,
+            faults=summary.get("faults"),
         )
     files.append(
         write_text_atomic(out_dir / "summary.json", json.dumps(jsonable(summary), indent=2) + "\n")

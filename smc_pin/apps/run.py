@@ -352,12 +352,13 @@ def _write_with_helpers(
 
     if result.steps <= 1:
         return write_results(out_dir, setup, result, summary)
-    figure_args = {
+    figure_args: dict[str, Any] = {
         "log": result.log, "joint_names": setup.robot.joint_names,
-        "units": setup.robot.joint_units,
+        "units": setup.robot.joint_units, "faults": summary.get("faults"),
         "torque_limit": setup.torque_limit, "title": f"{setup.robot.name}: {out_dir.name}",
     }  # fmt: skip
-    jobs: dict[str, Any] = {"figures": {**figure_args, "which": ("tracking", "identification")}}
+    which = ("tracking", "identification") + (("faults",) if "faults" in summary else ())
+    jobs: dict[str, Any] = {"figures": {**figure_args, "which": which}}
     if "replay" in helpers:
         jobs["replay"] = result.log
     problems: dict[str, str] = {}

@@ -166,7 +166,47 @@ def identification_figure(
     return fig
 
 
-FIGURES = ("tracking", "identification")
+def faults_figure(
+    log: dict[str, Array], faults: dict[str, Any], joint_names: list[str], title: str = ""
+) -> Figure:
+    """The momentum residual per joint with its detection threshold (dashed), the injected
+    faults (shaded) and the detections (vertical lines, labelled by kind)."""
+    t, r = log["t"], log.get("residual")
+    n = len(joint_names)
+    height = 1.1 * n + 1.2
+    fig = Figure(figsize=(10, height))
+    top = 1 - (0.6 if title else 0.3) / height
+    fig.subplots_adjust(left=0.15, right=0.98, bottom=0.5 / height, top=top, hspace=0.12)
+    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
+    thresholds = faults.get("thresholds")
+    colors = {"collision": "C3", "actuator": "C1", "sensor": "C4", "payload": "C2"}
+    for j, ax in enumerate(axes):
+        if r is not None:
+            _plot(ax, t, r[:, j], color="C0", lw=0.8)
+        if "tau_ext" in log:
+            _plot(ax, t, log["tau_ext"][:, j], color="k", lw=0.8, ls=":")
+        if thresholds is not None:
+            for sign in (1, -1):
+                ax.axhline(sign * thresholds[j], color="0.5", ls="--", lw=0.8)
+        ax.set_ylabel(joint_names[j], fontsize=6, rotation=0, ha="right", va="center")
+        ax.tick_params(labelsize=7)
+        for e in faults["events"]:
+            end = e["t"] + 0.05 if e["kind"] != "collision" else e["t"] + 0.1
+            ax.axvspan(e["t"], end, color=colors.get(e["kind"], "0.8"), alpha=0.15, lw=0)
+        for d in faults["detections"]:
+            ax.axvline(d["t"], color=colors.get(d["kind"], "k"), lw=1.0)
+    for d in faults["detections"]:
+        axes[0].annotate(d["kind"], (d["t"], 1.0), xycoords=("data", "axes fraction"),
+                         fontsize=7, color=colors.get(d["kind"], "k"), va="bottom")  # fmt: skip
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title("momentum residual r (N·m, blue), true external torque (dotted), "
+                      "thresholds (dashed); injected faults shaded", fontsize=8)  # fmt: skip
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+FIGURES = ("tracking", "identification", "faults")
 
 
 def warm_up() -> None:
@@ -192,8 +232,10 @@ def write_figures(
     title: str,
     which: tuple[str, ...] = FIGURES,
     units: list[str] | None = None,
+    faults: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """Write ``tracking.png`` and/or ``identification.png`` into ``out_dir``."""
+    """Write ``tracking.png``, ``identification.png`` and (with ``faults``, the summary's
+    block) ``faults.png`` into ``out_dir``, those of ``which``."""
     files = []
     if "tracking" in which:
         fig = tracking_figure(log, joint_names, torque_limit, title, units)
@@ -201,4 +243,7 @@ def write_figures(
     if "identification" in which:
         fig = identification_figure(log, title, joint_names)
         files.append(_save(fig, out_dir / "identification.png"))
+    if "faults" in which and faults is not None:
+        fig = faults_figure(log, faults, joint_names, title)
+        files.append(_save(fig, out_dir / "faults.png"))
     return files
