@@ -38,3 +38,5 @@ identifier:
     observer: {mode: lowpass, tau: 0.02}   # stable for tau > 1/gamma1 = 0.01 s
 sim:
   duration: 10.0
+detection:
+  enabled: true   # collisions, actuator faults and bad samples, from the momentum residual (docs: Faults)

@@ -56,3 +56,5 @@ sim:
   state_bound: 1000.0  # |q|, |dq| beyond this stop the run as diverged
 metrics:
   after: 2.0           # metrics over t >= 2 s (the transient excluded)
+detection:
+  enabled: true   # collisions, actuator faults and bad samples, from the momentum residual (docs: Faults)

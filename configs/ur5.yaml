@@ -47,3 +47,5 @@ sim:
   duration: 10.0
 metrics:
   after: 2.0
+detection:
+  enabled: true   # collisions, actuator faults and bad samples, from the momentum residual (docs: Faults)

@@ -60,3 +60,8 @@ sim:
   duration: 10.0
 metrics:
   after: 2.0
+detection:
+  # off: the model lacks the plant's armature and dry friction, and the residual it leaves at
+  # each velocity reversal crosses thresholds learnt in the first second (4 false alarms in
+  # 10 s, measured); calibrate the model first (docs: Calibration), then enable it
+  enabled: false
