@@ -12,7 +12,7 @@ plant:
   payload_mass: "2 + 0.5*exp(-0.5*t)"
   disturbance: ["-0.5 + 0.3*sin(3*t)"]
   faults:
-    - {kind: collision, t: 3.0, duration: 0.1, frame: wrist_1_link, force: [0, 0, -40]}   # N, world frame
+    - {kind: collision, t: 3.0, duration: 0.1, frame: wrist_1_link, point: [0.1, 0, 0], force: [0, 0, -40]}   # N, world frame, 10 cm off the frame
     - {kind: actuator, t: 5.0, joint: elbow_joint, gain: 0.5}        # half the commanded torque from t = 5 s
     - {kind: sensor, t: 8.0, joint: wrist_1_joint, mode: nan, duration: 0.005}   # 5 samples without a value
 sensor:

@@ -114,13 +114,16 @@ def test_the_shipped_fault_config_detects_each_fault():
     result, s = run(setup)
     faults = s["faults"]
     assert not s["diverged"] and faults["false_alarms"] == 0
-    kinds = [(e["kind"], e["detected_kind"], e["detected_joint"]) for e in faults["events"]]
-    assert kinds == [
-        ("collision", "collision", "elbow_joint"),
-        ("actuator", "actuator", "elbow_joint"),
-        ("sensor", "sensor", "wrist_1_joint"),
-    ]
-    assert faults["events"][0]["loaded_joint"] == "elbow_joint"  # the 40 N load the elbow
+    kinds = [(e["kind"], e["detected_kind"]) for e in faults["events"]]
+    assert kinds == [("collision", "collision"), ("actuator", "actuator"), ("sensor", "sensor")]
+    names = setup.robot.joint_names
+    collision = faults["events"][0]
+    assert collision["loaded_joint"] == "wrist_1_joint"  # 10 cm off the wrist's axis
+    # isolated to the loaded joint or the next one out: the residual's ghost on the wrist
+    # beyond (measured: docs/howto/faults.md) is the known limit of the most-distal rule
+    offset = names.index(collision["detected_joint"]) - names.index(collision["loaded_joint"])
+    assert offset in (0, 1), collision
+    assert [e["detected_joint"] for e in faults["events"][1:]] == ["elbow_joint", "wrist_1_joint"]
     collision, actuator, sensor = faults["events"]
     assert collision["delay"] <= 0.03
     assert actuator["delay"] <= 0.2 and actuator["magnitude_estimate"] == pytest.approx(

@@ -39,8 +39,11 @@ ACTUATOR_FIT = 0.9
 ACTUATOR_GAINS = (0.1, 1.5)
 #: an actuator fault's joint carries this many times any other joint's share of its threshold
 DOMINANCE = 3.0
-#: kg the identified mass must have moved for a residual along the payload column to be a payload
-PAYLOAD_MIN = 0.1
+#: kg the identified mass must have moved for a residual along the payload column to be a payload,
+#: PAYLOAD_CONFIRM s after its onset (at least when it clears)
+PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
+#: samples off the payload column, above threshold, that end a payload detection for a new one
+DEPART = 3
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
 ISOLATION = 0.01
 #: s between refinements of an accommodated actuator's gain, and the largest correction
@@ -138,6 +141,8 @@ class FaultDetector:
         self.active: Detection | None = None
         self._quiet_until = -math.inf
         self._m_hat = self._m_before = 0.0
+        self._pending: list[tuple[Detection, float, float, Array]] = []
+        self._departing = 0
         self._last: Detection | None = None
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
@@ -174,8 +179,17 @@ class FaultDetector:
                 self.threshold = np.maximum(self.factor * self._floor, self.min_threshold)
             return None
         ratio = np.abs(r) / threshold
+        if self._pending and t >= self._pending[0][1]:
+            self._confirm_payload(*self._pending.pop(0))
         active = self.active
         if active is not None:
+            if active.kind == "payload" and self._departs(r, phi_m, ratio):
+                if t - active.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
+                    self._close(t, active)
+                    return self._open(t, r, u, ratio, phi_m)
+                over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
+                j = int(over[-1]) if over.size else int(np.argmax(ratio))
+                active.kind, active.joint, active.joint_name = "collision", j, self.joint_names[j]
             self._continue(t, r, u, ratio, active)
             return None
         above = ratio > 1.0
@@ -186,11 +200,17 @@ class FaultDetector:
             last.end_t = None  # the same fault's tail crossing again: one detection
             self.active = last
             return None
-        joint = int(np.flatnonzero(above)[-1])  # the most distal joint above threshold
+        return self._open(t, r, u, ratio, phi_m)
+
+    def _open(
+        self, t: float, r: Array, u: Array, ratio: Array, phi_m: Array | None
+    ) -> Detection | None:
+        """A new detection at ``t``: isolated to the most distal joint above threshold."""
+        above = ratio > 1.0
+        joint = int(np.flatnonzero(above)[-1]) if above.any() else int(np.argmax(ratio))
         kind = "payload" if self._along(r, phi_m) else "collision"
         if kind == "payload" and t < self._quiet_until:
             return None  # the identifier re-converging after a fault, not a new payload
-
         self.active = Detection(
             t=t, kind=kind, joint=None if kind == "payload" else joint,
             joint_name=None if kind == "payload" else self.joint_names[joint],
@@ -203,6 +223,7 @@ class FaultDetector:
         self._u_on = self.residual_lag * u
         u_on = self._u_on
         self._ru, self._uu, self._rr = r * u_on, u_on * u_on, r * r
+        self._departing = 0
         return self.active
 
     def _continue(self, t: float, r: Array, u: Array, ratio: Array, d: Detection) -> None:
@@ -227,21 +248,37 @@ class FaultDetector:
             if self._run == self.persist_samples:  # once: a collision lasts longer than this
                 self._classify_actuator(d, ratio)
         if np.all(ratio < self.hysteresis):
-            d.end_t = t
-            self.active = None
-            self._quiet_until = t + REFRACTORY
-            if d.kind == "payload":
-                change = self._m_hat - self._m_before
-                if abs(change) < PAYLOAD_MIN:  # the mass came back: a transient push
-                    j = (
-                        int(np.argmax(self._peak / self.threshold))
-                        if self.threshold is not None
-                        else 0
-                    )
-                    d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-                    d.magnitude = float(self._peak[j])
-                else:
-                    d.magnitude = float(change)
+            self._close(t, d)
+
+    def _close(self, t: float, d: Detection) -> None:
+        d.end_t = t
+        self.active = None
+        self._quiet_until = t + REFRACTORY
+        if d.kind == "payload":  # confirmed once the identified mass has had time to settle
+            self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
+                                  self._peak.copy()))  # fmt: skip
+
+    def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
+        """A payload detection whose identified mass came back is a push along the payload's
+        pattern (a downward force near the tool): a collision, isolated from its peaks."""
+        change = self._m_hat - m_before
+        if abs(change) >= PAYLOAD_MIN:
+            d.magnitude = float(change)
+            return
+        assert self.threshold is not None
+        above = np.flatnonzero(peak > self.threshold)
+        j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
+        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        d.magnitude = float(peak[j])
+
+    def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
+        """While a payload detection lasts: the residual above threshold and off the payload
+        column for ``DEPART`` samples in a row (something else happens)."""
+        if ratio.max() > 1.0 and not self._along(r, phi_m):
+            self._departing += 1
+        else:
+            self._departing = 0
+        return self._departing >= DEPART
 
     def actuator_refit(self) -> float | None:
         """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
