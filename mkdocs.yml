@@ -38,6 +38,7 @@ nav:
       - Architecture: concepts/architecture.md
   - How-to guides:
       - Your own robot loop: howto/own-loop.md
+      - Faults: howto/faults.md
       - Other robots and gains: howto/other-robots.md
       - Calibration: howto/calibration.md
       - MuJoCo as the plant: howto/mujoco.md
