@@ -27,18 +27,21 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Literal, get_args
+from typing import Any, ClassVar
 
 import numpy as np
 
 from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.controller import saturate
-from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
+from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.identification_paths import IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
+from smc_pin.control.loop_contract import LoopContract
 from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
+from smc_pin.control.reactions import _reactions
 from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference
 from smc_pin.dynamics.interface import Array
 
@@ -57,7 +60,7 @@ class ObserverStart:
     theta2: GainLike = -100.0
 
 
-class ObserverController:
+class ObserverController(LoopContract, IdentificationPaths):
     """Observer, controller, saturation, identifier and feedback filters, sampled at ``period``.
 
     Readable after each :meth:`update` (the state after sample k, used at sample k + 1; read,
@@ -89,8 +92,8 @@ class ObserverController:
         max_bad_samples: consecutive non-finite measurements ridden through (the observer
             predicts with the torque held) before the ``sensor`` reaction applies.
         detector: the fault detector on the momentum residual (needs ``residual``); None for no
-            detection of collisions, payload changes and actuator faults (non-finite, frozen and
-            jumping measurements are detected always).
+            detection of collisions, payload changes and actuator faults (non-finite
+            measurements are detected always).
         reactions: per detection kind, ``none`` | ``hold`` (the reference frozen at the current
             position) | ``compliant`` (gravity and payload compensation only) | ``stop`` (zero
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
@@ -98,76 +101,7 @@ class ObserverController:
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
     """
 
-    # slots: more than 30 instance attributes would leave CPython's attribute lookups on the
-    # generic dict path (no split keys), and these are read on every sample
-    __slots__ = (
-        "controller",
-        "observer",
-        "identifier",
-        "reference",
-        "period",
-        "n",
-        "n_p",
-        "torque_limit",
-        "_neg_limit",
-        "p0",
-        "feedback",
-        "observer_feedback",
-        "velocity_source",
-        "velocity_cutoff_hz",
-        "pairing",
-        "consistent",
-        "observer_start",
-        "time_tolerance",
-        "_from_observer",
-        "_adaptive",
-        "t0",
-        "k",
-        "u",
-        "u_cmd",
-        "velocity",
-        "well_conditioned",
-        "_velocity_filter",
-        "_previous",
-        "_dq_hat_prev",
-        "_ref_first",
-        "_ref_len",
-        "_ref",
-        "_t_tol",
-        "p_hat",
-        "p_fed",
-        "residual",
-        "compensate_residual",
-        "events",
-        "residual_torque",
-        "_momentum",
-        "_momentum_path",
-        "_after_observer",
-        "max_missed_samples",
-        "max_bad_samples",
-        "detector",
-        "reactions",
-        "accommodate",
-        "on_detection",
-        "detections",
-        "missed_samples",
-        "repeated_samples",
-        "bad_samples",
-        "_bad_run",
-        "_sensor_detection",
-        "_dt_velocity",
-        "mode",
-        "stopped",
-        "_hold",
-        "_gain",
-        "_special",
-        "_shape",
-        "_zeros",
-        "_frozen",
-        "_jump_floor",
-        "_applied_prev",
-        "event",
-    )
+    __slots__ = ()  # the state's slots: smc_pin.control.loop_state
 
     def __init__(
         self,
@@ -279,8 +213,6 @@ class ObserverController:
         self._hold: Array | None = None
         self._gain: Array | None = None
         self._special = False  # a reaction or an accommodation is active
-        self._frozen = np.zeros(n, dtype=np.int64)  # consecutive samples a joint's q repeated
-        self._jump_floor = 0.0
 
     # -- construction from a config ----------------------------------------------------------
     #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package
@@ -488,261 +420,6 @@ class ObserverController:
             )
         return u
 
-    # -- the loop's contract: off-schedule calls, bad measurements ----------------------------
-    def _as_joints(self, x: Sequence[float] | Array, what: str) -> Array:
-        """``x`` as n float64 values, or a ValueError that names the joints expected."""
-        try:
-            arr = np.asarray(x, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"update: {what} is not an array of numbers ({exc})") from None
-        if arr.shape != self._shape:
-            names = ", ".join(self.controller.model.joint_names)
-            raise ValueError(
-                f"update: {what} has shape {arr.shape}, expected {self.n} values, one per joint "
-                f"({names})"
-            )
-        return arr
-
-    def _off_schedule(self, t: float) -> int:
-        """The sample a call at ``t`` is: −1 for the last one again, else k after bridging the
-        samples missed since the last call (counted, and said once as a warning-free count)."""
-        if math.isnan(self.t0):
-            raise ValueError("ObserverController.update before reset(q0): the state is not set")
-        T = self.period
-        j = round((t - self.t0) / T)
-        if abs(t - (self.t0 + j * T)) > self._t_tol:
-            self._refuse(t, "it is between two samples")
-        if j == self.k - 1:
-            self.repeated_samples += 1
-            return -1
-        if j < self.k:
-            self._refuse(t, "it is before the last sample")
-        missed = j - self.k
-        if missed > self.max_missed_samples:
-            self._refuse(
-                t, f"{missed} samples were missed, more than max_missed_samples = "
-                f"{self.max_missed_samples} (reset at the robot's state to go on)",
-            )  # fmt: skip
-        for _ in range(missed):
-            self._predict()
-        self.missed_samples += missed
-        return self.k
-
-    def _predict(self) -> None:
-        """One sample without a measurement: the observer propagates with the torque held
-        (its own x̂1 as the measurement, so it integrates its model); the identification
-        restarts at the next measured sample."""
-        observer, T = self.observer, self.period
-        p_obs = self.observer_feedback.value
-        observer.step(observer.q_hat, self._applied_prev, T, p_obs[0], p_obs[1:])
-        if self.identifier is not None:
-            self.identifier.skip()
-        if self.residual is not None:
-            self.residual.skip()
-        self._previous = None
-        self._dt_velocity += T
-        self._dq_hat_prev = observer.x_hat[1]
-        self.k += 1
-
-    def _ride_through(self, t: float, q: Array) -> Array:
-        """A non-finite measurement: a sensor fault. The observer predicts through it (the good
-        joints still measured), the torque is held; after ``max_bad_samples`` in a row the
-        ``sensor`` reaction applies."""
-        self.bad_samples += 1
-        self._bad_run += 1
-        if self._bad_run == 1:
-            bad = np.flatnonzero(~np.isfinite(q))
-            joint = int(bad[0]) if bad.size else None
-            self._sensor_detection = self._detected(Detection(
-                t=t, kind="sensor", joint=joint,
-                joint_name=None if joint is None else self.controller.model.joint_names[joint],
-                magnitude=1.0, details={"mode": "non-finite"},
-            ))  # fmt: skip
-        elif self._sensor_detection is not None:
-            self._sensor_detection.magnitude = float(self._bad_run)
-        if self._bad_run == self.max_bad_samples + 1:
-            self._react("sensor", np.where(np.isfinite(q), q, self.observer.q_hat))
-        observer, T = self.observer, self.period
-        p_obs = self.observer_feedback.value
-        q_used = np.where(np.isfinite(q), q, observer.q_hat)
-        if self.mode in ("compliant", "stop"):
-            self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value)
-        observer.step(q_used, self._applied_prev, T, p_obs[0], p_obs[1:])
-        if self.identifier is not None:
-            self.identifier.skip()
-        if self.residual is not None:
-            self.residual.skip()
-        self._previous = None
-        self._dt_velocity += T
-        self._dq_hat_prev = observer.x_hat[1]
-        self.k += 1
-        return self.u
-
-    def _end_bad_run(self, t: float) -> None:
-        if self._sensor_detection is not None:
-            self._sensor_detection.end_t = t
-        self._sensor_detection = None
-        self._bad_run = 0
-
-    # -- detection and reaction -------------------------------------------------------------
-    def _detected(self, d: Detection) -> Detection:
-        self.detections.append(d)
-        if self.on_detection is not None:
-            self.on_detection(d)
-        return d
-
-    def _react(self, kind: str, q: Array) -> None:
-        """Apply the reaction configured for ``kind``."""
-        mode = self.reactions.get(kind, "none")
-        if mode == "none":
-            return
-        self.mode = mode
-        self._special = True
-        if mode == "hold" and self._hold is None:
-            self._hold = np.array(q, dtype=np.float64)
-        if mode == "stop":
-            self.stopped = True
-
-    def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
-        """(the torque returned, the torque the model says acts) under the active reaction and
-        the actuators' identified gains."""
-        mode = self.mode
-        if mode == "stop":
-            return self._zeros.copy(), self._zeros.copy()
-        if mode == "compliant":  # gravity and payload compensation only
-            u_cmd = self.controller.model.gravity(q, float(p_ctrl[0]))
-        gain = self._gain
-        if gain is None:
-            u = saturate(u_cmd, self.torque_limit, self._neg_limit)
-            return u, u
-        # an actuator delivering g times its command: ask for u/g, within the limits
-        u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
-        return u, gain * u
-
-    def _detect(self, t: float, r: Array, u_prev: Array) -> None:
-        """The detector's sample: a new detection is recorded and reacted to; an actuator fault
-        is accommodated as soon as it is classified (its gain divides the joint's command)."""
-        detector = self.detector
-        assert detector is not None and self.residual is not None
-        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, float(self.p_hat[0]))
-        if new is not None:
-            self._detected(new)
-            self._react(new.kind, self.observer.q_hat)
-            return
-        active = detector.active
-        if active is None or active.kind != "actuator" or active.joint is None:
-            return
-        if not active.details.get("accommodated"):
-            active.details["accommodated"] = True
-            self._react("actuator", self.observer.q_hat)
-            g = active.magnitude
-        else:  # refined while the residual says part of the loss is still there
-            refit = detector.actuator_refit()
-            if active.details.get("worse"):  # not an actuator after all: undo, a collision
-                if self._gain is not None:
-                    self._gain[active.joint] /= active.details.get("applied", 1.0)
-                active.kind, active.magnitude = "collision", active.details["peak"]
-                detector.active = active
-                return
-            if refit is None:
-                return
-            g = refit
-        if self.accommodate:
-            gain = self._gain if self._gain is not None else np.ones(self.n)
-            before = gain[active.joint]
-            gain[active.joint] = min(max(before * g, 0.1), 1.0)
-            self._gain, self._special = gain, True
-            applied = active.details.get("applied", 1.0) * gain[active.joint] / before
-            active.details["applied"] = applied
-            active.magnitude = float(gain[active.joint])  # the actuator's gain, identified
-
-    # -- the identification paths (one chosen at construction: _choose_path) -----------------
-    def _choose_path(self) -> Callable[[Array, Array, Array, Array, int], None]:
-        """What runs after the observer's step: eq. (32) on x̂2 (the paper), eq. (32) on another
-        velocity (paired with the previous sample), the observer fed a self-adapting controller's
-        estimate, or nothing (the momentum identifier ran before the control)."""
-        if self.identifier is None:
-            return self._feed_own_estimate
-        if self._momentum:
-            return self._after_momentum
-        if self._from_observer:
-            return self._eq32_on_observer
-        return self._eq32_on_previous
-
-    def _before_control(self, t: float, q: Array, v_c: Array) -> Array:
-        """The momentum path, from sample k's velocity and u[k−1] (known before u[k]): the
-        momentum identifier's step and the residual r; returns r."""
-        identifier, u_prev = self.identifier, self._applied_prev  # held over [t_{k−1}, t_k]
-        if self._momentum:
-            assert identifier is not None
-            self._accept(identifier.step(q, v_c, None, u_prev), identifier)
-        if self.residual is None:
-            return self.residual_torque
-        # what the identifier's estimate leaves unexplained (beside a self-adapting controller
-        # too: measured against its own estimate, the residual and the adaptation integrate the
-        # same error and drift apart)
-        p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
-        self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
-        if self.detector is not None:
-            self._detect(t, r, u_prev)
-        return r
-
-    def _eq32_on_observer(
-        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
-    ) -> None:
-        """Eq. (32) on x̂2 with the acceleration of the pairing (see the identifier's module)."""
-        if not (self.consistent or k > 0):
-            self.well_conditioned = True
-            return
-        T, identifier = self.period, self.identifier
-        assert identifier is not None
-        if self.consistent:
-            a = (self.observer.x_hat[1] - dq_hat_k) / T
-        else:
-            a = (dq_hat_k - self._dq_hat_prev) / T
-        self._accept(identifier.step(q, dq_hat_k, a, applied), identifier)
-
-    def _eq32_on_previous(
-        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
-    ) -> None:
-        """Eq. (32) on the velocity the controller uses: the backward difference at k paired
-        with the sample it was taken from, k − 1 (the "consistent" pairing)."""
-        self.well_conditioned = True
-        if self._previous is not None:
-            identifier = self.identifier
-            assert identifier is not None
-            q_prev, v_prev, u_old = self._previous
-            a = (v_c - v_prev) / self.period
-            self._accept(identifier.step(q_prev, v_prev, a, u_old), identifier)
-        self._previous = (q, v_c.copy(), applied)
-
-    def _feed_own_estimate(
-        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
-    ) -> None:
-        """No identifier: a self-adapting controller's estimate feeds the observer."""
-        self.well_conditioned = True
-        if self._adaptive:
-            self.observer_feedback.step(self.controller.p_hat, self.period)
-
-    def _after_momentum(
-        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
-    ) -> None:
-        """The momentum identifier ran before the control (:meth:`_before_control`)."""
-
-    def _accept(self, p_hat: Array, identifier: Identifier) -> None:
-        """A new estimate: its conditioning, and what the controller and the observer are fed."""
-        T = self.period
-        self.well_conditioned = identifier.last_well_conditioned
-        self.feedback.step(p_hat, T)
-        self.observer_feedback.step(p_hat, T)
-
-    def _refuse(self, t: float, why: str) -> None:
-        expected = self.t0 + self.k * self.period
-        raise ValueError(
-            f"update at t = {t:.9g} s, expected t = {expected:.9g} s (sample {self.k}, period "
-            f"T = {self.period:g} s from t0 = {self.t0:g} s): {why}"
-        )
-
 
 def _check_settings(
     velocity_source: str, pairing: str, period: float, velocity_cutoff_hz: float
@@ -766,26 +443,3 @@ def _torque_limit(torque_limit: GainLike, n: int) -> Array:
     if out.shape != (n,) or np.any(~(out > 0)):
         raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
     return out
-
-
-#: what the controller does on a detection
-Reaction = Literal["none", "hold", "compliant", "stop"]
-REACTIONS: tuple[str, ...] = get_args(Reaction)
-
-
-def _reactions(given: Mapping[str, str] | None) -> dict[str, str]:
-    """The reaction per detection kind: the defaults, updated by ``given`` (checked)."""
-    out = {"collision": "none", "payload": "none", "actuator": "none", "sensor": "hold"}
-    for kind, mode in (given or {}).items():
-        if kind not in DETECTION_KINDS:
-            raise ValueError(
-                f"reactions: unknown kind {kind!r} (allowed {', '.join(DETECTION_KINDS)})"
-            )
-        if mode not in REACTIONS:
-            raise ValueError(f"reactions.{kind}: {mode!r} (allowed {', '.join(REACTIONS)})")
-        out[kind] = mode
-    return out
-
-
-def _finite(x: Array) -> bool:
-    return math.isfinite(x.dot(x))

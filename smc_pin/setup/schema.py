@@ -16,7 +16,7 @@ from pydantic import (
 )
 
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS
-from smc_pin.control.observer_controller import Reaction
+from smc_pin.control.reactions import Reaction
 from smc_pin.control.velocity import VelocitySource
 from smc_pin.registry import Registry
 from smc_pin.sim.plants import PLANTS

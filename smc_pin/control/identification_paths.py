@@ -1,0 +1,100 @@
+"""How a sample's identification runs, one path chosen at construction: eq. (32) on the
+observer's x̂2 (the paper), eq. (32) on another velocity paired with the previous sample, the
+momentum identifier and residual before the control, or the observer fed a self-adapting
+controller's estimate. A mixin of :class:`~smc_pin.control.ObserverController` over
+:class:`~smc_pin.control.loop_state.LoopState`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from smc_pin.control.base import Identifier
+from smc_pin.control.reactions import Reactions
+from smc_pin.dynamics.interface import Array
+
+
+class IdentificationPaths(Reactions):
+    """The identification of one sample."""
+
+    __slots__ = ()
+
+    # -- the identification paths (one chosen at construction: _choose_path) -----------------
+    def _choose_path(self) -> Callable[[Array, Array, Array, Array, int], None]:
+        """What runs after the observer's step: eq. (32) on x̂2 (the paper), eq. (32) on another
+        velocity (paired with the previous sample), the observer fed a self-adapting controller's
+        estimate, or nothing (the momentum identifier ran before the control)."""
+        if self.identifier is None:
+            return self._feed_own_estimate
+        if self._momentum:
+            return self._after_momentum
+        if self._from_observer:
+            return self._eq32_on_observer
+        return self._eq32_on_previous
+
+    def _before_control(self, t: float, q: Array, v_c: Array) -> Array:
+        """The momentum path, from sample k's velocity and u[k−1] (known before u[k]): the
+        momentum identifier's step and the residual r; returns r."""
+        identifier, u_prev = self.identifier, self._applied_prev  # held over [t_{k−1}, t_k]
+        if self._momentum:
+            assert identifier is not None
+            self._accept(identifier.step(q, v_c, None, u_prev), identifier)
+        if self.residual is None:
+            return self.residual_torque
+        # what the identifier's estimate leaves unexplained (beside a self-adapting controller
+        # too: measured against its own estimate, the residual and the adaptation integrate the
+        # same error and drift apart)
+        p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
+        self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
+        if self.detector is not None:
+            self._detect(t, r, u_prev)
+        return r
+
+    def _eq32_on_observer(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """Eq. (32) on x̂2 with the acceleration of the pairing (see the identifier's module)."""
+        if not (self.consistent or k > 0):
+            self.well_conditioned = True
+            return
+        T, identifier = self.period, self.identifier
+        assert identifier is not None
+        if self.consistent:
+            a = (self.observer.x_hat[1] - dq_hat_k) / T
+        else:
+            a = (dq_hat_k - self._dq_hat_prev) / T
+        self._accept(identifier.step(q, dq_hat_k, a, applied), identifier)
+
+    def _eq32_on_previous(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """Eq. (32) on the velocity the controller uses: the backward difference at k paired
+        with the sample it was taken from, k − 1 (the "consistent" pairing)."""
+        self.well_conditioned = True
+        if self._previous is not None:
+            identifier = self.identifier
+            assert identifier is not None
+            q_prev, v_prev, u_old = self._previous
+            a = (v_c - v_prev) / self.period
+            self._accept(identifier.step(q_prev, v_prev, a, u_old), identifier)
+        self._previous = (q, v_c.copy(), applied)
+
+    def _feed_own_estimate(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """No identifier: a self-adapting controller's estimate feeds the observer."""
+        self.well_conditioned = True
+        if self._adaptive:
+            self.observer_feedback.step(self.controller.p_hat, self.period)
+
+    def _after_momentum(
+        self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
+    ) -> None:
+        """The momentum identifier ran before the control (:meth:`_before_control`)."""
+
+    def _accept(self, p_hat: Array, identifier: Identifier) -> None:
+        """A new estimate: its conditioning, and what the controller and the observer are fed."""
+        T = self.period
+        self.well_conditioned = identifier.last_well_conditioned
+        self.feedback.step(p_hat, T)
+        self.observer_feedback.step(p_hat, T)

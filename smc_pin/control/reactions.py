@@ -1,0 +1,114 @@
+"""What the controller side does on a detection: the reactions (hold, compliant, stop) and the
+accommodation of an actuator's identified gain; the detector's sample. A mixin of
+:class:`~smc_pin.control.ObserverController` over :class:`~smc_pin.control.loop_state.LoopState`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Literal, get_args
+
+import numpy as np
+
+from smc_pin.control.controller import saturate
+from smc_pin.control.detection import DETECTION_KINDS, Detection
+from smc_pin.control.loop_state import LoopState
+from smc_pin.dynamics.interface import Array
+
+#: what the controller does on a detection
+Reaction = Literal["none", "hold", "compliant", "stop"]
+
+
+REACTIONS: tuple[str, ...] = get_args(Reaction)
+
+
+def _reactions(given: Mapping[str, str] | None) -> dict[str, str]:
+    """The reaction per detection kind: the defaults, updated by ``given`` (checked)."""
+    out = {"collision": "none", "payload": "none", "actuator": "none", "sensor": "hold"}
+    for kind, mode in (given or {}).items():
+        if kind not in DETECTION_KINDS:
+            raise ValueError(
+                f"reactions: unknown kind {kind!r} (allowed {', '.join(DETECTION_KINDS)})"
+            )
+        if mode not in REACTIONS:
+            raise ValueError(f"reactions.{kind}: {mode!r} (allowed {', '.join(REACTIONS)})")
+        out[kind] = mode
+    return out
+
+
+class Reactions(LoopState):
+    """Detections recorded and reacted to."""
+
+    __slots__ = ()
+
+    # -- detection and reaction -------------------------------------------------------------
+    def _detected(self, d: Detection) -> Detection:
+        self.detections.append(d)
+        if self.on_detection is not None:
+            self.on_detection(d)
+        return d
+
+    def _react(self, kind: str, q: Array) -> None:
+        """Apply the reaction configured for ``kind``."""
+        mode = self.reactions.get(kind, "none")
+        if mode == "none":
+            return
+        self.mode = mode
+        self._special = True
+        if mode == "hold" and self._hold is None:
+            self._hold = np.array(q, dtype=np.float64)
+        if mode == "stop":
+            self.stopped = True
+
+    def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
+        """(the torque returned, the torque the model says acts) under the active reaction and
+        the actuators' identified gains."""
+        mode = self.mode
+        if mode == "stop":
+            return self._zeros.copy(), self._zeros.copy()
+        if mode == "compliant":  # gravity and payload compensation only
+            u_cmd = self.controller.model.gravity(q, float(p_ctrl[0]))
+        gain = self._gain
+        if gain is None:
+            u = saturate(u_cmd, self.torque_limit, self._neg_limit)
+            return u, u
+        # an actuator delivering g times its command: ask for u/g, within the limits
+        u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
+        return u, gain * u
+
+    def _detect(self, t: float, r: Array, u_prev: Array) -> None:
+        """The detector's sample: a new detection is recorded and reacted to; an actuator fault
+        is accommodated as soon as it is classified (its gain divides the joint's command)."""
+        detector = self.detector
+        assert detector is not None and self.residual is not None
+        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, float(self.p_hat[0]))
+        if new is not None:
+            self._detected(new)
+            self._react(new.kind, self.observer.q_hat)
+            return
+        active = detector.active
+        if active is None or active.kind != "actuator" or active.joint is None:
+            return
+        if not active.details.get("accommodated"):
+            active.details["accommodated"] = True
+            self._react("actuator", self.observer.q_hat)
+            g = active.magnitude
+        else:  # refined while the residual says part of the loss is still there
+            refit = detector.actuator_refit()
+            if active.details.get("worse"):  # not an actuator after all: undo, a collision
+                if self._gain is not None:
+                    self._gain[active.joint] /= active.details.get("applied", 1.0)
+                active.kind, active.magnitude = "collision", active.details["peak"]
+                detector.active = active
+                return
+            if refit is None:
+                return
+            g = refit
+        if self.accommodate:
+            gain = self._gain if self._gain is not None else np.ones(self.n)
+            before = gain[active.joint]
+            gain[active.joint] = min(max(before * g, 0.1), 1.0)
+            self._gain, self._special = gain, True
+            applied = active.details.get("applied", 1.0) * gain[active.joint] / before
+            active.details["applied"] = applied
+            active.magnitude = float(gain[active.joint])  # the actuator's gain, identified
