@@ -109,6 +109,7 @@ def test_the_detector_isolates_classifies_and_identifies():
     assert detect(floor) == []
 
 
+@pytest.mark.slow  # a full 10 s UR5 run
 def test_the_shipped_fault_config_detects_each_fault():
     setup = load_setup(UR5_FAULTS)
     result, s = run(setup)
@@ -137,6 +138,7 @@ def test_the_shipped_fault_config_detects_each_fault():
     assert after <= 5 * before
 
 
+@pytest.mark.slow  # a full 10 s UR5 run
 def test_the_stop_reaction_ends_the_run_with_its_results(tmp_path):
     from smc_pin.apps.run import run_config_file
 

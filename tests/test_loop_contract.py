@@ -95,6 +95,7 @@ def _tracking_max(setup, log):
     return float(np.max(np.abs(log["q"][after] - log["q_ref"][after])))
 
 
+@pytest.mark.slow  # two full 10 s runs of the main job
 def test_a_burst_of_five_nan_samples_costs_at_most_twice_the_tracking_error():
     """Run the shipped main job by hand with a burst of five NaN samples in the loop."""
     setup = load_setup(CONFIG)
