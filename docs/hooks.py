@@ -72,10 +72,30 @@ def _section_type(annotation: Any) -> type[BaseModel] | None:
     """The section model of a field (``X`` or ``X | None``), or None for a plain key."""
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation
+    if getattr(annotation, "__origin__", None) is list:
+        return None
     for arg in getattr(annotation, "__args__", ()):
         if isinstance(arg, type) and issubclass(arg, BaseModel):
             return arg
     return None
+
+
+def _item_types(annotation: Any) -> list[type[BaseModel]]:
+    """The models a list field's items can be (a discriminated union's members)."""
+    if getattr(annotation, "__origin__", None) is not list:
+        return []
+    found: list[type[BaseModel]] = []
+
+    def walk(a: Any) -> None:
+        if isinstance(a, type) and issubclass(a, BaseModel):
+            found.append(a)
+        for arg in getattr(a, "__args__", ()):
+            walk(arg)
+        for meta in getattr(a, "__metadata__", ()):
+            walk(meta)
+
+    walk(annotation)
+    return found
 
 
 def _split_unit(text: str) -> tuple[str, str]:
@@ -118,9 +138,14 @@ def config_reference() -> str:
             if sub is not None:
                 subsections.append((sub, f"{prefix}.{key}" if prefix else key))
                 continue
+            for item in _item_types(ann):
+                kind = item.model_fields.get("kind")
+                tag = str(kind.annotation).split("'")[1] if kind is not None else item.__name__
+                subsections.append((item, f"{prefix}.{key}[] (kind: {tag})"))
             extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
             meaning = " ".join((field.description or comments.get(name, "")).split())
             unit, meaning = _split_unit(meaning)
+            meaning = meaning.replace("|", "\\|")
             type_text = _type_name(ann)
             if "enum" in extra:
                 type_text = " \\| ".join(f"`{v}`" for v in extra["enum"])  # type: ignore[union-attr]

@@ -186,6 +186,7 @@ class CollisionFaultConfig(_Section):
     """A collision: a force at a frame, a half-sine over ``duration``."""
 
     kind: Literal["collision"]
+    """Which fault this is."""
     t: float = Field(ge=0)
     """s, the contact's start."""
     duration: float = Field(gt=0, le=60)
@@ -202,6 +203,7 @@ class ActuatorFaultConfig(_Section):
     """An actuator delivering ``gain`` times its command plus ``bias``, or locked."""
 
     kind: Literal["actuator"]
+    """Which fault this is."""
     t: float = Field(ge=0)
     """s, the fault's start."""
     joint: str
@@ -220,6 +222,7 @@ class SensorFaultConfig(_Section):
     """A joint's measurement gone wrong."""
 
     kind: Literal["sensor"]
+    """Which fault this is."""
     t: float = Field(ge=0)
     """s, the fault's start."""
     joint: str
@@ -481,7 +484,7 @@ class ReactionConfig(_Section):
     actuator: Reaction = "none"
     """On an actuator fault (its gain is accommodated in any case, see ``accommodate``)."""
     sensor: Reaction = "hold"
-    """After ``max_bad_samples`` non-finite measurements in a row, or a frozen or jumping one."""
+    """After ``max_bad_samples`` non-finite measurements in a row."""
 
 
 class DetectionConfig(_Section):
@@ -490,7 +493,8 @@ class DetectionConfig(_Section):
     enabled: bool = False
     """Detect collisions, payload changes and actuator faults (builds the momentum residual)."""
     threshold: PositiveGain | None = None
-    """N·m per joint; null: ``factor`` times the residual's floor over ``warmup``."""
+    """N·m, one per joint or one for all; null: ``factor`` times the residual's floor over
+    ``warmup``."""
     warmup: list[float] = Field(default_factory=lambda: [0.5, 1.5], min_length=2, max_length=2)
     """s, [start, end] of the fault-free window the thresholds are learnt over."""
     factor: float = Field(4.0, gt=1, le=1000)
