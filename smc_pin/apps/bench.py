@@ -39,6 +39,8 @@ def _loop(setup: Setup) -> ClosedLoop:
     return setup.closed_loop()
 
 
+# longer than ~60 lines: the timed region and its figures side by side, so that what is timed is
+# what is printed
 def bench_setup(
     setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250, rewarm: int = 3
 ) -> dict[str, float | str]:

@@ -92,6 +92,7 @@ def prepare_out_dir(out: str | Path | None, config_path: Path) -> Path:
     return out_dir
 
 
+# longer than ~60 lines: one line per printed figure, in the order printed
 def format_summary(summary: dict[str, Any]) -> str:
     """A small text table of the per-joint metrics and the scalars."""
     names = summary["joint_names"]

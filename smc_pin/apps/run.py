@@ -2,6 +2,9 @@
 
 Building the objects from a config is :mod:`smc_pin.setup.build`; the CLI calls this module, the
 algorithms never see it.
+
+(Longer than ~400 lines: the run, its warnings and the live view; the result files are
+:mod:`smc_pin.apps.results`.)
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ class RunResult:
     files: list[Path] = field(default_factory=list)
 
 
+# longer than ~60 lines: the summary's keys are gathered in one place
 def run(
     setup: Setup,
     progress: bool = False,

@@ -211,6 +211,7 @@ def _json_default(x: Any) -> Any:
 
 
 # -- execution -------------------------------------------------------------------------------------
+# longer than ~60 lines: the cluster's life (start, submit, gather, close) in one block
 def sweep(
     config: Path,
     runs: list[dict[str, Any]],

@@ -19,6 +19,9 @@ Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
 knows nothing of plants, files or configs (:meth:`ObserverController.from_config` hands the
 building to the set-up layer, wired in as ``config_builder``): a simulator, a real robot's loop
 or a replay of recorded data are all clients of it.
+
+(Longer than ~400 lines by its docstrings: the loop's contract, the reactions and the
+identification paths are mixins in their own modules.)
 """
 
 from __future__ import annotations
@@ -103,6 +106,8 @@ class ObserverController(LoopContract, IdentificationPaths):
 
     __slots__ = ()  # the state's slots: smc_pin.control.loop_state
 
+    # longer than ~60 lines: the arguments are the controller side's whole configuration, checked
+    # once
     def __init__(
         self,
         *,
@@ -323,6 +328,8 @@ class ObserverController(LoopContract, IdentificationPaths):
             i = k - first
         return y[i], dy[i], ddy[i]
 
+    # longer than ~60 lines: the docstring is the loop's contract; the body is the per-sample hot
+    # path in one piece (each call a real robot's loop would pay)
     def update(
         self,
         t: float,

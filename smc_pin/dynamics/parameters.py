@@ -127,6 +127,8 @@ WEIGHT_PASSES = 3
 MAX_PASSES = 12
 
 
+# longer than ~60 lines: the reweighting and outlier passes share their state; split, each part
+# would pass it all
 def fit(
     Y: Array, tau: Array, nominal: Array, n_joints: int, rcond: float = 1e-8,
     weighted: bool = True, used: BoolArray | None = None,

@@ -5,7 +5,11 @@ are fixed in the frame it is attached to. A body's 10 inertial parameters
 ``(m, m c, I)`` are then linear in ``m_p``, and CRBA/RNEA are linear in the inertial parameters, so
 ``H = H1 + m_p H2`` (eqs. 7–9 of the paper) holds exactly for any URDF. The payload is applied by
 setting the inertia of its parent joint in place (no model is rebuilt per call). Reading a URDF
-into one is :func:`smc_pin.dynamics.urdf.load_robot`."""
+into one is :func:`smc_pin.dynamics.urdf.load_robot`.
+
+(Longer than ~400 lines: the payload, the dynamics and the model's checks share the
+bound Pinocchio data; reading a URDF is :mod:`smc_pin.dynamics.urdf`.)
+"""
 
 from __future__ import annotations
 
@@ -38,6 +42,8 @@ class RobotModel:
     ``torque_limit`` are plain arrays that may be edited.
     """
 
+    # longer than ~60 lines: one place binds the model, its payload and its checked arguments (a
+    # third is the docstring)
     def __init__(
         self,
         model: pin.Model,

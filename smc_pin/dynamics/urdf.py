@@ -58,6 +58,7 @@ def _captured_stderr() -> Iterator[list[str]]:
             out.append(tmp.read().decode("utf-8", "replace"))
 
 
+# longer than ~60 lines: one walk of the XML tree, each check beside the element it reads
 def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) -> list[str]:
     """Refuse misspelt elements and physically impossible inertials, naming the element, the link
     and the line (urdfdom would accept them silently or run with defaults). Returns notes on the
@@ -162,6 +163,7 @@ def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
     return ET.tostring(root, encoding="unicode"), continuous
 
 
+# longer than ~60 lines: its docstring is the loading contract; the body is four steps
 def load_robot(
     source: str | Path,
     payload_frame: str | None = None,

@@ -1,6 +1,10 @@
 """The configuration schema: every section and key of a YAML config, typed and validated
 (pydantic). Allowed names of the extension points come from their registries; reading a file and
-its overrides is :mod:`smc_pin.setup.loading`."""
+its overrides is :mod:`smc_pin.setup.loading`.
+
+(Longer than ~400 lines: one class per config section and a docstring per key, the
+configuration reference's source; split, a reader would look for a key in several files.)
+"""
 
 from __future__ import annotations
 

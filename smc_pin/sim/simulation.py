@@ -69,6 +69,7 @@ class ClosedLoop:
     the loop); a controller that detects them on-line is logged as it goes.
     """
 
+    # longer than ~60 lines: the log is preallocated here, each array beside the reason it exists
     def __init__(
         self,
         controller: ObserverController,

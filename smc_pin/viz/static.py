@@ -82,6 +82,7 @@ class RecordingWindow:
                 out.append(node.animation)
         return out
 
+    # longer than ~60 lines: the page's template is one string
     def html(self, title: str = "", hud: bool = True, compress: bool = True) -> str:
         """The recorded scene as one self-contained HTML page (autoplays its animation).
 

@@ -91,6 +91,7 @@ def plant_parameters(cfg: Config, setup: Any, lay: Layout) -> Array:
 Datasets = dict[str, tuple[Array, Array, BoolArray]]
 
 
+# longer than ~60 lines: the command's steps in order; each step is a function of its own
 def calibrate(
     config: Path,
     out: str | Path,

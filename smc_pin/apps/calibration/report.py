@@ -57,6 +57,7 @@ def _bodies(params: Array, lay: Layout) -> list[dict[str, Any]]:
     return out
 
 
+# longer than ~60 lines: each written file beside the values it holds
 def write_calibration(
     out_dir: Path, cfg: Config, robot: RobotModel, model: RobotModel, result: Fit, lay: Layout,
     summary: dict[str, Any], plans: dict[str, tuple[list[str], float]],
