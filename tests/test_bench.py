@@ -12,7 +12,9 @@ from smc_pin.apps.bench_floor import Floor as _Floor
 
 
 def test_count_calls_finds_the_steps_pinocchio_work():
-    setup = _config_setup("two_link", ["model.error=0", "sim.duration=0.2"])
+    setup = _config_setup(
+        "two_link", ["model.error=0", "detection.enabled=false", "sim.duration=0.2"]
+    )
     loop = _loop(setup)
     for k in range(20):
         loop.advance_plant(k, loop.control(k))
@@ -30,7 +32,13 @@ def test_count_calls_finds_the_steps_pinocchio_work():
 def test_count_calls_follows_the_configuration():
     setup = _config_setup(
         "two_link",
-        ["model.error=0", "sim.duration=0.2", "sim.substeps=3", "identifier.enabled=false"],
+        [
+            "model.error=0",
+            "detection.enabled=false",
+            "sim.duration=0.2",
+            "sim.substeps=3",
+            "identifier.enabled=false",
+        ],
     )
     loop = _loop(setup)
     for k in range(5):
@@ -43,7 +51,9 @@ def test_count_calls_follows_the_configuration():
 def test_count_calls_finds_the_momentum_paths_and_the_semi_implicit_observers_work():
     # as shipped, the UR5 identifies from the momentum balance with the residual (one
     # regression shared by both): gravity, RNEA and the Coriolis matrix on each payload copy
-    loop = _loop(_config_setup("ur5", ["model.error=0", "sim.duration=0.2"]))
+    loop = _loop(
+        _config_setup("ur5", ["model.error=0", "detection.enabled=false", "sim.duration=0.2"])
+    )
     for k in range(5):
         loop.advance_plant(k, loop.control(k))
     control, _ = count_calls(loop, 5, samples=20)
@@ -52,7 +62,13 @@ def test_count_calls_finds_the_momentum_paths_and_the_semi_implicit_observers_wo
         "3 RNEA, 1 ABA, 2 Coriolis, 2 gravity, 2 inertia"
     )
     setup = _config_setup(
-        "two_link", ["model.error=0", "sim.duration=0.2", "observer.integrator=semi_implicit"]
+        "two_link",
+        [
+            "model.error=0",
+            "detection.enabled=false",
+            "sim.duration=0.2",
+            "observer.integrator=semi_implicit",
+        ],
     )
     loop = _loop(setup)
     for k in range(5):
@@ -64,7 +80,11 @@ def test_count_calls_finds_the_momentum_paths_and_the_semi_implicit_observers_wo
 
 
 def test_bench_setup_reports_every_figure_with_a_floor_below_the_step():
-    result = bench_setup(_config_setup("two_link", ["model.error=0"]), steps=300, warmup=50)
+    result = bench_setup(
+        _config_setup("two_link", ["model.error=0", "detection.enabled=false"]),
+        steps=300,
+        warmup=50,
+    )
     for key in ("control_us", "control_p99_us", "step_us", "floor_us", "ratio", "realtime_factor"):
         assert result[key] > 0, key
     assert result["floor_us"] < result["step_us"]

@@ -184,7 +184,9 @@ def chain_urdf(n: int) -> str:
 
 #: the generated chains run the paper's scheme (eq. 32, no residual): the same algorithm at every
 #: n. With the UR5's residual compensation the light 24- and 40-joint chains diverge.
-CHAIN_SCHEME = ("identifier.method=paper", "controller.residual_compensation=false")
+CHAIN_SCHEME = (
+    "identifier.method=paper", "controller.residual_compensation=false", "detection.enabled=false"
+)  # fmt: skip
 
 
 def _chain_setup(n: int, folder: Path, overrides: Sequence[str] = ()) -> Setup:
