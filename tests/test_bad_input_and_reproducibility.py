@@ -88,6 +88,7 @@ def test_divergence_writes_results_and_exits_nonzero(tmp_path):
     assert "DIVERGED" in proc.stdout
 
 
+@pytest.mark.slow  # full-length runs
 def test_same_config_twice_gives_identical_log_arrays(tmp_path):
     for name in ("a", "b"):
         proc = _cli("run", str(CONFIG), "--out", str(tmp_path / name), "-q", "--no-html",

@@ -48,6 +48,7 @@ def test_computed_torque_is_the_adaptive_law_with_eta_zero(rng):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # full-length runs
 def test_classical_sign_smc_chatters_a_hundred_times_more():
     _, _, adaptive = run_case("model.error=0")
     _, _, sign = run_case("model.error=0", "controller.type=sign_smc")

@@ -29,6 +29,7 @@ def two_link_calibration(tmp_path_factory):
     return out, summary
 
 
+@pytest.mark.slow  # full-length runs
 def test_the_calibration_files_and_their_keys(two_link_calibration):
     out, summary = two_link_calibration
     for name in ("calibration.yaml", "calibrated.urdf", "summary.json", "report.md",
@@ -57,6 +58,7 @@ def test_the_calibrated_urdf_loads_in_pinocchio_and_mujoco(two_link_calibration)
     mujoco.MjModel.from_xml_string(mujoco_urdf(robot))
 
 
+@pytest.mark.slow  # full-length runs
 def test_a_calibrated_two_link_identifies_its_payload(two_link_calibration):
     """The issue's target: the two-link as shipped (10% model error), calibrated with noise."""
     out, _ = two_link_calibration

@@ -54,6 +54,7 @@ def test_the_sampled_momentum_balance_is_exact_on_the_true_velocity():
     assert s["disturbance_error_rms"][0] < 1e-2, s["disturbance_error_rms"]
 
 
+@pytest.mark.slow  # full-length runs
 def test_momentum_survives_encoder_noise_where_eq_32_does_not():
     """Two-link, exact model, 1e-5 rad of noise and a 20-bit encoder (the issue's targets)."""
     paper, _, _ = _summary("two_link", "model.error=0", *NOISE)
@@ -66,12 +67,14 @@ def test_momentum_survives_encoder_noise_where_eq_32_does_not():
     assert quiet["payload_error_rms"] <= 0.02
 
 
+@pytest.mark.slow  # full-length runs
 def test_ur5_with_noise_identifies_its_payload_to_half_a_percent():
     s, log, _ = _summary("ur5", *NOISE)
     mean = float(np.mean(log["p_true"][log["t"] >= 2.0, 0]))
     assert s["payload_error_rms"] <= 0.005 * mean, s["payload_error_rms"]
 
 
+@pytest.mark.slow  # full-length runs
 def test_pick_and_place_is_tracked_and_each_change_reported_once():
     s, log, _ = _summary(
         "ur5", "model.error=0", *NOISE, "plant.payload_mass='1 + 2*step(t - 4) - 2*step(t - 7)'"
@@ -90,11 +93,13 @@ def test_pick_and_place_is_tracked_and_each_change_reported_once():
     assert int(log["payload_event"].sum()) == 2  # marked in the log where they were detected
 
 
+@pytest.mark.slow  # full-length runs
 def test_a_slowly_changing_payload_is_no_event():
     s, _, _ = _summary("two_link", "model.error=0", *NOISE, *MOMENTUM)
     assert s["payload_events"] == []
 
 
+@pytest.mark.slow  # full-length runs
 def test_residual_compensation_holds_a_ur10_whose_model_is_10_percent_off():
     s, _, setup = _summary("ur5", "robot.urdf=ur10", "model.error=0.1")
     assert setup.config.controller.residual_compensation
@@ -150,6 +155,7 @@ def test_change_detector_on_synthetic_estimates():
     assert events[0].to_mass == pytest.approx(3.65, abs=0.1)
 
 
+@pytest.mark.slow  # full-length runs
 def test_events_detected_after_the_run_are_the_on_line_ones():
     """The simulation scans the logged estimate after the loop; a robot's loop (the
     ObserverController from a config) detects on-line: the same samples, the same events."""

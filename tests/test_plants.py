@@ -24,6 +24,7 @@ IDEAL_MUJOCO = [
 ]  # fmt: skip
 
 
+@pytest.mark.slow  # full-length runs
 @pytest.mark.parametrize("config", ["two_link", "ur5"])
 def test_mujoco_and_pinocchio_plants_give_the_same_closed_loop(config):
     """Exact model, identification on, 10 s: two engines, one trajectory (to 1e-5 rad)."""

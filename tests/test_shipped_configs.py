@@ -13,6 +13,7 @@ from .conftest import REPO
 ARMS = ["ur5", "panda", "kinova"]
 
 
+@pytest.mark.slow  # full-length runs
 @pytest.mark.parametrize("name", ARMS)
 def test_arm_config_meets_targets(name):
     cfg, base = load_config(REPO / "configs" / f"{name}.yaml")
@@ -29,6 +30,7 @@ def test_arm_config_meets_targets(name):
     assert s["ill_conditioned_steps"] == 0
 
 
+@pytest.mark.slow  # full-length runs
 def test_the_robot_that_is_not_its_model_runs_and_is_reported_honestly():
     """UR5 on MuJoCo with armature and dry friction the model lacks: it runs the whole 10 s
     within the torque limits; its tracking is what it is (README), not the exact-model target."""
