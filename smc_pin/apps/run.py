@@ -130,7 +130,8 @@ def _faults(setup: Setup, result: SimulationResult) -> dict[str, Any] | None:
     report["thresholds"] = None if threshold is None else threshold.tolist()
     report["bad_samples"] = oc.bad_samples
     report["missed_samples"] = oc.missed_samples
-    report["actuator_gains"] = None if oc._gain is None else oc._gain.tolist()
+    gains = oc.actuator_gains
+    report["actuator_gains"] = None if gains is None else gains.tolist()
     return report
 
 

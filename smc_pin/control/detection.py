@@ -235,12 +235,13 @@ class FaultDetector:
         self._uu = self._uu + u * u
         self._rr = self._rr + r * r
         if d.kind == "collision" and d.joint is not None:
-            above = np.flatnonzero(ratio > 1.0)
-            if self._run <= self.isolation_samples and above.size and above[-1] > d.joint:
-                # a more distal joint crossed as the contact builds up: the link is further out
-                # (later, the loop's own response spreads residual over the arm)
-                d.joint = int(above[-1])
-                d.joint_name = self.joint_names[d.joint]
+            if self._run <= self.isolation_samples:
+                above = np.flatnonzero(ratio > 1.0)
+                if above.size and above[-1] > d.joint:
+                    # a more distal joint crossed as the contact builds up: the link is further
+                    # out (later, the loop's own response spreads residual over the arm)
+                    d.joint = int(above[-1])
+                    d.joint_name = self.joint_names[d.joint]
             d.magnitude = float(self._peak[d.joint])
             if self._run == self.persist_samples // 2:
                 self._half = (self._ru.copy(), self._uu.copy())

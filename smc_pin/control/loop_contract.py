@@ -41,7 +41,7 @@ class LoopContract(Reactions):
 
     def _off_schedule(self, t: float) -> int:
         """The sample a call at ``t`` is: −1 for the last one again, else k after bridging the
-        samples missed since the last call (counted, and said once as a warning-free count)."""
+        samples missed since the last call (counted in ``missed_samples``)."""
         if math.isnan(self.t0):
             raise ValueError("ObserverController.update before reset(q0): the state is not set")
         T = self.period
@@ -101,9 +101,9 @@ class LoopContract(Reactions):
             ))  # fmt: skip
         elif self._sensor_detection is not None:
             self._sensor_detection.magnitude = float(self._bad_run)
-        if self._bad_run == self.max_bad_samples + 1:
-            self._react("sensor", np.where(np.isfinite(q), q, self.observer.q_hat))
         q_used = np.where(np.isfinite(q), q, self.observer.q_hat)
+        if self._bad_run == self.max_bad_samples + 1:
+            self._react("sensor", q_used)
         if self.mode in ("compliant", "stop"):
             self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value)
         self._propagate(q_used)

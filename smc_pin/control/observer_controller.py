@@ -277,6 +277,11 @@ class ObserverController(LoopContract, IdentificationPaths):
             self.p_fed = self.feedback.value
 
     @property
+    def actuator_gains(self) -> Array | None:
+        """The actuators' identified gains the command is divided by (None: no accommodation)."""
+        return None if self._gain is None else self._gain.copy()
+
+    @property
     def ill_conditioned_steps(self) -> int:
         return self.identifier.ill_conditioned_steps if self.identifier is not None else 0
 

@@ -99,7 +99,6 @@ class Reactions(LoopState):
                 if self._gain is not None:
                     self._gain[active.joint] /= active.details.get("applied", 1.0)
                 active.kind, active.magnitude = "collision", active.details["peak"]
-                detector.active = active
                 return
             if refit is None:
                 return

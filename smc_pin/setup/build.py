@@ -151,7 +151,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     return Setup(
         config=cfg, robot=robot, controller_model=parts.model, scenario=parts.scenario,
         reference=reference, controller=controller, plant=plant,
-        events=build_events(cfg, len(cfg.plant.disturbance)),
+        events=build_events(parts),
         faults=build_faults(cfg, robot),
         settings=settings, q0=q0, dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
         notes=list(robot.notes),
@@ -179,6 +179,6 @@ def observer_controller_from_config(
     on-line (a robot's loop has no log to scan). No plant is built."""
     parts, reference, _ = build_parts(*_read(path, overrides))
     controller, _ = build_observer_controller(parts, reference)
-    controller.events = build_events(parts.cfg, len(parts.cfg.plant.disturbance))
+    controller.events = build_events(parts)
     controller.reset(parts.q0)
     return controller

@@ -245,13 +245,13 @@ def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
     )  # fmt: skip
 
 
-def build_events(cfg: Config, k: int = 1) -> PayloadChangeDetector | None:
+def build_events(parts: Parts) -> PayloadChangeDetector | None:
     """The payload-change detector (``identifier.events``), None when off or nothing is
-    identified; ``k`` disturbance channels (the mass's bounds are p_min[0], p_max[0])."""
+    identified; the mass's bounds are the identifier's (p_min[0], p_max[0])."""
+    cfg, p_min, p_max = parts.cfg, parts.p_min, parts.p_max
     ic, ec = cfg.identifier, cfg.identifier.events
     if not (ec.enabled and ic.enabled):
         return None
-    _, p_min, p_max = parameter_bounds(cfg, k)
     return PayloadChangeDetector(
         period=cfg.sim.control_dt, threshold=ec.threshold, window=ec.window,
         smoothing=ec.smoothing, m_min=p_min[0], m_max=p_max[0],

@@ -207,11 +207,13 @@ def fault_report(
     t = log["t"]
     t_end = float(t[-1]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0) if len(t) else 0.0
     used: set[int] = set()
+    link_joint = faults.link_joints() if faults is not None else {}
     events = []
     for f in sorted(faults.faults if faults is not None else [], key=lambda f: f.t):
-        truth = _truth(f, log, joint_names, t_end, faults.link_joints() if faults else None)
         if isinstance(f, CollisionFault):
-            truth["loaded_joint"] = _loaded_joint(f, log, joint_names, thresholds)
+            truth = _collision_truth(f, log, joint_names, link_joint, thresholds)
+        else:
+            truth = _truth(f, log, joint_names, t_end)
         event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
         match = None
         for i, d in enumerate(detections):
@@ -239,35 +241,32 @@ def fault_report(
     }
 
 
-def _loaded_joint(
+def _collision_truth(
     f: CollisionFault, log: dict[str, Array], joint_names: Sequence[str],
-    thresholds: Sequence[float] | None,
-) -> str | None:  # fmt: skip
+    link_joint: dict[str, str], thresholds: Sequence[float] | None,
+) -> dict[str, Any]:  # fmt: skip
+    """A collision's link joint, the peak of its true external torque over the joints and its
+    loaded joint (the most distal one whose peak reaches its threshold, or 10% of the peak)."""
     t, tau = log["t"], log.get("tau_ext")
+    joint = link_joint.get(f.frame)
     if tau is None or not len(t):
-        return None
+        return {"joint": joint, "magnitude": None, "loaded_joint": None}
     window = (t >= f.t) & (t < f.t + f.duration)
     if not window.any():
-        return None
+        return {"joint": joint, "magnitude": 0.0, "loaded_joint": None}
     peak = np.abs(tau[window]).max(axis=0)
     level = np.asarray(thresholds) if thresholds is not None else 0.1 * peak.max()
     loaded = np.flatnonzero(peak >= level) if peak.max() > 0 else np.zeros(0, dtype=int)
-    return joint_names[int(loaded[-1])] if loaded.size else None
+    return {
+        "joint": joint, "magnitude": float(peak.max()),
+        "loaded_joint": joint_names[int(loaded[-1])] if loaded.size else None,
+    }  # fmt: skip
 
 
 def _truth(
-    f: Fault, log: dict[str, Array], joint_names: Sequence[str], t_end: float,
-    link_joint: dict[str, str] | None = None,
-) -> dict[str, Any]:  # fmt: skip
-    """The injected fault's joint (by name) and magnitude, from what it did."""
-    if isinstance(f, CollisionFault):
-        t, tau = log["t"], log.get("tau_ext")
-        joint = link_joint.get(f.frame) if link_joint else None
-        if tau is None or not len(t):
-            return {"joint": joint, "magnitude": None}
-        window = (t >= f.t) & (t < f.t + f.duration)
-        peak = float(np.abs(tau[window]).max()) if window.any() else 0.0
-        return {"joint": joint, "magnitude": peak}
+    f: Fault, log: dict[str, Array], joint_names: Sequence[str], t_end: float
+) -> dict[str, Any]:
+    """An actuator's or a sensor's joint (by name) and magnitude."""
     if isinstance(f, ActuatorFault):
         return {"joint": joint_names[f.joint], "magnitude": 0.0 if f.locked else f.gain}
     assert isinstance(f, SensorFault)

@@ -181,7 +181,7 @@ class ClosedLoop:
         # t_k as a Python float: the same value as log["t"][k], cheaper arithmetic
         if self._plain:
             q = q_true
-            u = oc.update(k * self.T, q)
+            u = sent = oc.update(k * self.T, q)
         else:
             q = q_true if self.sensor is None else self.sensor.measure(q_true)
             faults, t = self.faults, k * self.T
@@ -193,16 +193,15 @@ class ClosedLoop:
             )
             if self.delay is not None:
                 u = self.delay.push(u)  # what reaches the motors now was computed `delay` ago
+            sent = u  # what the controller sends (logged); the plant gets it through the faults
             if faults is not None:
-                u_log[k], u_cmd_log[k] = u, oc.u_cmd
                 u, self.log["tau_ext"][k] = faults.actuate(t, u, q_true)
         q_meas_log, dq_used_log, residual_log, event_log, conditioned_log = self._extra_rows
         if q_meas_log is not None:
             q_meas_log[k], dq_used_log[k] = q, oc.velocity
         controller = oc.controller
         eta_log[k], s_c_log[k] = controller.eta, controller.s_c
-        if self.faults is None:
-            u_log[k], u_cmd_log[k] = u, oc.u_cmd
+        u_log[k], u_cmd_log[k] = sent, oc.u_cmd
         if residual_log is not None:
             residual_log[k] = oc.residual_torque
         if oc.event is not None:
