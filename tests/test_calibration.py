@@ -94,7 +94,7 @@ def test_from_a_csv_log(two_link_calibration, tmp_path):
                   < 0.2 * np.array(summary["validation_residual_rms_nominal"]))  # fmt: skip
     bad = tmp_path / "bad.csv"
     bad.write_text("t,q_a,q_b,tau_a,tau_b\n0,0,0,0,0\n0.001,0,0,0,0\n0.002,0,0,0,0\n")
-    with pytest.raises(ConfigError, match=r"do not match the robot: missing q_joint1"):
+    with pytest.raises(ConfigError, match=r"column .q_a.: the robot has no joint .a."):
         calibrate(CONFIG, tmp_path / "out2", from_log=bad, echo=lambda s: None, progress=False)
 
 
@@ -196,15 +196,18 @@ def test_an_armature_the_data_cannot_separate_is_written_back_physical(tmp_path)
 
 @pytest.mark.slow
 def test_a_first_order_mujoco_integrator_is_named(tmp_path):
-    """Its O(timestep) error is in the data: named in the summary's warnings, and in the error
-    when the fit is not physical (fitted on one trajectory, the two-link's dry friction came
-    back at -0.002 N·m)."""
+    """Its O(timestep) error is in the data: named in the summary's warnings. Fitted on one
+    trajectory, the unconstrained fit is not physical (the two-link's dry friction came back
+    at -0.002 N·m, which stopped the calibration before): now the physical fit is written, its
+    cost beside it."""
     overrides = ["plant.engine=mujoco", "plant.mujoco.integrator=implicitfast"]
     s = calibrate(CONFIG, tmp_path / "c", overrides, echo=lambda s: None, progress=False)
     assert any("implicitfast is first order" in w for w in s["warnings"]), s["warnings"]
-    with pytest.raises(ConfigError, match=r"plant\.mujoco\.integrator = implicitfast is first"):
-        calibrate(CONFIG, tmp_path / "d", [*overrides, "calibration.excitations=1"],
-                  echo=lambda s: None, progress=False)  # fmt: skip
+    one = calibrate(CONFIG, tmp_path / "d", [*overrides, "calibration.excitations=1"],
+                    echo=lambda s: None, progress=False)  # fmt: skip
+    assert one["physically_consistent"] and not one["physical_problems"]
+    assert any("implicitfast is first order" in w for w in one["warnings"]), one["warnings"]
+    assert (tmp_path / "d" / "calibrated.urdf").is_file()
 
 
 def test_a_calibration_that_fails_before_writing_leaves_no_folder(tmp_path):

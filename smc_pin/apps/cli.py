@@ -87,7 +87,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     calibrate(
         Path(args.config), args.out, overrides=args.set or [],
-        from_log=Path(args.from_log) if args.from_log else None, progress=not args.quiet,
+        from_log=[Path(f) for f in args.from_log or []], progress=not args.quiet,
+        validate_on=Path(args.validate_on) if args.validate_on else None,
     )  # fmt: skip
     return 0
 
@@ -176,10 +177,16 @@ def _add_calibrate(sub: Any) -> None:
     cal.add_argument("--out", required=True, help="results folder (must not exist or be empty)")
     cal.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
     cal.add_argument(
-        "--from-log", metavar="FILE",
+        "--from-log", metavar="FILE", action="append",
         help="identify from recorded data: a log.npz of smc-pin run, or a CSV with t, "
-        "q_<joint>..., tau_<joint>... (no simulation)",
+        "q_<joint>..., tau_<joint>... or i_<joint>..., optionally dq_<joint>... (no "
+        "simulation; repeat to stack logs)",
     )  # fmt: skip
+    cal.add_argument(
+        "--validate-on",
+        metavar="FILE",
+        help="a log for validation only (default: the second half of each --from-log)",
+    )
     cal.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     cal.set_defaults(func=_cmd_calibrate)
 

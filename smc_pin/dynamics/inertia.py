@@ -9,13 +9,18 @@ import pinocchio as pin
 from smc_pin.dynamics.interface import Array
 
 
+#: kg·m²: a principal moment (or triangle slack) this far below 0 is round-off, physical
+ROUND_OFF = 2e-8
+
+
 def inertia_problem(I: Array) -> str:
     """Why a rotational inertia about the COM is not physical, or ``""``: it must be positive
-    semi-definite and its principal moments must satisfy the triangle inequality."""
+    semi-definite and its principal moments must satisfy the triangle inequality, each to
+    ``ROUND_OFF`` (a body on the boundary within round-off is physical)."""
     if not np.all(np.isfinite(I)):
         return "is not finite"
     eig = np.linalg.eigvalsh(0.5 * (I + I.T))
-    tol = 1e-9 * max(1.0, float(np.abs(eig).max()))
+    tol = ROUND_OFF * max(1.0, float(np.abs(eig).max()))
     if eig[0] < -tol:
         return f"is not positive semi-definite (principal moments {moments(eig)} kg·m²)"
     a, b, c = eig

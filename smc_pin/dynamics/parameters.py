@@ -34,59 +34,91 @@ BODY_PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", 
 
 @dataclass(frozen=True)
 class Layout:
-    """Which columns of the regressor are which parameters."""
+    """Which columns of the regressor are which parameters.
+
+    Per joint after the bodies: the viscous and dry friction of the motor driving it, then, when
+    asked for, its armature and a constant torque offset. ``coupling`` (n × n, None: the
+    identity) maps joint motion to each motor's motion reduced to its own joint: row k is
+    motor k's, with 1 on the diagonal; a coupled wrist (motor 6 turning q5 + q6) has a second
+    1 in that row, and that motor's friction and rotor inertia then act on both joints."""
 
     bodies: list[str]  # the joint moving each body
     joints: list[str]
     armature: bool
+    offset: bool = False
+    coupling: Array | None = field(default=None, compare=False)
 
     @property
     def n_inertial(self) -> int:
         return 10 * len(self.bodies)
 
     @property
+    def per_joint(self) -> tuple[str, ...]:
+        """The names of the joint parameters, in order (after the bodies)."""
+        return (
+            ("viscous", "coulomb")
+            + (("armature",) if self.armature else ())
+            + (("offset",) if self.offset else ())
+        )
+
+    @property
     def size(self) -> int:
-        return self.n_inertial + len(self.joints) * (3 if self.armature else 2)
+        return self.n_inertial + len(self.joints) * len(self.per_joint)
+
+    def index(self, kind: str) -> slice:
+        """The columns of one joint parameter (``viscous``, ``coulomb``, ``armature``,
+        ``offset``), one per joint."""
+        n = len(self.joints)
+        start = self.n_inertial + n * self.per_joint.index(kind)
+        return slice(start, start + n)
 
     def names(self) -> list[str]:
         out = [f"{b}.{p}" for b in self.bodies for p in BODY_PARAMETERS]
-        out += [f"{j}.viscous" for j in self.joints] + [f"{j}.coulomb" for j in self.joints]
-        if self.armature:
-            out += [f"{j}.armature" for j in self.joints]
-        return out
+        return out + [f"{j}.{kind}" for kind in self.per_joint for j in self.joints]
 
 
-def layout(robot: RobotModel, armature: bool = False) -> Layout:
+def layout(
+    robot: RobotModel, armature: bool = False, offset: bool = False,
+    coupling: Array | None = None,
+) -> Layout:  # fmt: skip
     model = robot.model
-    return Layout([model.names[j] for j in range(1, model.njoints)], robot.joint_names, armature)
+    bodies = [model.names[j] for j in range(1, model.njoints)]
+    return Layout(bodies, robot.joint_names, armature, offset, coupling)
 
 
-def nominal_parameters(robot: RobotModel, armature: bool = False) -> Array:
+def nominal_parameters(robot: RobotModel, armature: bool = False, offset: bool = False) -> Array:
     """π of the robot's model (payload at 0 kg): inertial parameters, viscous friction, its
-    dry friction (the URDF's), armature (0: the model has none)."""
+    dry friction (the URDF's), armature and offset (0: the model has none)."""
     robot._set_payload(0.0)
     model = robot.model
     inertial = [np.array(model.inertias[j].toDynamicParameters()) for j in range(1, model.njoints)]
     parts = [*inertial, robot.friction, robot.coulomb_friction]
-    if armature:
-        parts.append(np.zeros(robot.nv))
+    parts += [np.zeros(robot.nv)] * (int(armature) + int(offset))
     return np.concatenate(parts)
 
 
 def regressor(
     robot: RobotModel, q: Array, v: Array, a: Array, armature: bool = False,
-    velocity_deadband: float = 1e-3,
+    velocity_deadband: float = 1e-3, offset: bool = False, coupling: Array | None = None,
 ) -> Array:  # fmt: skip
     """Y(q, q̇, q̈) with τ = Y π for π in :func:`nominal_parameters`' layout (n × size).
 
-    The dry-friction column is sign(q̇), taken as 0 within ``velocity_deadband`` rad/s of rest
-    (where the sign of a measured velocity is noise)."""
+    The dry-friction column is sign of the motor's velocity, taken as 0 within
+    ``velocity_deadband`` rad/s of rest (where the sign of a measured velocity is noise). With
+    a ``coupling`` S (see :class:`Layout`), motor k moves at w_k = (S q̇)_k and its friction and
+    rotor inertia give the joints S[k]ᵀ times its own torque."""
     model, data = robot.model, robot.data
     y_inertial = np.array(pin.computeJointTorqueRegressor(model, data, q, v, a))
-    sign = np.where(np.abs(v) > velocity_deadband, np.sign(v), 0.0)
-    parts = [y_inertial, np.diag(v), np.diag(sign)]
+    if coupling is None:
+        w, wa, into = v, a, np.eye(v.size)
+    else:
+        w, wa, into = coupling @ v, coupling @ a, coupling.T
+    sign = np.where(np.abs(w) > velocity_deadband, np.sign(w), 0.0)
+    parts = [y_inertial, into * w, into * sign]
     if armature:
-        parts.append(np.diag(a))
+        parts.append(into * wa)
+    if offset:
+        parts.append(np.eye(v.size))
     return np.hstack(parts)
 
 
@@ -108,6 +140,14 @@ class Fit:
     residual_rms_nominal: Array  # the same for the nominal parameters
     #: per row, True where the row was left out as an outlier (``outlier_threshold``)
     outliers: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: rank × size, S Vᵀ of the weighted equations: the weighted sum of squared residuals of
+    #: any π is ||whitened (π − parameters)||² plus that of ``parameters`` (the data's whole
+    #: say, in a matrix of the parameters' size; see :mod:`smc_pin.dynamics.physical`)
+    whitened: Array = field(default_factory=lambda: np.zeros((0, 0)))
+    n_equations: int = 0  # the equations fitted (rows used, outliers left out)
+    weighted_ssr: float = 0.0  # the weighted residual's sum of squares of ``parameters``
+    #: the unconstrained least-squares parameters, when ``parameters`` was moved away from them
+    unconstrained: Array | None = None
 
 
 def per_joint_rms(residual: Array, n_joints: int, used: BoolArray | None = None) -> Array:
@@ -207,7 +247,8 @@ def fit(
         parameter_std=np.sqrt(sigma2 * np.sum((basis / s[:rank, None]) ** 2, axis=0)),
         residual_rms=per_joint_rms(residual, n_joints, used),
         residual_rms_nominal=per_joint_rms(nominal_residual, n_joints, used),
-        outliers=outliers,
+        outliers=outliers, whitened=s[:rank, None] * basis, n_equations=int(Yu.shape[0]),
+        weighted_ssr=float(weighted_residual @ weighted_residual),
     )  # fmt: skip
 
 
@@ -247,11 +288,20 @@ def clip_noise(params: Array, lay: Layout, std: Array | None = None) -> Array:
     """Friction and armature fitted slightly below zero (noise around a true 0: within
     ``FRICTION_TOLERANCE``, or three of its standard deviations ``std``) set to 0."""
     out = params.copy()
-    tail = out[lay.n_inertial :]
-    tolerance = np.full(tail.size, FRICTION_TOLERANCE)
+    signed = nonnegative(lay)
+    tolerance = np.full(lay.size, FRICTION_TOLERANCE)
     if std is not None:
-        tolerance = np.maximum(tolerance, 3.0 * std[lay.n_inertial :])
-    tail[(tail < 0) & (tail > -tolerance)] = 0.0
+        tolerance = np.maximum(tolerance, 3.0 * std)
+    out[signed & (out < 0) & (out > -tolerance)] = 0.0
+    return out
+
+
+def nonnegative(lay: Layout) -> BoolArray:
+    """Per parameter, True for a friction or an armature (≥ 0 for a physical robot)."""
+    out = np.zeros(lay.size, dtype=bool)
+    for kind in ("viscous", "coulomb", "armature"):
+        if kind in lay.per_joint:
+            out[lay.index(kind)] = True
     return out
 
 
@@ -261,7 +311,7 @@ def body_problems(params: Array, lay: Layout) -> list[str]:
     or armature; an empty list when all are physical."""
     problems = []
     names = lay.names()
-    for i in range(lay.n_inertial, lay.size):
+    for i in np.flatnonzero(nonnegative(lay)):
         if params[i] < -FRICTION_TOLERANCE:
             problems.append(f"{names[i]} = {params[i]:.4g} (negative)")
     for b, name in enumerate(lay.bodies):
@@ -313,7 +363,7 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
     found."""
     params = result.parameters
     n = len(lay.joints)
-    arm = slice(lay.n_inertial + 2 * n, lay.size)  # empty without armature in the layout
+    arm = lay.index("armature") if lay.armature else slice(lay.size, lay.size)
     if np.all(_slack(params, lay) >= margin) and np.all(params[arm] >= 0):
         return params
     # the directions the data cannot see and that leave friction as fitted: the null space of
@@ -321,7 +371,11 @@ def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
     # link's inertia about the same axis (a joint near the base). First within the rotational
     # inertias (masses and first moments kept: the constraints are then smooth in the move),
     # then, if that finds nothing, in every direction the data cannot see.
-    friction = np.eye(lay.size)[lay.n_inertial : lay.n_inertial + 2 * n]
+    # (and the offsets, which the data see directly)
+    kinds = [k for k in lay.per_joint for _ in range(n)]
+    friction = np.eye(lay.size)[lay.n_inertial :][
+        [i for i, k in enumerate(kinds) if k != "armature"]
+    ]
     first_moments = np.eye(lay.size)[[10 * b + i for b in range(len(lay.bodies)) for i in range(4)]]
     for fixed, triangle in ((np.vstack([friction, first_moments]), True), (friction, False),
                             (friction, True)):  # fmt: skip
@@ -382,17 +436,17 @@ def apply(robot: RobotModel, params: Array, lay: Layout) -> RobotModel:
     model = twin.model
     for b in range(len(lay.bodies)):
         model.inertias[b + 1] = pin.Inertia.FromDynamicParameters(params[10 * b : 10 * b + 10])
-    n = len(lay.joints)
-    off = lay.n_inertial
-    twin.friction = params[off : off + n].copy()
-    twin.coulomb_friction = params[off + n : off + 2 * n].copy()
+    twin.friction = params[lay.index("viscous")].copy()
+    twin.coulomb_friction = params[lay.index("coulomb")].copy()
     twin._bind(model)
     return twin
 
 
 def armature_of(params: Array, lay: Layout) -> Array | None:
     """The armature per joint in ``params`` (None when the layout has none)."""
-    if not lay.armature:
-        return None
-    n, off = len(lay.joints), lay.n_inertial
-    return params[off + 2 * n : off + 3 * n].copy()
+    return params[lay.index("armature")].copy() if lay.armature else None
+
+
+def offset_of(params: Array, lay: Layout) -> Array | None:
+    """The constant torque offset per joint in ``params`` (None when the layout has none)."""
+    return params[lay.index("offset")].copy() if lay.offset else None

@@ -174,6 +174,7 @@ def load_robot(
     *,
     friction: Sequence[float] | Array | float | None = None,
     torque_limit: Sequence[float] | Array | float | None = None,
+    require_regular: bool = True,
 ) -> RobotModel:
     """Load a URDF robot into Pinocchio, with a payload of known shape on ``payload_frame``.
 
@@ -187,6 +188,8 @@ def load_robot(
         locked_joints: joint names fixed at their neutral value (e.g. a gripper's fingers).
         friction: viscous friction per joint, overriding the URDF's ``<dynamics damping>``.
         torque_limit: per-joint torque bound, overriding the URDF's ``<limit effort>``.
+        require_regular: refuse a robot whose H(q) is singular (a moving body with no inertia):
+            no controller runs on it; identification from a log does (False).
 
     Raises:
         RobotLoadError: missing or malformed URDF, unsupported joint, no movable joint.
@@ -222,7 +225,7 @@ def load_robot(
         argument = first if first in known else None
         raise RobotLoadError(f"robot {name!r}: {exc}", argument=argument) from exc
     robot.notes = notes + robot.notes
-    singular = robot.singular_joint()
+    singular = robot.singular_joint() if require_regular else None
     if singular is not None:
         raise RobotLoadError(
             f"robot {name!r}: H(q) is singular at q = 0: joint {singular!r} moves no inertia (its "

@@ -92,7 +92,10 @@ def _signal_errors(cfg: Config) -> None:
     """Parse every signal now, so an unparsable one is reported with its key and column."""
     items: list[tuple[str, SignalText]] = [("plant.payload_mass", cfg.plant.payload_mass)]
     items += [(f"plant.disturbance[{i}]", s) for i, s in enumerate(cfg.plant.disturbance)]
-    references = [(f"reference.q[{i}]", s) for i, s in enumerate(cfg.reference.q or [])]
+    references = [
+        (f"reference.q[{i}]", s)
+        for i, s in enumerate(cfg.reference.q or [] if cfg.reference is not None else [])
+    ]
     for key, value in items + references:
         try:
             signal = Signal(value)

@@ -17,8 +17,11 @@ from smc_pin.setup.schema import Config
 
 
 # -- robot and models ------------------------------------------------------------------------------
-def build_robot(cfg: Config, base_dir: Path) -> RobotModel:
-    """The config's robot (``robot``), its meshes checked; paths resolve against ``base_dir``."""
+def build_robot(cfg: Config, base_dir: Path, offline: bool = False) -> RobotModel:
+    """The config's robot (``robot``), its meshes checked; paths resolve against ``base_dir``.
+
+    ``offline`` (identification from a log): its meshes are not needed, and a moving body with
+    no inertia (H(q) singular) is accepted: it is what the identification finds."""
     rc = cfg.robot
     try:
         robot = load_robot(
@@ -30,12 +33,13 @@ def build_robot(cfg: Config, base_dir: Path) -> RobotModel:
             locked_joints=rc.locked_joints,
             friction=rc.friction,
             torque_limit=rc.torque_limit,
+            require_regular=not offline,
         )
     except RobotLoadError as exc:
         # the robot's own arguments (payload_frame, locked_joints, payload_com, ...) are named
         # as the keys they came from; the rest is the URDF's
         raise ConfigError(f"robot.{exc.argument or 'urdf'}: {exc}") from None
-    missing = robot.missing_meshes()
+    missing = [] if offline else robot.missing_meshes()
     if missing:
         raise ConfigError(
             f"robot.urdf: the URDF of {robot.name!r} names {len(missing)} mesh file(s) that do not "

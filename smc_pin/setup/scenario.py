@@ -45,6 +45,11 @@ def build_scenario(cfg: Config, robot: RobotModel) -> Scenario:
 def build_reference(cfg: Config, robot: RobotModel) -> Reference:
     """The reference of ``cfg`` for ``robot``; checked against the joint limits unless told not."""
     rc, n, names = cfg.reference, robot.nv, robot.joint_names
+    if rc is None:
+        raise ConfigError(
+            "reference: a run needs one (q, sinusoid or waypoints); only `smc-pin calibrate "
+            "--from-log` and `smc-pin identify` work without"
+        )
     joints = f"one per joint of {robot.name}: {', '.join(names)}"
     reference: Reference
     if rc.q is not None:

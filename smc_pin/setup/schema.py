@@ -8,6 +8,7 @@ configuration reference's source; split, a reader would look for a key in severa
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -16,6 +17,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    field_validator,
     model_validator,
 )
 
@@ -99,8 +101,9 @@ class RobotConfig(_Section):
     )
     package_dirs: list[str] = Field(default_factory=list)
     """Folders searched for the URDF's package:// meshes (relative to the config)."""
-    payload_frame: str
-    """The frame the payload is attached to (`smc-pin robots NAME` suggests one)."""
+    payload_frame: str | None = None
+    """The frame the payload is attached to (`smc-pin robots NAME` suggests one); a run needs
+    one, a calibration from a log without a payload does not."""
     payload_com: list[float] = Field(
         default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3
     )
@@ -138,6 +141,36 @@ class ModelConfig(_Section):
     urdf: str | None = None
 
 
+class CouplingConfig(_Section):
+    """One motor turning a second joint too (a coupled wrist: the TX40's motor 6 turns
+    q5 + q6)."""
+
+    motor: str
+    """The joint whose motor this is, by name."""
+    joint: str
+    """The other joint it turns, by name."""
+    ratio: float
+    """Motor radians per radian of ``joint`` (32 for the TX40's motor 6 on q5)."""
+
+
+class TransmissionConfig(_Section):
+    """Gear ratios between the motors and the joints: a log's positions, velocities, torques
+    and currents are then the motors' (q_motor = R q, τ = Rᵀ τ_motor)."""
+
+    ratios: list[float] = Field(min_length=1)
+    """Motor radians per joint radian, one per joint (negative: the motor turns the other
+    way)."""
+    couplings: list[CouplingConfig] = Field(default_factory=list)
+    """Entries of R off its diagonal."""
+
+    @field_validator("ratios")
+    @classmethod
+    def _nonzero(cls, v: list[float]) -> list[float]:
+        if any(r == 0 or not math.isfinite(r) for r in v):
+            raise ValueError(f"every ratio must be finite and nonzero, got {v}")
+        return v
+
+
 class CalibrationConfig(_Section):
     """``smc-pin calibrate``: the excitation, and what is identified."""
 
@@ -167,6 +200,29 @@ class CalibrationConfig(_Section):
     #: left out of the fit with the samples around it (a burst of motion above filter_hz, a
     #: glitch); null fits every sample
     outlier_threshold: float | None = Field(5.0, gt=1)
+    physical: bool = True
+    """Fit physically consistent parameters (every body's pseudo-inertia positive
+    semi-definite, friction and armature ≥ 0); false writes the unconstrained fit."""
+    prior_weight: float = Field(1e-3, gt=0, le=1)
+    """How strongly what the data cannot see is kept at the nominal: moving a parameter by its
+    own scale costs this share of the fit's weighted residual."""
+    offset: bool = False
+    """Identify a constant torque offset per joint (a current sensor's or a gravity
+    compensation's bias)."""
+    torque_constants: list[float] | None = None
+    """N·m/A per joint (at the motor with a ``transmission``): a log's ``i_<joint>`` currents
+    times these are its torques."""
+    transmission: TransmissionConfig | None = None
+    """The log is the motors' (positions, velocities, torques or currents)."""
+    joint_offsets: list[float] | None = None
+    """rad per joint, added to the log's joint positions (after the transmission): where the
+    encoders' zero is not the URDF's."""
+    torque_timing: Literal["auto", "held", "sampled"] = "auto"
+    """``held``: each logged torque was applied until the next sample (a ``smc-pin run`` log);
+    ``sampled``: measured at its instant (a robot's currents); ``auto``: held for a log.npz,
+    sampled for a CSV."""
+    max_gap: float = Field(10.0, ge=1.5)
+    """Sampling periods: a longer gap between two rows splits the log in two."""
 
 
 def _yaml_off(value: Any) -> Any:
@@ -526,7 +582,8 @@ class Config(_Section):
     robot: RobotConfig
     model: ModelConfig = Field(default_factory=ModelConfig)
     plant: PlantConfig = Field(default_factory=PlantConfig)
-    reference: ReferenceConfig
+    reference: ReferenceConfig | None = None
+    """What the arm tracks (a run needs one; ``calibrate --from-log`` and ``identify`` do not)."""
     observer: ObserverConfig = Field(default_factory=ObserverConfig)
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     identifier: IdentifierConfig = Field(default_factory=IdentifierConfig)

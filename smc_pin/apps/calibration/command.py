@@ -16,7 +16,6 @@ unbiased.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,15 +24,21 @@ import numpy as np
 from tqdm import tqdm
 
 from smc_pin.apps.calibration.data import (
-    DECIMATE,
+    EDGE_S,
     filter_window,
-    measurements_of_csv,
     measurements_of_log,
     prepare,
     residual_rms,
     stack,
+    stride,
 )
 from smc_pin.apps.calibration.excitation import excitation_overrides, plan_excitation
+from smc_pin.apps.calibration.logs import (
+    Recording,
+    motor_coupling,
+    read_recording,
+    transmission_matrix,
+)
 from smc_pin.apps.calibration.report import (
     format_calibration,
     validation_figure,
@@ -51,12 +56,14 @@ from smc_pin.dynamics.parameters import (
     layout,
     make_physical,
     nominal_parameters,
+    per_joint_rms,
 )
+from smc_pin.dynamics.physical import physical_fit, unexcited
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
-from smc_pin.files import write_text_atomic
 from smc_pin.setup.build import build, load_setup
 from smc_pin.setup.loading import load_config
+from smc_pin.setup.robot import build_models, build_robot
 from smc_pin.setup.schema import Config
 from smc_pin.sim.references import ExpressionReference
 
@@ -76,15 +83,14 @@ def _simulate(cfg_path: Path, overrides: list[str]) -> dict[str, Array]:
 def plant_parameters(cfg: Config, setup: Any, lay: Layout) -> Array:
     """The plant's own parameters in the layout (simulation only: the floor)."""
     robot = setup.robot
-    params = nominal_parameters(robot, lay.armature)
-    n, off = robot.nv, lay.n_inertial
+    params = nominal_parameters(robot, lay.armature, lay.offset)
     plant = setup.plant
     if cfg.plant.engine == "mujoco":
-        params[off + n : off + 2 * n] = plant.frictionloss
+        params[lay.index("coulomb")] = plant.frictionloss
         if lay.armature:
-            params[off + 2 * n :] = plant.armature
+            params[lay.index("armature")] = plant.armature
     elif cfg.plant.coulomb_friction == "off":
-        params[off + n : off + 2 * n] = 0.0
+        params[lay.index("coulomb")] = 0.0
     return params
 
 
@@ -96,38 +102,54 @@ def calibrate(
     config: Path,
     out: str | Path,
     overrides: Sequence[str] = (),
-    from_log: Path | None = None,
+    from_log: Path | Sequence[Path] | None = None,
     echo: Callable[[str], None] = print,
     progress: bool = True,
+    validate_on: Path | None = None,
 ) -> dict[str, Any]:
     """``smc-pin calibrate``: plan, run (or read), fit, validate, write; returns the summary.
 
-    The results folder is checked first and created only when there is something to write."""
+    ``from_log``: one recorded log or several (stacked); each is fitted on its first half and
+    validated on the rest, unless ``validate_on`` names a log of its own for validation. The
+    results folder is checked first and created only when there is something to write."""
     cfg, base = load_config(config, list(overrides))
     if cfg.model.calibration:
         raise ConfigError("model.calibration: calibrate from the nominal model (set it to null)")
-    setup = build(cfg, base)
-    robot, model = setup.robot, setup.controller_model
+    single = isinstance(from_log, (str, Path))
+    logs = [Path(from_log)] if single else [Path(p) for p in from_log or []]  # type: ignore[arg-type, union-attr]
+    simulated = not logs
+    if validate_on is not None and simulated:
+        raise ConfigError("--validate-on: only with --from-log (a simulation validates itself)")
+    setup: Any = None
+    if simulated:
+        setup = build(cfg, base)
+        robot, model = setup.robot, setup.controller_model
+    else:  # offline: the robot only (no reference, no payload frame, no meshes)
+        robot = build_robot(cfg, base, offline=True)
+        model = build_models(cfg, robot, base)[1]
     if not isinstance(model, RobotModel):
         raise ConfigError(
             "calibration needs a URDF model (model.dynamics: paper_closed_form is not)"
         )
     cc = cfg.calibration
-    lay = layout(model, cc.armature)
+    if cc.payload_mass and robot.payload_frame is None:
+        raise ConfigError("calibration.payload_mass: a known payload needs robot.payload_frame")
+    coupling = motor_coupling(transmission_matrix(cc, robot.joint_names))
+    lay = layout(model, cc.armature, cc.offset, coupling)
     out_dir = check_out_dir(out, config)
     # the excitations, in the order they are drawn: the validation one is the second whatever
     # the number fitted (its data do not depend on calibration.excitations)
     names = ["fit", "validation", *(f"fit_{i}" for i in range(2, cc.excitations + 1))]
-    steps = 2 * len(names) + 1 if from_log is None else 2
+    steps = 2 * len(names) + 1 if simulated else 2
     bar = tqdm(total=steps, desc="calibrating", leave=False, disable=not progress)
     plans: dict[str, tuple[list[str], float]] = {}
-    simulated = from_log is None
-    if from_log is None:
+    recordings: list[Recording] = []
+    if simulated:
         datasets, period = _simulated(
             config, overrides, cfg, setup, model, names, plans, bar.update
         )
     else:
-        datasets, period = _logged(Path(from_log), robot, model, cfg)
+        datasets, period, recordings = _logged(logs, validate_on, robot, model, cfg, lay)
         bar.update(1)
     _check_motion(datasets, robot.joint_names, cc.min_velocity)
     fitted = [name for name in datasets if name.startswith("fit")]
@@ -136,32 +158,37 @@ def calibrate(
     Y, taus, used = (
         np.concatenate(parts) for parts in zip(*(datasets[f] for f in fitted), strict=True)
     )
-    nominal = nominal_parameters(model, cc.armature)
+    nominal = nominal_parameters(model, cc.armature, cc.offset)
+    window = filter_window(cc.filter_hz, period, stride(cc.filter_hz, period))
     result = fit(Y, taus, nominal, robot.nv, used=used, outlier_threshold=cc.outlier_threshold,
-                 outlier_window=filter_window(cc.filter_hz, period, DECIMATE))  # fmt: skip
-    # moved within what the data cannot see; a friction or armature at noise below 0 is 0
-    result.parameters = clip_noise(make_physical(result, lay), lay, result.parameter_std)
+                 outlier_window=window)  # fmt: skip
+    consistency = _consistent(result, lay, cc)
+    result.residual_rms = per_joint_rms(taus - Y @ result.parameters, robot.nv,
+                                        used & ~result.outliers)  # fmt: skip
     problems = body_problems(result.parameters, lay)
     bar.update(1)
     bar.close()
     validation = datasets["validation"]
     summary = _summary(cfg, robot.name, robot.joint_names, result, nominal, used, validation,
-                       problems, plans if simulated else None, from_log)  # fmt: skip
+                       problems, plans if simulated else None, logs)  # fmt: skip
+    summary["consistency"] = consistency
+    if result.unconstrained is not None:  # the cost of consistency, per joint
+        summary["residual_rms_unconstrained"] = per_joint_rms(
+            taus - Y @ result.unconstrained, robot.nv, used & ~result.outliers
+        ).tolist()
+        summary["validation_residual_rms_unconstrained"] = residual_rms(
+            validation, result.unconstrained, robot.nv).tolist()  # fmt: skip
+    if recordings:
+        summary["logs"] = [r.report() for r in recordings]
+        summary["validation_source"] = str(validate_on) if validate_on else "second halves"
     if simulated:
         truth = plant_parameters(cfg, setup, lay)
         summary["validation_residual_rms_plant"] = residual_rms(
             validation, truth, robot.nv
         ).tolist()
     summary["warnings"] = _plant_warnings(cfg) if simulated else []
+    summary["warnings"] += _consistency_warnings(consistency, problems)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if problems:
-        write_text_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-        raise ConfigError(
-            "calibration: a fitted body is physically impossible: "
-            + "; ".join(problems)
-            + f" (the data identify {result.rank} combinations; excite more, or calibrate with "
-            "a payload; summary.json was written)" + "".join(f"; {w}" for w in summary["warnings"])
-        )
     write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
     validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters)
     echo(format_calibration(summary))
@@ -169,6 +196,46 @@ def calibrate(
         echo(f"warning: {warning}")
     echo(f"results: {out_dir}")
     return summary
+
+
+def _consistent(result: Fit, lay: Layout, cc: Any) -> dict[str, Any]:
+    """``result.parameters`` made physical (``calibration.physical``; else left as fitted,
+    friction noise below 0 clipped): first by a move where the data see nothing (the
+    unconstrained optimum kept, when a physical point of it exists), else by the constrained
+    fit (:func:`~smc_pin.dynamics.physical.physical_fit`). What was done, for the summary."""
+    unconstrained = result.parameters.copy()
+    info: dict[str, Any] = {"physical": cc.physical, "prior_weight": cc.prior_weight,
+                            "unexcited": unexcited(result, lay)}  # fmt: skip
+    if not cc.physical:
+        result.parameters = clip_noise(unconstrained, lay, result.parameter_std)
+        return info | {"method": "unconstrained", "cost_increase": 0.0}
+    moved = clip_noise(make_physical(result, lay), lay, result.parameter_std)
+    if not body_problems(moved, lay):
+        result.parameters = moved
+        return info | {"method": "null space", "cost_increase": 0.0}
+    result.unconstrained = unconstrained
+    solved = physical_fit(result, lay, cc.prior_weight)
+    result.parameters = solved.parameters
+    return info | {"method": "conic", "cost_increase": solved.cost_increase,
+                   "converged": solved.converged, "solver": solved.message}  # fmt: skip
+
+
+def _consistency_warnings(info: dict[str, Any], problems: list[str]) -> list[str]:
+    out = []
+    if problems:
+        why = ("calibration.physical: false" if not info["physical"]
+               else f"the constrained fit failed: {info.get('solver')}")  # fmt: skip
+        out.append(f"the fit written is not physically consistent ({why}): "
+                   + "; ".join(problems[:4]))  # fmt: skip
+    elif info.get("converged") is False:
+        out.append(f"the constrained fit may be inaccurate ({info['solver']})")
+    if info["method"] == "conic" and not problems:
+        out.append(
+            "no physical robot fits the data as well as the unconstrained fit: the physical "
+            f"one costs {100 * info['cost_increase']:.3g}% more weighted residual "
+            "(residual_rms_unconstrained beside residual_rms_calibrated, per joint)"
+        )
+    return out
 
 
 def _simulated(
@@ -203,30 +270,52 @@ def _simulated(
 
 
 def _logged(
-    path: Path, robot: RobotModel, model: RobotModel, cfg: Config
-) -> tuple[Datasets, float]:
-    """A recorded log (a run's log.npz or a CSV) made into equations, fitted on its first half
-    and validated on the rest; and its sampling period."""
+    paths: list[Path], validate_on: Path | None, robot: RobotModel, model: RobotModel,
+    cfg: Config, lay: Layout,
+) -> tuple[Datasets, float, list[Recording]]:  # fmt: skip
+    """Recorded logs made into equations: each fitted on its first half and validated on the
+    rest, or fitted whole and validated on ``validate_on``; the sampling period and what was
+    read."""
     cc = cfg.calibration
-    if not path.is_file():
-        raise ConfigError(f"--from-log {path}: no such file")
-    if path.suffix == ".npz":
-        with np.load(path) as data:
-            log = {k: data[k] for k in data.files}
-        if log.get("q", np.zeros((0, 0))).shape[1:] != (robot.nv,):
+
+    def equations(rec: Recording) -> tuple[Array, Array, BoolArray]:
+        parts = []
+        for seg in rec.segments:
+            if seg.t[-1] - seg.t[0] < 2 * EDGE_S + 10 * rec.period * stride(
+                cc.filter_hz, rec.period
+            ):
+                continue  # too short to keep anything past its edges
+            samples = prepare(seg.t, seg.q, seg.tau, cc.filter_hz, seg.dq, rec.held)
+            parts.append(stack(model, samples, cc.payload_mass, cc.armature, cc.min_velocity,
+                               lay.offset, lay.coupling))  # fmt: skip
+        if not parts:
             raise ConfigError(
-                f"--from-log {path}: the log's joints do not match the robot "
-                f"({robot.name}: {robot.nv} joints)"
+                f"--from-log {rec.source}: no stretch of the log is longer than "
+                f"{2 * EDGE_S:g} s (the filter's edges), after splitting at gaps of more than "
+                f"{cc.max_gap:g} periods (calibration.max_gap)"
             )
-        t, q_m, u = measurements_of_log(log)
-    else:
-        t, q_m, u = measurements_of_csv(path, robot.joint_names)
-    samples = prepare(t, q_m, u, cc.filter_hz)
-    Y, taus, used = stack(model, samples, cc.payload_mass, cc.armature, cc.min_velocity)
-    half = (len(taus) // robot.nv) // 2 * robot.nv  # fit on the first half, check on the rest
-    datasets = {"fit": (Y[:half], taus[:half], used[:half]),
-                "validation": (Y[half:], taus[half:], used[half:])}  # fmt: skip
-    return datasets, samples.period
+        Y, tau, used = (np.concatenate(x) for x in zip(*parts, strict=True))
+        return Y, tau, used
+
+    recordings = [read_recording(p, robot, cc) for p in paths]
+    datasets: Datasets = {}
+    held_out = []
+    for i, rec in enumerate(recordings):
+        Y, tau, used = equations(rec)
+        name = "fit" if i == 0 else f"fit_{i + 1}"
+        if validate_on is None:  # fit on the first half, check on the rest
+            half = (len(tau) // robot.nv) // 2 * robot.nv
+            datasets[name] = (Y[:half], tau[:half], used[:half])
+            held_out.append((Y[half:], tau[half:], used[half:]))
+        else:
+            datasets[name] = (Y, tau, used)
+    if validate_on is not None:
+        recordings.append(read_recording(Path(validate_on), robot, cc))
+        held_out.append(equations(recordings[-1]))
+    datasets["validation"] = tuple(  # type: ignore[assignment]
+        np.concatenate(x) for x in zip(*held_out, strict=True)
+    )
+    return datasets, recordings[0].period, recordings
 
 
 def _check_motion(datasets: Datasets, joint_names: list[str], min_velocity: float) -> None:
@@ -246,7 +335,7 @@ def _check_motion(datasets: Datasets, joint_names: list[str], min_velocity: floa
 def _summary(
     cfg: Config, robot_name: str, joint_names: list[str], result: Fit, nominal: Array,
     used: BoolArray, validation: tuple[Array, Array, BoolArray], problems: list[str],
-    plans: dict[str, tuple[list[str], float]] | None, from_log: Path | None,
+    plans: dict[str, tuple[list[str], float]] | None, logs: list[Path],
 ) -> dict[str, Any]:  # fmt: skip
     """The calibration's summary.json (the plant's floor is added by the caller)."""
     cc, n = cfg.calibration, len(joint_names)
@@ -254,7 +343,7 @@ def _summary(
     return {
         "robot": robot_name,
         "joint_names": joint_names,
-        "source": "simulation" if from_log is None else str(from_log),
+        "source": ", ".join(str(p) for p in logs) if logs else "simulation",
         "condition_number": result.condition_number,
         # the worst of the fitted excitations
         "excitation_condition_number": (

@@ -7,10 +7,7 @@ out (dry friction there is not F_c sign(q̇)), the known payload's torque subtra
 
 from __future__ import annotations
 
-import csv
-from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -22,7 +19,14 @@ from smc_pin.errors import ConfigError
 EDGE_S = 1.0  # s dropped at each end: the tracking transient and the filter's edges
 
 
-DECIMATE = 2  # every second sample into the regression
+DECIMATE = 2  # at least every second sample into the regression
+
+
+def stride(filter_hz: float, period: float) -> int:
+    """Every how many samples one enters the regression: every ``DECIMATE``-th, or fewer for a
+    log sampled far above its filter (a 5 kHz recording low-passed at 15 Hz: every 8th; the
+    filtered signals hold nothing between samples 40 times faster than the filter)."""
+    return max(DECIMATE, int(1.0 / (40.0 * filter_hz * period)))
 
 
 REST_WINDOW = 1.5  # filter time constants (1 / filter_hz) around a near-rest moment left out
@@ -32,32 +36,6 @@ def measurements_of_log(log: dict[str, Array]) -> tuple[Array, Array, Array]:
     """(t, measured q, applied torque) of a ``smc-pin run`` log."""
     q = log["q_meas"] if "q_meas" in log else log["q"]
     return np.asarray(log["t"]), np.asarray(q), np.asarray(log["u"])
-
-
-def measurements_of_csv(path: Path, joint_names: Sequence[str]) -> tuple[Array, Array, Array]:
-    """(t, q, τ) from a CSV with a header ``t``, ``q_<joint>``..., ``tau_<joint>``... ."""
-
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise ConfigError(f"--from-log {path}: {exc}") from None
-    if len(rows) < 3:
-        raise ConfigError(f"--from-log {path}: a header and at least two rows are needed")
-    head = [h.strip() for h in rows[0]]
-    need = ["t", *(f"q_{j}" for j in joint_names), *(f"tau_{j}" for j in joint_names)]
-    missing = [h for h in need if h not in head]
-    if missing:
-        raise ConfigError(
-            f"--from-log {path}: the log's columns do not match the robot: missing "
-            f"{', '.join(missing[:6])} (the robot's joints: {', '.join(joint_names)})"
-        )
-    try:
-        data = np.array([[float(r[head.index(h)]) for h in need] for r in rows[1:]])
-    except (ValueError, IndexError) as exc:
-        raise ConfigError(f"--from-log {path}: a row is not numbers ({exc})") from None
-    n = len(joint_names)
-    return data[:, 0], data[:, 1 : 1 + n], data[:, 1 + n :]
 
 
 @dataclass(frozen=True)
@@ -71,6 +49,7 @@ class Samples:
     period: float
     filter_hz: float
     lowpass: tuple[Array, Array]  # the zero-phase filter's (b, a)
+    held: bool = True  # tau is the triangle average of a held torque (else sampled at t_k)
 
 
 def second_difference(x: Array, T: float) -> Array:
@@ -81,9 +60,12 @@ def second_difference(x: Array, T: float) -> Array:
     return out
 
 
-def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> Samples:
+def prepare(
+    t: Array, q: Array, u: Array, filter_hz: float, dq: Array | None = None, held: bool = True
+) -> Samples:
     """Velocities, accelerations and torques at the sample instants, from measured q and the
-    torque u[k] held over [t_k, t_{k+1}].
+    torque u[k] held over [t_k, t_{k+1}] (``held``; else u[k] is the torque measured at t_k);
+    with measured velocities ``dq``, q̇ is their low-pass and q̈ its derivative.
 
     With a held torque, what the samples give exactly are averages over the two periods
     around t_k with triangular weights: (u[k−1] + u[k]) / 2 of the applied torque, and the
@@ -107,12 +89,18 @@ def prepare(t: Array, q: Array, u: Array, filter_hz: float) -> Samples:
         raise ConfigError(f"calibration.filter_hz: {filter_hz:g} Hz is not below {nyquist:g} Hz")
     b, a = butter(4, filter_hz / nyquist)
     qf = filtfilt(b, a, q, axis=0)
-    v = np.gradient(qf, T, axis=0)  # the mean of q̇ over [t_k − T, t_k + T]: q̇ + T²/6 q⃛
-    v -= T**2 / 6.0 * second_difference(filtfilt(b, a, v, axis=0), T)
-    acc = second_difference(qf, T)  # the triangle average of q̈: q̈ + T²/12 q⁗
-    acc -= T**2 / 12.0 * second_difference(filtfilt(b, a, acc, axis=0), T)
-    tau = np.vstack([u[:1], 0.5 * (u[:-1] + u[1:])])  # exactly the triangle average
-    return Samples(qf, v, acc, tau, T, filter_hz, (b, a))
+    if dq is None:
+        v = np.gradient(qf, T, axis=0)  # the mean of q̇ over [t_k − T, t_k + T]: q̇ + T²/6 q⃛
+        v -= T**2 / 6.0 * second_difference(filtfilt(b, a, v, axis=0), T)
+        acc = second_difference(qf, T)  # the triangle average of q̈: q̈ + T²/12 q⁗
+        acc -= T**2 / 12.0 * second_difference(filtfilt(b, a, acc, axis=0), T)
+    else:
+        v = filtfilt(b, a, dq, axis=0)
+        acc = np.gradient(v, T, axis=0)  # q̈ + T²/6 of its second derivative
+        acc -= T**2 / 6.0 * second_difference(filtfilt(b, a, acc, axis=0), T)
+    # held: exactly the triangle average; sampled: the instant's (stack averages it)
+    tau = np.vstack([u[:1], 0.5 * (u[:-1] + u[1:])]) if held else np.array(u, dtype=np.float64)
+    return Samples(qf, v, acc, tau, T, filter_hz, (b, a), held)
 
 
 def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> Array:
@@ -131,8 +119,9 @@ def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> A
 
 
 def stack(
-    model: RobotModel, s: Samples, payload_mass: float, armature: bool, min_velocity: float = 0.0
-) -> tuple[Array, Array, BoolArray]:
+    model: RobotModel, s: Samples, payload_mass: float, armature: bool, min_velocity: float = 0.0,
+    offset: bool = False, coupling: Array | None = None,
+) -> tuple[Array, Array, BoolArray]:  # fmt: skip
     """The stacked regressor, the torques of the links (the known payload's taken off) and
     which equations to fit.
 
@@ -143,14 +132,16 @@ def stack(
     than ``min_velocity``: near rest, dry friction is not F_c sign(q̇) (it sticks, or a plant
     smooths it) and the filter spreads the difference over its window."""
     N, n = s.q.shape
-    size = regressor(model, s.q[0], s.v[0], s.a[0], armature).shape[1]
+    size = regressor(model, s.q[0], s.v[0], s.a[0], armature, offset=offset,
+                     coupling=coupling).shape[1]  # fmt: skip
     Y = np.empty((N, n * size + (n if payload_mass else 0)))
     for k in range(N):
-        Y[k, : n * size] = regressor(model, s.q[k], s.v[k], s.a[k], armature).ravel()
+        Y[k, : n * size] = regressor(model, s.q[k], s.v[k], s.a[k], armature,
+                                     offset=offset, coupling=coupling).ravel()  # fmt: skip
         if payload_mass:
             Y[k, n * size :] = model.inverse_dynamics_affine(s.q[k], s.v[k], s.a[k])[1]
     _lowpass(Y, s, triangle=True)  # Y at the instants → the triangle average, as the torque is
-    tau = _lowpass(s.tau.copy(), s)
+    tau = _lowpass(s.tau.copy(), s, triangle=not s.held)
     if payload_mass:
         tau -= payload_mass * Y[:, n * size :]
     slow = (np.abs(s.v) < min_velocity).astype(np.uint8)
@@ -159,7 +150,7 @@ def stack(
 
         slow = maximum_filter1d(slow, size=filter_window(s.filter_hz, s.period), axis=0)
     edge = int(round(EDGE_S / s.period))
-    keep = slice(edge, N - edge, DECIMATE)
+    keep = slice(edge, N - edge, stride(s.filter_hz, s.period))
     if len(range(*keep.indices(N))) < 10:
         raise ConfigError(f"calibration: the log is too short ({(N - 1) * s.period:.3g} s)")
     return Y[keep, : n * size].reshape(-1, size), tau[keep].ravel(), slow[keep].ravel() == 0

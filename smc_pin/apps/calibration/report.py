@@ -13,7 +13,7 @@ from lxml import etree
 
 from smc_pin.apps.calibration.data import REST_WINDOW
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.parameters import Fit, Layout, armature_of, com_inertia
+from smc_pin.dynamics.parameters import Fit, Layout, armature_of, com_inertia, offset_of
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.setup.schema import Config
@@ -62,12 +62,13 @@ def write_calibration(
     out_dir: Path, cfg: Config, robot: RobotModel, model: RobotModel, result: Fit, lay: Layout,
     summary: dict[str, Any], plans: dict[str, tuple[list[str], float]],
 ) -> list[Path]:  # fmt: skip
-    n, off = robot.nv, lay.n_inertial
     p = result.parameters
-    arm = armature_of(p, lay)
+    arm, offset = armature_of(p, lay), offset_of(p, lay)
+    viscous, coulomb = p[lay.index("viscous")], p[lay.index("coulomb")]
     joints = [
-        {"name": j, "viscous": float(p[off + i]), "coulomb": float(p[off + n + i]),
-         "armature": float(arm[i]) if arm is not None else 0.0}
+        {"name": j, "viscous": float(viscous[i]), "coulomb": float(coulomb[i]),
+         "armature": float(arm[i]) if arm is not None else 0.0,
+         **({"offset": float(offset[i])} if offset is not None else {})}
         for i, j in enumerate(robot.joint_names)
     ]  # fmt: skip
     doc = {
@@ -78,6 +79,8 @@ def write_calibration(
         "settings": cfg.calibration.model_dump(),  # the calibration section, resolved
         "bodies": _bodies(p, lay),
         "joints": joints,
+        # each motor's motion reduced to its joint (its friction and armature act through it)
+        **({"motor_coupling": lay.coupling.tolist()} if lay.coupling is not None else {}),
         "base_parameters": {
             "count": result.rank,
             "values": result.base.tolist(),
@@ -98,7 +101,9 @@ def write_calibration(
         f"{result.condition_number:.3g}; physically consistent: "
         f"{summary['physically_consistent']}.",
     ]
-    keys = [k for prefix in ("residual", "validation", "share_fitted") for k in summary
+    n = len(robot.joint_names)
+    per_joint = [k for k, v in summary.items() if isinstance(v, list) and len(v) == n]
+    keys = [k for prefix in ("residual", "validation", "share_fitted") for k in per_joint
             if k.startswith(prefix)]  # fmt: skip
     report += ["", "| joint | " + " | ".join(k.replace("_", " ") for k in keys) + " |"]
     report.append("|---|" + "---|" * len(keys))
@@ -136,7 +141,7 @@ def calibrated_urdf(robot: RobotModel, params: Array, lay: Layout) -> str:
         children.setdefault(j.find("parent").get("link"), []).append(j)
     links = {link.get("name"): link for link in root.iter("link")}
     moving = set(lay.joints)
-    n, off = len(lay.joints), lay.n_inertial
+    viscous, coulomb = params[lay.index("viscous")], params[lay.index("coulomb")]
     for body in _bodies(params, lay):
         joint = joints[body["joint"]]
         child = joint.find("child").get("link")
@@ -162,8 +167,8 @@ def calibrated_urdf(robot: RobotModel, params: Array, lay: Layout) -> str:
         dyn = joint.find("dynamics")
         if dyn is None:
             dyn = etree.SubElement(joint, "dynamics")
-        dyn.set("damping", f"{params[off + i]:.12g}")
-        dyn.set("friction", f"{params[off + n + i]:.12g}")
+        dyn.set("damping", f"{viscous[i]:.12g}")
+        dyn.set("friction", f"{coulomb[i]:.12g}")
     comment = etree.Comment(" calibrated by smc-pin calibrate: inertials and <dynamics> fitted ")
     root.insert(0, comment)
     return etree.tostring(root, encoding="unicode", pretty_print=True)
