@@ -78,14 +78,23 @@ def _write_csv(path, robot, log, torque="tau", constants=None, velocities=False,
 
 def _config(tmp_path, robot_urdf="ur5", coupled=True, **calibration) -> object:
     """An offline config: the robot and the calibration only."""
-    cal = {"armature": True, "offset": True, "filter_hz": 10.0,
-           "transmission": {"ratios": RATIOS.tolist(),
-                            "couplings": [{"motor": "wrist_3_joint", "joint": "wrist_2_joint",
-                                           "ratio": float(RATIOS[5])}] if coupled else []}}  # fmt: skip
+    couplings = [{"motor": "wrist_3_joint", "joint": "wrist_2_joint", "ratio": float(RATIOS[5])}]
+    cal = {
+        "armature": True,
+        "offset": True,
+        "filter_hz": 10.0,
+        "transmission": {"ratios": RATIOS.tolist(), "couplings": couplings if coupled else []},
+    }
     cal.update(calibration)
     path = tmp_path / "robot.yaml"
     path.write_text(yaml.safe_dump({"robot": {"urdf": robot_urdf}, "calibration": cal}))
     return path
+
+
+def _validation(summary: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The validation residuals per joint: (nominal, calibrated)."""
+    keys = ("validation_residual_rms_nominal", "validation_residual_rms_calibrated")
+    return np.array(summary[keys[0]]), np.array(summary[keys[1]])
 
 
 def _joint_terms(summary_dir) -> dict[str, dict[str, float]]:
@@ -108,8 +117,7 @@ def test_a_coupled_wrist_from_motor_side_currents(ur5, tmp_path):
     cfg = _config(tmp_path, torque_constants=constants.tolist())
     s = calibrate(cfg, tmp_path / "out", from_log=csv, echo=lambda m: None, progress=False)
     assert s["physically_consistent"]
-    nominal, calibrated = (np.array(s[k]) for k in ("validation_residual_rms_nominal",
-                                                    "validation_residual_rms_calibrated"))  # fmt: skip
+    nominal, calibrated = _validation(s)
     assert np.all(calibrated < 0.02 * nominal), (calibrated, nominal)
     joints = _joint_terms(tmp_path / "out")
     wrist3 = joints["wrist_3_joint"]
@@ -156,8 +164,7 @@ def test_measured_velocities_jitter_gaps_and_several_logs(ur5, tmp_path):
     assert 0.05 / 500 < first["jitter_rms"] < 0.2 / 500
     assert not s["logs"][1]["resampled"] and s["logs"][2]["source"].endswith("log2.csv")
     assert s["validation_source"].endswith("log2.csv")
-    nominal, calibrated = (np.array(s[k]) for k in ("validation_residual_rms_nominal",
-                                                    "validation_residual_rms_calibrated"))  # fmt: skip
+    nominal, calibrated = _validation(s)
     assert np.all(calibrated < 0.05 * nominal), (calibrated, nominal)
 
 
@@ -198,7 +205,8 @@ def test_an_offline_config_needs_only_the_robot_and_takes_a_link_without_inertia
     [
         (lambda d: np.where(np.arange(len(d))[:, None] == 7, np.nan, d), {},
          r"row 8 \(line 9\), column t: not a finite number"),
-        (lambda d: np.vstack([d[:5], d[3:4], d[5:]]), {}, r"row 6 \(line 7\): t = .* does not come after"),
+        (lambda d: np.vstack([d[:5], d[3:4], d[5:]]), {},
+         r"row 6 \(line 7\): t = .* does not come after"),
         (lambda d: d * np.r_[1.0, np.full(6, 180 / np.pi), np.ones(6)], {},
          r"column q_\w+ reaches .* rad from the middle of its range .* degrees\?"),
     ],

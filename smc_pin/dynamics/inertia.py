@@ -8,7 +8,6 @@ import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
 
-
 #: kg·m²: a principal moment (or triangle slack) this far below 0 is round-off, physical
 ROUND_OFF = 2e-8
 
