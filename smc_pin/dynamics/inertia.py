@@ -8,8 +8,9 @@ import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
 
-#: kg·m²: a principal moment (or triangle slack) this far below 0 is round-off, physical
-ROUND_OFF = 2e-8
+#: kg·m²: a principal moment (or triangle slack) this far below 0 is round-off, physical (a
+#: published URDF has a 1e-7 kg·m² antenna at −3.5e-8)
+ROUND_OFF = 1e-7
 
 
 def inertia_problem(I: Array) -> str:

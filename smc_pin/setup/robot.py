@@ -125,11 +125,12 @@ def other_urdf(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotModel:
 
 
 def build_models(
-    cfg: Config, robot: RobotModel, base_dir: Path = Path(".")
+    cfg: Config, robot: RobotModel, base_dir: Path = Path("."), offline: bool = False
 ) -> tuple[DynamicsModel, DynamicsModel]:
     """(the Pinocchio plant's dynamics, the controller's model) of ``plant.dynamics`` and
     ``model.dynamics``/``model.error``, or ``model.calibration`` (then the error describes the
-    nominal the calibration started from and is not applied again)."""
+    nominal the calibration started from and is not applied again). ``offline``: a model that
+    is not physical is accepted (a calibration from a log starts from it)."""
 
     def closed_form(key: str) -> TwoLinkClosedForm:
         if robot.nv != 2:
@@ -158,7 +159,7 @@ def build_models(
             base = other_urdf(cfg, robot, base_dir)
         model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
     problems = model.physical_problems() if isinstance(model, RobotModel) else []
-    if problems:
+    if problems and not offline:  # (a calibration from a log starts from it, and says so)
         raise ConfigError(
             f"model.error: the controller's model (error {cfg.model.error:g}, seed "
             f"{cfg.model.seed}) is not physical: {'; '.join(problems)}"

@@ -126,7 +126,7 @@ def calibrate(
         robot, model = setup.robot, setup.controller_model
     else:  # offline: the robot only (no reference, no payload frame, no meshes)
         robot = build_robot(cfg, base, offline=True)
-        model = build_models(cfg, robot, base)[1]
+        model = build_models(cfg, robot, base, offline=True)[1]
     if not isinstance(model, RobotModel):
         raise ConfigError(
             "calibration needs a URDF model (model.dynamics: paper_closed_form is not)"
@@ -188,6 +188,10 @@ def calibrate(
         ).tolist()
     summary["warnings"] = _plant_warnings(cfg) if simulated else []
     summary["warnings"] += _consistency_warnings(consistency, problems)
+    nominal_problems = model.physical_problems()
+    if nominal_problems:
+        summary["warnings"].append("the nominal model is not physical (the URDF's bodies): "
+                                   + "; ".join(nominal_problems[:3]))  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     write_calibration(out_dir, cfg, robot, model, result, lay, summary, plans)
     validation_figure(out_dir, robot, *validation[:2], nominal, result.parameters)
