@@ -12,6 +12,10 @@ robot:
   friction: [2.0, 2.0, 1.5, 0.5, 0.5, 0.5]   # viscous, N·m·s/rad (choice: typical for the arm)
 model:
   error: 0.0
+  # calibrated, as a real arm would be: the rigid bodies, viscous and dry friction and armature
+  # identified on this config's own plant by `python scripts/calibrate_shipped.py` (smc-pin
+  # calibrate with the calibration section below); uncalibrated, m_p is 0.386 kg off (19%)
+  calibration: calibrations/ur5_mujoco
 plant:
   engine: mujoco
   mujoco:
@@ -60,8 +64,10 @@ sim:
   duration: 10.0
 metrics:
   after: 2.0
+calibration:
+  armature: true   # the plant has rotor inertia: identify it
 detection:
-  # off: the model lacks the plant's armature and dry friction, and the residual it leaves at
-  # each velocity reversal crosses thresholds learnt in the first second (4 false alarms in
-  # 10 s, measured); calibrate the model first (docs: Calibration), then enable it
+  # off: even calibrated, MuJoCo's dry friction sticking at each velocity reversal leaves a
+  # residual the model's F_c sign(q̇) does not, and it crosses thresholds learnt in the first
+  # second (5 false alarms in 10 s, measured)
   enabled: false

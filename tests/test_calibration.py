@@ -168,8 +168,9 @@ def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
     equations near rest are left out, and the shipped 'robot that is not its model' calibrates
     to its plant's floor, physically, and then identifies its payload."""
     config = REPO / "configs" / "ur5_mujoco.yaml"
-    s = calibrate(config, tmp_path / "c", ["calibration.armature=true"], echo=lambda s: None,
-                  progress=False)  # fmt: skip
+    nominal = ["model.calibration=null"]  # (it ships calibrated: configs/calibrations/)
+    s = calibrate(config, tmp_path / "c", [*nominal, "calibration.armature=true"],
+                  echo=lambda s: None, progress=False)  # fmt: skip
     assert s["physically_consistent"] is True
     assert np.all(np.array(s["share_fitted"]) < 0.95)  # some equations were left out
     plant = np.array(s["validation_residual_rms_plant"])
@@ -177,8 +178,8 @@ def test_a_robot_with_dry_friction_and_armature_on_mujoco(tmp_path):
     _, after = run(load_setup(config, [f"model.calibration={tmp_path / 'c'}"]))
     assert after["payload_error_rms"] < 0.02, after["payload_error_rms"]  # 0.39 kg uncalibrated
     with pytest.raises(ConfigError, match=r"calibration\.min_velocity = 100 rad/s"):
-        calibrate(config, tmp_path / "d", ["calibration.min_velocity=100"], echo=lambda s: None,
-                  progress=False)  # fmt: skip
+        calibrate(config, tmp_path / "d", [*nominal, "calibration.min_velocity=100"],
+                  echo=lambda s: None, progress=False)  # fmt: skip
 
 
 @pytest.mark.slow

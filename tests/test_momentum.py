@@ -115,7 +115,7 @@ def test_the_residual_is_logged_and_is_what_the_model_misses():
     _, exact, _ = _summary("ur5", "model.error=0", "sim.duration=3")
     late = exact["t"] >= 2.0
     assert np.abs(exact["residual"][late]).max() < 0.5
-    _, log, _ = _summary("ur5_mujoco", "sim.duration=3")
+    _, log, _ = _summary("ur5_mujoco", "sim.duration=3", "model.calibration=null")
     assert np.sqrt(np.mean(log["residual"][late, 5] ** 2)) > 0.3  # 1 N·m of friction there
 
 

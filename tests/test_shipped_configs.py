@@ -32,19 +32,26 @@ def test_arm_config_meets_targets(name):
 
 @pytest.mark.slow  # full-length runs
 def test_the_robot_that_is_not_its_model_runs_and_is_reported_honestly():
-    """UR5 on MuJoCo with armature and dry friction the model lacks: it runs the whole 10 s
-    within the torque limits; its tracking is what it is (README), not the exact-model target."""
+    """UR5 on MuJoCo with armature and dry friction the URDF lacks: it ships calibrated (its
+    payload within 0.5%); on the nominal URDF it runs the whole 10 s within the torque limits
+    and tracks what it tracks, far from the exact-model target."""
     cfg, base = load_config(REPO / "configs" / "ur5_mujoco.yaml")
-    assert cfg.plant.engine == "mujoco" and cfg.model.error == 0
+    assert cfg.plant.engine == "mujoco" and cfg.model.calibration
+    result, s = run(build(cfg, base))
+    mean_payload = float(np.mean(result.log["p_true"][:, 0]))
+    assert s["payload_error_rms"] <= 0.005 * mean_payload, s["payload_error_rms"]
+    cfg, base = load_config(REPO / "configs" / "ur5_mujoco.yaml", ["model.calibration=null"])
     setup = build(cfg, base)
     assert setup.warnings == []
-    result, s = run(setup)
-    assert not s["diverged"] and s["steps"] == 10_000 and s["plant_engine"] == "mujoco"
+    result, nominal = run(setup)
+    assert not nominal["diverged"] and nominal["steps"] == 10_000
     assert np.all(np.abs(result.log["u"]) <= setup.plant.torque_limit)
+    assert nominal["payload_error_rms"] > 0.1 * mean_payload  # 0.39 kg: what calibration fixes
     # the same controller on the plant that is its model tracks far better: the gap is the
     # unmodelled armature and friction, which is what this config is for
     ur5 = run(build(*load_config(REPO / "configs" / "ur5.yaml")))[1]
-    assert max(s["tracking_rms"]) > 10 * max(ur5["tracking_rms"])
+    assert max(nominal["tracking_rms"]) > 10 * max(ur5["tracking_rms"])
+    assert max(s["tracking_rms"]) < 0.1 * max(nominal["tracking_rms"])
 
 
 def test_every_config_in_the_repo_is_tested():

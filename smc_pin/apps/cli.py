@@ -93,6 +93,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from smc_pin.apps.identify import identify
+
+    identify(Path(args.config), Path(args.from_log), args.out, overrides=args.set or [],
+             progress=not args.quiet)  # fmt: skip
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
 
     from smc_pin.output.log_csv import log_to_csv
@@ -191,6 +199,23 @@ def _add_calibrate(sub: Any) -> None:
     cal.set_defaults(func=_cmd_calibrate)
 
 
+def _add_identify(sub: Any) -> None:
+    """``smc-pin identify``."""
+    ident = sub.add_parser(
+        "identify", help="replay the configured identifier on a recorded log (payload, d)"
+    )
+    ident.add_argument("config", help="YAML config file (its robot, model, identifier)")
+    ident.add_argument(
+        "--from-log", required=True, metavar="FILE",
+        help="a log.npz of smc-pin run, or a CSV with t, q_<joint>..., tau_<joint>... or "
+        "i_<joint>... (read as smc-pin calibrate reads it)",
+    )  # fmt: skip
+    ident.add_argument("--out", required=True, help="results folder (must not exist or be empty)")
+    ident.add_argument("--set", action="append", metavar="KEY=VALUE", help="override (repeatable)")
+    ident.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    ident.set_defaults(func=_cmd_identify)
+
+
 def _add_export(sub: Any) -> None:
     """``smc-pin export``."""
     export = sub.add_parser("export", help="write a run's log.npz as a CSV (log.csv)")
@@ -285,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_run,
         _add_view,
         _add_calibrate,
+        _add_identify,
         _add_export,
         _add_compare,
         _add_sweep,

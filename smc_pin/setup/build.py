@@ -116,15 +116,16 @@ def build_settings(cfg: Config, n: int) -> LoopSettings:
     )
 
 
-def build_parts(cfg: Config, base_dir: Path) -> tuple[Parts, Reference, Array]:
+def build_parts(cfg: Config, base_dir: Path, meshes: bool = True) -> tuple[Parts, Reference, Array]:
     """What the controller side and the plant are built from: the robot, its models, the
-    scenario, the reference, the start (q0, dq0 checked) and the parameter bounds."""
+    scenario, the reference, the start (q0, dq0 checked) and the parameter bounds.
+    ``meshes``: check that the URDF's mesh files exist (a replay of a log needs none)."""
     if cfg.robot.payload_frame is None:
         raise ConfigError(
             "robot.payload_frame: a run needs the frame its payload is attached to "
             "(`smc-pin robots NAME` suggests one)"
         )
-    robot = build_robot(cfg, base_dir)
+    robot = build_robot(cfg, base_dir, meshes=meshes)
     n = robot.nv
     plant_model, controller_model = build_models(cfg, robot, base_dir)
     scenario = build_scenario(cfg, robot)

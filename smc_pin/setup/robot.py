@@ -17,11 +17,14 @@ from smc_pin.setup.schema import Config
 
 
 # -- robot and models ------------------------------------------------------------------------------
-def build_robot(cfg: Config, base_dir: Path, offline: bool = False) -> RobotModel:
+def build_robot(
+    cfg: Config, base_dir: Path, offline: bool = False, meshes: bool | None = None
+) -> RobotModel:
     """The config's robot (``robot``), its meshes checked; paths resolve against ``base_dir``.
 
-    ``offline`` (identification from a log): its meshes are not needed, and a moving body with
-    no inertia (H(q) singular) is accepted: it is what the identification finds."""
+    ``offline`` (a calibration from a log): its meshes are not needed, and a moving body with
+    no inertia (H(q) singular) is accepted: it is what the identification finds. ``meshes``:
+    check the mesh files (default: unless offline)."""
     rc = cfg.robot
     try:
         robot = load_robot(
@@ -39,7 +42,8 @@ def build_robot(cfg: Config, base_dir: Path, offline: bool = False) -> RobotMode
         # the robot's own arguments (payload_frame, locked_joints, payload_com, ...) are named
         # as the keys they came from; the rest is the URDF's
         raise ConfigError(f"robot.{exc.argument or 'urdf'}: {exc}") from None
-    missing = [] if offline else robot.missing_meshes()
+    check = not offline if meshes is None else meshes
+    missing = robot.missing_meshes() if check else []
     if missing:
         raise ConfigError(
             f"robot.urdf: the URDF of {robot.name!r} names {len(missing)} mesh file(s) that do not "

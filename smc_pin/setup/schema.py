@@ -479,6 +479,9 @@ class IdentifierConfig(_Section):
     """Identify [m_p, d] on-line."""
     method: _registered(IDENTIFIERS) = "paper"  # type: ignore[valid-type]  # paper: eq. (32)
     """`paper` (eq. 32) or `momentum` (the filtered momentum balance; no acceleration)."""
+    payload: Literal["mass", "mass_com"] = "mass"
+    """`mass`: m_p at the configured ``robot.payload_com``; `mass_com`: its first moments m·c too
+    (a real payload's COM is not known), by `smc-pin identify` on a recorded log."""
     momentum: MomentumConfig = Field(default_factory=MomentumConfig)
     residual_gain: float = Field(50.0, gt=0, le=1e5, description="1/s, K_O of the residual")
     events: EventsConfig = Field(default_factory=EventsConfig)

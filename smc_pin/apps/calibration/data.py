@@ -103,7 +103,7 @@ def prepare(
     return Samples(qf, v, acc, tau, T, filter_hz, (b, a), held)
 
 
-def _lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> Array:
+def lowpass(x: Array, s: Samples, triangle: bool = False, chunk: int = 64) -> Array:
     """The zero-phase low-pass of every column of ``x`` (N × m, in place, a chunk of columns at
     a time); ``triangle``: then turned into the triangle average around each sample,
     x + T²/12 ẍ."""
@@ -140,8 +140,8 @@ def stack(
                                      offset=offset, coupling=coupling).ravel()  # fmt: skip
         if payload_mass:
             Y[k, n * size :] = model.inverse_dynamics_affine(s.q[k], s.v[k], s.a[k])[1]
-    _lowpass(Y, s, triangle=True)  # Y at the instants → the triangle average, as the torque is
-    tau = _lowpass(s.tau.copy(), s, triangle=not s.held)
+    lowpass(Y, s, triangle=True)  # Y at the instants → the triangle average, as the torque is
+    tau = lowpass(s.tau.copy(), s, triangle=not s.held)
     if payload_mass:
         tau -= payload_mass * Y[:, n * size :]
     slow = (np.abs(s.v) < min_velocity).astype(np.uint8)
