@@ -88,13 +88,14 @@ def identify(
     for seg in rec.segments:
         controller.reset(seg.q[0], float(seg.t[0]))
         for k in range(len(seg.t)):
-            controller.update(float(seg.t[k]), seg.q[k],
-                              velocity=seg.dq[k] if measured and seg.dq is not None else None,
-                              applied_torque=seg.tau[k])  # fmt: skip
+            # logged as smc-pin run logs it: the estimate the sample starts from
             t_all[i], p_all[i] = seg.t[k], controller.p_hat
             raw = getattr(controller.identifier, "p_raw", None)
             if raw is not None:
                 raw_all[i] = raw[0]
+            controller.update(float(seg.t[k]), seg.q[k],
+                              velocity=seg.dq[k] if measured and seg.dq is not None else None,
+                              applied_torque=seg.tau[k])  # fmt: skip
             i += 1
         bar.update(len(seg.t))
     bar.close()
