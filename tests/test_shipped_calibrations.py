@@ -13,8 +13,8 @@ from .conftest import REPO
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("calibrate_shipped",
-                                                  REPO / "scripts" / "calibrate_shipped.py")  # fmt: skip
+    script = REPO / "scripts" / "calibrate_shipped.py"
+    spec = importlib.util.spec_from_file_location("calibrate_shipped", script)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
