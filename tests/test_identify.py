@@ -83,6 +83,22 @@ def test_what_identify_refuses(ur5_run, tmp_path):
     assert not any((tmp_path / d).exists() for d in "abc")
 
 
-def test_mass_com_on_line_is_refused_with_the_way_to_get_it():
-    with pytest.raises(ConfigError, match=r"identifier\.payload: mass_com is identified offline"):
-        load_setup(UR5, ["identifier.payload=mass_com"])
+@pytest.mark.slow  # a full-length run
+def test_the_com_is_identified_on_line_with_the_momentum_method():
+    """The plant's payload is off-axis, the controller assumes it on the axis: the momentum
+    identifier with its three more columns finds the COM while the arm runs."""
+    _, s = run(load_setup(UR5, [*EXACT, "robot.payload_com=[0, 0, 0.05]",
+                                f"plant.payload_com={json.dumps(COM)}",
+                                "identifier.payload=mass_com"]))  # fmt: skip
+    assert not s["diverged"]
+    np.testing.assert_allclose(s["payload_com_estimate"], COM, atol=5e-3)
+    assert s["payload_com_true"] == COM
+    assert s["payload_error_rms"] < 0.02
+
+
+def test_mass_com_needs_the_momentum_method_and_enough_joints():
+    with pytest.raises(ConfigError, match=r"mass_com is identified by the momentum method"):
+        load_setup(UR5, ["identifier.payload=mass_com", "identifier.method=paper"])
+    with pytest.raises(ConfigError, match=r"unknowns .* first moments .* equations"):
+        load_setup(REPO / "configs" / "two_link.yaml",
+                   ["identifier.payload=mass_com", "identifier.method=momentum"])  # fmt: skip

@@ -112,6 +112,8 @@ def identify(
         "warnings": warnings,
     }  # fmt: skip
     if cfg.identifier.payload == "mass_com":
+        com_hat = getattr(controller.identifier, "com_hat", None)
+        summary["payload_com_online"] = None if com_hat is None else [float(c) for c in com_hat]
         model = parts.model
         assert isinstance(model, RobotModel)
         # the disturbance the replay identified acts besides the logged torque

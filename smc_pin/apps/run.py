@@ -87,6 +87,12 @@ def run(
         for e in excursions
     ]
     warnings += _missing_metrics(setup, result)
+    com_hat = getattr(setup.controller.identifier, "com_hat", None)
+    if com_hat is not None:  # identifier.payload: mass_com
+        summary["payload_com_estimate"] = [float(c) for c in com_hat]
+        summary["payload_com_true"] = list(
+            setup.config.plant.payload_com or setup.config.robot.payload_com
+        )
     faults = _faults(setup, result)
     if faults is not None:
         summary["faults"] = faults

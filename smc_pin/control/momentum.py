@@ -34,13 +34,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.base import IDENTIFIERS
-from smc_pin.control.identifier import ProjectedEstimate, estimate_layout
+from smc_pin.control.identifier import ProjectedEstimate, estimate_layout, solve_normal
 from smc_pin.dynamics.interface import (
     Array,
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
 )
+from smc_pin.dynamics.payload_moments import PayloadMoments
+from smc_pin.dynamics.robot import RobotModel
 
 
 class MomentumRegression:
@@ -51,9 +53,14 @@ class MomentumRegression:
     """
 
     def __init__(
-        self, model: DynamicsModel, *, period: float, tau: float, filtered: bool = True
-    ) -> None:
+        self, model: DynamicsModel, *, period: float, tau: float, filtered: bool = True,
+        moments: PayloadMoments | None = None,
+    ) -> None:  # fmt: skip
         self.filtered = filtered  # False: the raw y, φ only (the residual needs no filter)
+        #: with the payload's first moments as unknowns: its four columns ``phi4`` (and
+        #: ``phi4_f``); ``phi_m`` stays the column at the configured COM, the payload the
+        #: controller's model assumes (the residual is what that model misses)
+        self.moments = moments
         if not tau > 0:
             raise ValueError(f"momentum tau must be positive, got {tau}")
         self.model = model
@@ -71,11 +78,15 @@ class MomentumRegression:
         self.phi_m = np.zeros(self.n)  # raw payload column of φ_k
         self.y_f: Array | None = None  # filtered
         self.phi_m_f: Array | None = None
+        self.phi4 = np.zeros((self.n, 4))
+        self.phi4_f: Array | None = None
+        self._prev4: tuple[Array, Array] | None = None
 
     def skip(self) -> None:
         """A sample missed: the next one starts the difference anew (the filters keep their
         state)."""
         self._prev = None
+        self._prev4 = None
         self.valid = False
 
     def step(self, q: Array, v: Array, u_prev: Array) -> bool:
@@ -85,15 +96,25 @@ class MomentumRegression:
         if self._dry is not None:
             f1 = f1 - dry_friction_torque(self._dry, v)
         prev, self._prev = self._prev, (p1, p2, f1, f2)
+        if self.moments is not None:
+            prev4, self._prev4 = self._prev4, self.moments.momentum_columns(q, v)
         if prev is None:
             return False
         q1, q2, g1, g2 = prev
         T = self.period
         self.y = (p1 - q1) / T - u_prev - 0.5 * (g1 + f1)
         self.phi_m = (q2 - p2) / T + 0.5 * (g2 + f2)
+        if self.moments is not None and prev4 is not None and self._prev4 is not None:
+            (P0, F0), (P1, F1) = prev4, self._prev4
+            self.phi4 = (P0 - P1) / T + 0.5 * (F0 + F1)
         self.valid = True
         if not self.filtered:
             return True
+        if self.moments is not None:
+            if self.phi4_f is None:
+                self.phi4_f = self.phi4.copy()
+            else:
+                self.phi4_f = self.phi4_f + self.alpha * (self.phi4 - self.phi4_f)
         if self.y_f is None or self.phi_m_f is None:  # start the filters on the first values
             self.y_f, self.phi_m_f = self.y.copy(), self.phi_m.copy()
         else:
@@ -124,6 +145,8 @@ class MomentumIdentifier(ProjectedEstimate):
         window: float = 0.0,
         min_rcond: float = 1e-3,
         min_column_norm: float = 1e-9,
+        first_moments: bool = False,
+        com_reach: float = 0.5,
     ) -> None:
         if not window >= 0:
             raise ValueError(f"momentum window must be >= 0 s, got {window}")
@@ -132,13 +155,34 @@ class MomentumIdentifier(ProjectedEstimate):
             model, disturbance_input, p0, p_min, p_max
         )
         n, self.n_p = model.nv, len(self.p0)
-        self.regression = MomentumRegression(model, period=period, tau=tau)
+        # with ``first_moments`` the unknowns are [m_p, m c, d] (``p_hat`` stays [m_p, d]; the
+        # moments are ``first_moments``, the COM ``com_hat``), each m c within ``com_reach`` m
+        # times the largest mass of the frame's origin
+        moments = None
+        if first_moments:
+            if not isinstance(model, RobotModel):
+                raise ValueError("first_moments needs a URDF model (RobotModel)")
+            if self.n_p + 3 > n:
+                raise ValueError(
+                    f"{self.n_p + 3} unknowns (m_p, its three first moments and "
+                    f"{self.n_p - 1} disturbance channels) but only {n} equations"
+                )
+            moments = PayloadMoments(model)
+        self.n_unknowns = self.n_p + (3 if moments is not None else 0)
+        reach = float(com_reach) * max(abs(self.p_max[0]), abs(self.p_min[0]))
+        self._lower = np.concatenate([self.p_min[:1], [-reach] * (self.n_unknowns - self.n_p),
+                                      self.p_min[1:]])  # fmt: skip
+        self._upper = np.concatenate([self.p_max[:1], [reach] * (self.n_unknowns - self.n_p),
+                                      self.p_max[1:]])  # fmt: skip
+        self.regression = MomentumRegression(model, period=period, tau=tau, moments=moments)
         self.min_rcond = float(min_rcond)
         self.min_column_norm = float(min_column_norm)
         self.window_samples = max(1, int(round(window / period))) if window > 0 else 1
         # [φ_f | y_f] in one buffer, its disturbance columns fixed (B_d filtered is B_d)
-        self._augmented = np.empty((n, self.n_p + 1), order="F")
-        self._augmented[:, 1 : self.n_p] = self.disturbance_input
+        self._augmented = np.empty((n, self.n_unknowns + 1), order="F")
+        self._augmented[:, self.n_unknowns - self.n_p + 1 : self.n_unknowns] = (
+            self.disturbance_input
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -147,7 +191,12 @@ class MomentumIdentifier(ProjectedEstimate):
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
         self._grams: deque[Array] = deque()
-        self._gram_sum = np.zeros((self.n_p + 1, self.n_p + 1))
+        self._gram_sum = np.zeros((self.n_unknowns + 1, self.n_unknowns + 1))
+        moments = self.regression.moments
+        self.first_moments: Array | None = (
+            None if moments is None else self.p0[0] * moments.default_com
+        )
+        self._com: Array | None = None if moments is None else moments.default_com.copy()
 
     def skip(self) -> None:
         """A sample missed: the momentum's next difference starts anew."""
@@ -160,8 +209,11 @@ class MomentumIdentifier(ProjectedEstimate):
         if not reg.step(q, v, u_prev):
             return self.p_hat
         aug = self._augmented
-        aug[:, 0] = reg.phi_m_f
-        aug[:, self.n_p] = reg.y_f
+        if reg.moments is not None:
+            aug[:, :4] = reg.phi4_f
+        else:
+            aug[:, 0] = reg.phi_m_f
+        aug[:, self.n_unknowns] = reg.y_f
         gram = aug.T.dot(aug)  # .dot: half the call cost of @ on these shapes
         if self.window_samples > 1:
             self._grams.append(gram)
@@ -169,7 +221,31 @@ class MomentumIdentifier(ProjectedEstimate):
             if len(self._grams) > self.window_samples:
                 self._gram_sum = self._gram_sum - self._grams.popleft()
             gram = self._gram_sum
-        return self.accept(gram.tolist())
+        if reg.moments is None:
+            return self.accept(gram.tolist())
+        return self._accept_moments(gram.tolist())
+
+    def _accept_moments(self, gram: list[list[float]]) -> Array:
+        """:meth:`accept` for [m_p, m c, d]: the moments kept apart from ``p_hat`` (the
+        controller, the observer and the residual go on with m̂_p at the configured COM)."""
+        p = solve_normal(gram, self.n_unknowns, self.min_rcond, self.min_column_norm)
+        if p is None:
+            self.ill_conditioned_steps += 1
+            self.last_well_conditioned = False
+            return self.p_hat
+        self.p_raw = np.concatenate([p[:1], p[4:]])
+        p = np.minimum(np.maximum(p, self._lower), self._upper)
+        self.p_hat = np.concatenate([p[:1], p[4:]])
+        self.first_moments = p[1:4].copy()
+        self.last_well_conditioned = True
+        if p[0] > 1e-3 * max(abs(self.p_max[0]), 1e-300):  # a COM of a mass, not of noise
+            self._com = p[1:4] / p[0]
+        return self.p_hat
+
+    @property
+    def com_hat(self) -> Array | None:
+        """The payload's COM estimate in its frame (m), with ``first_moments``."""
+        return self._com
 
 
 class MomentumResidual:

@@ -47,6 +47,44 @@ class PayloadMoments:
         basis[1:4, 1:4] = np.eye(3)
         self._map = self.T @ basis  # payload p -> the carrying body's ten parameters (joint frame)
         self.default_com = c0
+        self._copies: list[tuple[pin.Model, pin.Data]] | None = None
+
+    def momentum_columns(self, q: Array, v: Array) -> tuple[Array, Array]:
+        """(P, F), n × 4 each: the payload's share, per unit of [m, m c_x, m c_y, m c_z], of
+        the momentum H v and of the rate terms Cᵀv − G (see
+        :meth:`~smc_pin.dynamics.robot.RobotModel.momentum_affine`). Each column is the
+        difference of two copies of the model whose carrying body differs by that unit (the
+        terms are linear in the body's parameters)."""
+        copies = self._copies or self._make_copies()
+        zero = np.zeros_like(v)
+        terms = []
+        for model, data in copies:
+            g = pin.computeGeneralizedGravity(model, data, q)
+            terms.append((pin.rnea(model, data, q, zero, v) - g,
+                          v.dot(pin.computeCoriolisMatrix(model, data, q, v)) - g))  # fmt: skip
+        (p0, f0), (p1, f1) = terms[0], terms[1]
+        P = np.empty((v.size, 4))
+        F = np.empty((v.size, 4))
+        P[:, 0], F[:, 0] = p1 - p0, f1 - f0
+        for j in range(1, 4):
+            P[:, j], F[:, j] = terms[j + 1][0] - p1, terms[j + 1][1] - f1
+        return P, F
+
+    def _make_copies(self) -> list[tuple[pin.Model, pin.Data]]:
+        """The model with no payload, with 1 kg at the frame's origin (its shape's rotational
+        inertia), and that plus each unit first moment."""
+        robot = self.robot
+        robot._set_payload(0.0)
+        base = np.array(robot.model.inertias[self.joint].toDynamicParameters())
+        unit = self._map[:, 0]
+        bodies = [base, base + unit] + [base + unit + self._map[:, j] for j in range(1, 4)]
+        copies = []
+        for body in bodies:
+            model = pin.Model(robot.model)
+            model.inertias[self.joint] = pin.Inertia.FromDynamicParameters(body)
+            copies.append((model, model.createData()))
+        self._copies = copies
+        return copies
 
     def columns(self, q: Array, v: Array, a: Array) -> Array:
         """n × 4: d τ / d [m, m c_x, m c_y, m c_z] at (q, q̇, q̈)."""

@@ -140,18 +140,8 @@ def build_parts(cfg: Config, base_dir: Path, meshes: bool = True) -> tuple[Parts
     return parts, reference, dq0
 
 
-def _online_only_mass(cfg: Config) -> None:
-    if cfg.identifier.payload == "mass_com":
-        raise ConfigError(
-            "identifier.payload: mass_com is identified offline, by `smc-pin identify CONFIG "
-            "--from-log LOG`; on-line (smc-pin run, ObserverController) the identifier "
-            "estimates m_p at robot.payload_com (set identifier.payload: mass)"
-        )
-
-
 def build(cfg: Config, base_dir: Path) -> Setup:
     """Load the robot and build the controller side, the plant and the loop's settings."""
-    _online_only_mass(cfg)
     parts, reference, dq0 = build_parts(cfg, base_dir)
     robot, q0 = parts.robot, parts.q0
     controller, warnings = build_observer_controller(parts, reference)
@@ -193,9 +183,7 @@ def observer_controller_from_config(
     """The ObserverController of a config, as ``smc-pin run`` builds it, reset at the config's
     q0 (the plant's ``plant.q0``, or the reference at t = 0); with its payload-change detector
     on-line (a robot's loop has no log to scan). No plant is built."""
-    cfg, base = _read(path, overrides)
-    _online_only_mass(cfg)
-    parts, reference, _ = build_parts(cfg, base)
+    parts, reference, _ = build_parts(*_read(path, overrides))
     controller, _ = build_observer_controller(parts, reference)
     controller.events = build_events(parts)
     controller.reset(parts.q0)

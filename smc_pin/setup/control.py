@@ -154,6 +154,7 @@ def _momentum_identifier(cls: type[MomentumIdentifier], parts: Parts) -> Identif
         parts.model, disturbance_input=parts.b_d, period=parts.cfg.sim.control_dt,
         p0=parts.p0, p_min=parts.p_min, p_max=parts.p_max, tau=mc.tau, window=mc.window,
         min_rcond=parts.cfg.identifier.min_rcond,
+        first_moments=parts.cfg.identifier.payload == "mass_com",
     )  # fmt: skip
 
 

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from smc_pin.dynamics.robot import RobotModel
 from smc_pin.setup.common import Parts, _guard
 from smc_pin.sim.plants import PLANTS, Plant
 
@@ -58,7 +59,8 @@ def _mujoco_plant(cls: type[MuJoCoPlant], parts: Parts) -> tuple[Plant, list[str
     plant = _guard(
         "plant.mujoco",
         lambda: cls(
-            parts.robot, parts.scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
+            parts.plant_model if isinstance(parts.plant_model, RobotModel) else parts.robot,
+            parts.scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
             integrator=mc.integrator, timestep=mc.timestep, armature=mc.armature,
             frictionloss=mc.frictionloss, joint_limits=mc.joint_limits,
         ),

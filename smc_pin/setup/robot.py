@@ -101,14 +101,16 @@ def calibrated_model(cfg: Config, robot: RobotModel, base_dir: Path) -> RobotMod
 
 
 def _twin_robot(
-    cfg: Config, robot: RobotModel, source: str | Path, key: str, friction: Any
-) -> RobotModel:
+    cfg: Config, robot: RobotModel, source: str | Path, key: str, friction: Any,
+    payload_com: Any = None,
+) -> RobotModel:  # fmt: skip
     """Another URDF of the config's robot, loaded with its payload, locked joints and torque
     limits; errors name ``key``, and its joints must be the robot's."""
     rc = cfg.robot
     try:
         model = load_robot(
-            source, payload_frame=rc.payload_frame, payload_com=rc.payload_com,
+            source, payload_frame=rc.payload_frame,
+            payload_com=rc.payload_com if payload_com is None else payload_com,
             payload_inertia=rc.payload_inertia, package_dirs=robot.package_dirs,
             locked_joints=rc.locked_joints, friction=friction, torque_limit=rc.torque_limit,
         )  # fmt: skip
@@ -144,6 +146,11 @@ def build_models(
         return TwoLinkClosedForm()
 
     plant_model: DynamicsModel = robot
+    if cfg.plant.payload_com is not None:  # the true payload's COM, not the configured one
+        if cfg.plant.dynamics != "urdf":
+            raise ConfigError("plant.payload_com: needs plant.dynamics: urdf")
+        plant_model = _twin_robot(cfg, robot, resolved_urdf(cfg, base_dir), "plant.payload_com",
+                                  cfg.robot.friction, cfg.plant.payload_com)  # fmt: skip
     if cfg.plant.dynamics == "paper_closed_form":
         if cfg.plant.engine != "pinocchio":
             raise ConfigError(
@@ -152,7 +159,8 @@ def build_models(
             )
         plant_model = closed_form("plant.dynamics")
     base: DynamicsModel = {
-        "plant": plant_model,
+        # (the plant's dynamics with the payload the controller assumes)
+        "plant": robot if cfg.plant.payload_com is not None else plant_model,
         "urdf": robot,
         "paper_closed_form": plant_model if cfg.model.dynamics != "paper_closed_form" else None,
     }[cfg.model.dynamics] or closed_form("model.dynamics")

@@ -311,6 +311,9 @@ class PlantConfig(_Section):
     coulomb_velocity: float = Field(0.01, gt=0, description="rad/s, v_s of F_c tanh(v / v_s)")
     mujoco: MuJoCoConfig = Field(default_factory=MuJoCoConfig)
     payload_mass: SignalText = 0.0
+    payload_com: list[float] | None = Field(None, min_length=3, max_length=3)
+    """m, the true payload's COM in the payload frame, when it is not ``robot.payload_com``
+    (what the controller assumes): for ``identifier.payload: mass_com`` to find."""
     """kg, the true payload mass m_p(t): a number or an expression of t."""
     disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)  # type: ignore[arg-type]
     """N·m, the true disturbance channels d(t), each a number or an expression of t."""
@@ -481,7 +484,8 @@ class IdentifierConfig(_Section):
     """`paper` (eq. 32) or `momentum` (the filtered momentum balance; no acceleration)."""
     payload: Literal["mass", "mass_com"] = "mass"
     """`mass`: m_p at the configured ``robot.payload_com``; `mass_com`: its first moments m·c too
-    (a real payload's COM is not known), by `smc-pin identify` on a recorded log."""
+    (a real payload's COM is not known; the momentum method, on-line and in `smc-pin
+    identify`)."""
     momentum: MomentumConfig = Field(default_factory=MomentumConfig)
     residual_gain: float = Field(50.0, gt=0, le=1e5, description="1/s, K_O of the residual")
     events: EventsConfig = Field(default_factory=EventsConfig)
@@ -498,6 +502,15 @@ class IdentifierConfig(_Section):
     """Samples whose column-equilibrated reciprocal condition number is below this keep the last
     estimate."""
     feedback: FeedbackSection = Field(default_factory=FeedbackSection)
+
+    @model_validator(mode="after")
+    def _moments_by_momentum(self) -> IdentifierConfig:
+        if self.payload == "mass_com" and self.method != "momentum":
+            raise ValueError(
+                "payload: mass_com is identified by the momentum method (method: momentum); "
+                f"{self.method!r} estimates the mass at the configured COM"
+            )
+        return self
 
 
 class SimConfig(_Section):
