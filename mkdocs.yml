@@ -41,6 +41,8 @@ nav:
       - Faults: howto/faults.md
       - Other robots and gains: howto/other-robots.md
       - Calibration: howto/calibration.md
+      - Calibrating a real robot: howto/real-robot.md
+      - A payload from a recorded log: howto/identify.md
       - MuJoCo as the plant: howto/mujoco.md
       - Sweeps on Dask: howto/sweeps.md
       - The MeshCat view: howto/viewer.md

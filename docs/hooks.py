@@ -140,8 +140,11 @@ def config_reference() -> str:
                 continue
             for item in _item_types(ann):
                 kind = item.model_fields.get("kind")
-                tag = str(kind.annotation).split("'")[1] if kind is not None else item.__name__
-                subsections.append((item, f"{prefix}.{key}[] (kind: {tag})"))
+                if kind is not None:
+                    tag = str(kind.annotation).split("'")[1]
+                    subsections.append((item, f"{prefix}.{key}[] (kind: {tag})"))
+                else:
+                    subsections.append((item, f"{prefix}.{key}[]"))
             extra = field.json_schema_extra if isinstance(field.json_schema_extra, dict) else {}
             meaning = " ".join((field.description or comments.get(name, "")).split())
             unit, meaning = _split_unit(meaning)
@@ -169,9 +172,9 @@ def config_reference() -> str:
             section(sub, sub_prefix)
 
     for name, field in Config.model_fields.items():
-        ann = field.annotation
-        assert isinstance(ann, type) and issubclass(ann, BaseModel)
-        section(ann, field.alias or name)
+        sub = _section_type(field.annotation)  # (a section may be optional: reference)
+        assert sub is not None, name
+        section(sub, field.alias or name)
     return "\n".join(out)
 
 

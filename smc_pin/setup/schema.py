@@ -150,7 +150,7 @@ class CouplingConfig(_Section):
     joint: str
     """The other joint it turns, by name."""
     ratio: float
-    """Motor radians per radian of ``joint`` (32 for the TX40's motor 6 on q5)."""
+    """Motor radians per radian of `joint` (32 for the TX40's motor 6 on q5)."""
 
 
 class TransmissionConfig(_Section):
@@ -161,7 +161,7 @@ class TransmissionConfig(_Section):
     """Motor radians per joint radian, one per joint (negative: the motor turns the other
     way)."""
     couplings: list[CouplingConfig] = Field(default_factory=list)
-    """Entries of R off its diagonal."""
+    """Entries of R off its diagonal: a motor that turns another joint too."""
 
     @field_validator("ratios")
     @classmethod

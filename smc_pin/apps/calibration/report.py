@@ -193,7 +193,7 @@ def validation_figure(out_dir: Path, robot: RobotModel, Y: Array, tau: Array,
         ax.set_ylabel(f"{robot.joint_names[j]} (N·m)", fontsize=8)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("validation sample")
-    fig.suptitle(f"{robot.name}: torque on the validation excitation")
+    fig.suptitle(f"{robot.name}: torque on the validation data (not fitted)")
     return write_atomic(
         out_dir / "validation.png", lambda fh: fig.savefig(fh, format="png", dpi=90)
     )
