@@ -201,10 +201,15 @@ def test_mujoco_joint_limits_stop_the_arm():
 
 
 def test_shipped_mujoco_config_has_its_unmodelled_effects():
+    """The plant has armature and dry friction the URDF lacks; the shipped config's model is
+    calibrated and has them (within 0.1%), the nominal knows none of them."""
     setup = load_setup(CONFIGS / "ur5_mujoco.yaml")
     plant = setup.plant
     assert np.all(plant.armature > 0) and np.all(plant.frictionloss > 0) and plant.joint_limits
-    assert not np.any(setup.controller_model.coulomb_friction)  # the model knows none of it
+    np.testing.assert_allclose(setup.controller_model.coulomb_friction, plant.frictionloss,
+                               rtol=1e-3)  # fmt: skip
+    nominal = load_setup(CONFIGS / "ur5_mujoco.yaml", ["model.calibration=null"])
+    assert not np.any(nominal.controller_model.coulomb_friction)  # the URDF knows none of it
 
 
 def test_the_models_dry_friction_is_compensated(tmp_path):

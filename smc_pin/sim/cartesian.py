@@ -1,0 +1,146 @@
+"""Cartesian paths turned into joint trajectories before the run.
+
+The tool frame moves on straight segments from where it starts (the joint start ``q0``) through
+``points`` (m, world frame), each segment time-scaled rest to rest under ``max_velocity`` (m/s)
+and ``max_acceleration`` (m/s²) by Ruckig (one degree of freedom: the distance along the
+segment), the orientation turned from one given orientation to the next (roll, pitch, yaw in
+rad, world frame) along the same fraction, or held at the start's. Differential inverse
+kinematics with pink (a frame task, a posture task toward ``q0`` for the redundancy, the URDF's
+position and velocity limits; QPs by daqp through qpsolvers) follows that motion at ``rate``
+samples per second, several QP steps per sample until the frame is within ``TOLERANCE`` of its
+target; a :class:`~smc_pin.sim.trajectory.SampledReference` (C² through the samples) is the
+joint reference. A point the frame cannot reach, or a part of the path the limits cannot keep, is
+an error that names the point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.dynamics.robot import RobotModel
+from smc_pin.sim.trajectory import SampledReference
+
+#: m: the frame within this of its target at every sample, or the path is refused
+TOLERANCE = 1e-4
+#: QP steps at most per sample
+MAX_STEPS = 20
+#: m per rad: how a turn counts against the speed on a segment that also turns
+TURN_LENGTH = 0.1
+
+
+@dataclass
+class CartesianPlan:
+    """The joint reference and what planning it found."""
+
+    reference: SampledReference
+    times: Array  # s: when the frame is at each point (the start first)
+    targets: Array  # (samples, 3): the straight-line path, m
+    error_max: float  # m: the largest distance of the IK's frame from its target
+
+
+def rpy_matrix(rpy: Sequence[float]) -> Array:
+    return np.asarray(pin.rpy.rpyToMatrix(*[float(x) for x in rpy]))
+
+
+# longer than ~60 lines: the time-scaling and the IK loop share the path; split, each would take
+# it all
+def plan_cartesian(
+    robot: RobotModel, q0: Array, frame: str, points: Sequence[Sequence[float]],
+    max_velocity: float, max_acceleration: float,
+    orientations: Sequence[Sequence[float]] | None = None, rate: float = 100.0,
+    posture_cost: float = 1e-3,
+) -> CartesianPlan:  # fmt: skip
+    """Plan the path (see the module's docstring); raises ValueError naming the point."""
+    import pink
+    from pink.tasks import FrameTask, PostureTask
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    if not (max_velocity > 0 and max_acceleration > 0):
+        raise ValueError("cartesian: max_velocity and max_acceleration must be > 0")
+    model = robot.model
+    if not model.existFrame(frame):
+        raise ValueError(f"cartesian.frame: no frame {frame!r} in {robot.name}")
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
+        raise ValueError("cartesian.points: a list of [x, y, z] (m), at least one")
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    pin.framesForwardKinematics(model, data, q0)
+    start = data.oMf[fid].copy()
+    positions = np.vstack([start.translation, pts])
+    if orientations is None:
+        rotations = [start.rotation] * len(positions)
+    else:
+        if len(orientations) != len(pts):
+            raise ValueError(f"cartesian.orientations: {len(orientations)} for {len(pts)} points")
+        rotations = [start.rotation, *(rpy_matrix(o) for o in orientations)]
+    # time-scaling: each segment rest to rest along its length (a turn counts TURN_LENGTH m/rad)
+    otg = Ruckig(1)
+    scalings, times = [], [0.0]
+    for i in range(len(pts)):
+        turn = float(np.linalg.norm(pin.log3(rotations[i].T @ rotations[i + 1])))
+        length = max(float(np.linalg.norm(positions[i + 1] - positions[i])), TURN_LENGTH * turn)
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [length]
+        inp.max_velocity, inp.max_acceleration = [max_velocity], [max_acceleration]
+        inp.max_jerk = [np.inf]
+        traj = Trajectory(1)
+        if length > 0 and otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
+            raise ValueError(f"cartesian.points[{i}]: no time-scaling of the segment to it")
+        scalings.append((length, traj))
+        times.append(times[-1] + (float(traj.duration) if length > 0 else 0.0))
+    t = np.arange(0.0, times[-1] + 0.5 / rate, 1.0 / rate)
+    t[-1] = min(t[-1], times[-1])
+    if t[-1] < times[-1]:
+        t = np.append(t, times[-1])
+    for tp in times:  # every point is a sample: the reference passes through it exactly
+        t = np.append(t, tp)
+    t = np.unique(np.round(t, 12))
+
+    def target(tk: float) -> tuple[pin.SE3, int]:
+        i = min(int(np.searchsorted(times, tk, side="right")) - 1, len(pts) - 1)
+        length, traj = scalings[i]
+        s = float(traj.at_time(min(tk - times[i], float(traj.duration)))[0][0]) if length else 0
+        f = s / length if length > 0 else 1.0
+        p = positions[i] + f * (positions[i + 1] - positions[i])
+        R = rotations[i] @ pin.exp3(f * pin.log3(rotations[i].T @ rotations[i + 1]))
+        return pin.SE3(R, p), i
+
+    configuration = pink.Configuration(model, model.createData(), np.array(q0, dtype=float))
+    task = FrameTask(frame, position_cost=1.0, orientation_cost=1.0)
+    posture = PostureTask(cost=posture_cost)
+    posture.set_target(np.array(q0, dtype=float))
+    Q = np.empty((t.size, model.nq))
+    targets = np.empty((t.size, 3))
+    worst = 0.0
+    dt = 1.0 / rate
+    for k, tk in enumerate(t):
+        goal, i = target(float(tk))
+        task.set_target(goal)
+        targets[k] = goal.translation
+        for _ in range(MAX_STEPS):
+            error = float(np.linalg.norm(configuration.get_transform_frame_to_world(frame)
+                                         .translation - goal.translation))  # fmt: skip
+            if error < 0.1 * TOLERANCE:
+                break
+            velocity = pink.solve_ik(configuration, [task, posture], dt, solver="daqp",
+                                     safety_break=False)  # fmt: skip
+            configuration.integrate_inplace(velocity, dt)
+        error = float(np.linalg.norm(configuration.get_transform_frame_to_world(frame)
+                                     .translation - goal.translation))  # fmt: skip
+        if error > TOLERANCE:
+            reached = configuration.get_transform_frame_to_world(frame).translation
+            raise ValueError(
+                f"cartesian.points[{i}] {pts[i].tolist()}: the frame {frame!r} stays "
+                f"{1000 * error:.3g} mm from its path at t = {tk:.3f} s (at "
+                f"{np.round(reached, 4).tolist()}): out of reach, or the joints' position or "
+                "velocity limits cannot keep it (lower cartesian.max_velocity, or move the point)"
+            )
+        worst = max(worst, error)
+        Q[k] = configuration.q
+    return CartesianPlan(SampledReference(t, Q), np.array(times), targets, worst)
