@@ -38,16 +38,16 @@ class SampledReference(Reference):
                              f"before ({self.t[k - 1]:.9g} s)")  # fmt: skip
         self.n = self.q.shape[1]
         if dq is None:
-            spline = CubicSpline(self.t, self.q, axis=0,
-                                 bc_type="not-a-knot" if self.t.size >= 4 else "natural")  # fmt: skip
+            ends = "not-a-knot" if self.t.size >= 4 else "natural"
+            spline = CubicSpline(self.t, self.q, axis=0, bc_type=ends)
             self._eval = [spline, spline.derivative(1), spline.derivative(2)]
             return
         dq = np.asarray(dq, dtype=np.float64)
         if ddq is None:
             ddq = CubicSpline(self.t, dq, axis=0)(self.t, 1)
         ddq = np.asarray(ddq, dtype=np.float64)
-        polys = [BPoly.from_derivatives(self.t, np.stack([self.q[:, j], dq[:, j], ddq[:, j]],
-                                                         axis=1)) for j in range(self.n)]  # fmt: skip
+        rows = [np.stack([self.q[:, j], dq[:, j], ddq[:, j]], axis=1) for j in range(self.n)]
+        polys = [BPoly.from_derivatives(self.t, r) for r in rows]
         self._joint_polys = [(p, p.derivative(1), p.derivative(2)) for p in polys]
         self._eval = []
 
@@ -56,7 +56,7 @@ class SampledReference(Reference):
         inside = (t >= self.t[0]) & (t <= self.t[-1])
         tc = np.clip(t, self.t[0], self.t[-1])
         if self._eval:
-            y, dy, ddy = (np.asarray(f(tc)) for f in self._eval)  # type: ignore[operator]
+            y, dy, ddy = (np.asarray(f(tc)) for f in self._eval)
         else:
             y, dy, ddy = (np.stack([polys[order](tc) for polys in self._joint_polys], axis=-1)
                           for order in range(3))  # fmt: skip
