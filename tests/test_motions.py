@@ -44,8 +44,8 @@ def test_limited_waypoints_refuse_bad_limits():
 def test_a_sampled_trajectory_passes_through_its_rows_and_is_c2():
     t = np.sort(np.random.default_rng(3).uniform(0, 5, 40))
     q = np.column_stack([np.sin(t), np.cos(2 * t)])
-    for ref in (SampledReference(t, q),
-                SampledReference(t, q, np.column_stack([np.cos(t), -2 * np.sin(2 * t)]))):  # fmt: skip
+    dq = np.column_stack([np.cos(t), -2 * np.sin(2 * t)])
+    for ref in (SampledReference(t, q), SampledReference(t, q, dq)):
         y, _, _ = ref.sample(t)
         np.testing.assert_allclose(y, q, atol=1e-12)
         eps = 1e-7  # q̈ continuous across every inner row
