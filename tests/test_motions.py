@@ -74,13 +74,13 @@ def test_a_cartesian_path_passes_its_points_and_stays_on_its_lines(name, frame, 
         pin.framesForwardKinematics(model, data, q)
         return data.oMf[fid].translation.copy()
 
-    for tp, point in zip(plan.times[1:], points, strict=True):
-        assert np.linalg.norm(position(plan.reference.sample(np.array([tp]))[0][0]) - point) < 1e-3
-    t = np.linspace(0, plan.times[-1], 1500)
-    y = plan.reference.sample(t)[0]
+    for tp, point in zip(plan.arrivals[1:], points, strict=True):
+        assert np.linalg.norm(position(plan.sample(np.array([tp]))[0][0]) - point) < 1e-3
+    t = np.linspace(0, plan.arrivals[-1], 1500)
+    y = plan.sample(t)[0]
     anchors = np.vstack([p0, points])
     for k in range(0, len(t), 5):  # the distance to the segment the motion is on
-        i = min(int(np.searchsorted(plan.times, t[k], side="right")) - 1, len(points) - 1)
+        i = min(int(np.searchsorted(plan.arrivals, t[k], side="right")) - 1, len(points) - 1)
         a, b = anchors[i], anchors[i + 1]
         p = position(y[k])
         s = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0, 1)
@@ -92,3 +92,56 @@ def test_an_unreachable_point_is_named():
     q0 = np.array([0.0, -1.2, 1.3, -1.6, -1.57, 0.0])
     with pytest.raises(ValueError, match=r"cartesian\.points\[1\] \[2\.0, 0\.0, 0\.5\]: the frame"):
         plan_cartesian(robot, q0, "tool0", [[0.4, 0.1, 0.4], [2.0, 0.0, 0.5]], 0.3, 1.0)
+
+
+# -- the calibration's excitation, planned and replayed ------------------------------------------
+@pytest.mark.slow  # three 20 s runs and two calibrations
+def test_a_planned_excitation_replayed_by_file_calibrates_as_calibrate_does(tmp_path):
+    """`calibrate --plan` writes the excitations; each tracked through reference.file (as a
+    real robot would track it), logged, and calibrated with --from-log / --validate-on gives
+    the calibration `smc-pin calibrate` computes running them itself."""
+    import json
+
+    import yaml
+
+    from smc_pin.apps.calibration import calibrate
+    from smc_pin.apps.calibration.excitation import excitation_overrides
+    from smc_pin.apps.calibration.plan import plan
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
+    from smc_pin.setup.loading import load_config
+    from smc_pin.sim.references import ExpressionReference
+
+    from .conftest import REPO
+
+    config = REPO / "configs" / "two_link.yaml"
+    doc = plan(config, tmp_path / "plan", echo=lambda m: None)
+    cfg, _ = load_config(config)
+    logs = {}
+    for name, exc in doc["excitations"].items():
+        path = tmp_path / "plan" / exc["file"]
+        t, *_ = np.loadtxt(path, delimiter=",", skiprows=1, max_rows=2).T[:1]
+        y0, dy0, _ = ExpressionReference(exc["expressions"]).sample(np.zeros(1))
+        overrides = [o for o in excitation_overrides(cfg, exc["expressions"], y0[0], dy0[0])
+                     if not o.startswith("reference.q=")]  # fmt: skip
+        setup = load_setup(config, [*overrides, "reference.q=null", f"reference.file={path}"])
+        ref = setup.reference.sample(np.loadtxt(path, delimiter=",", skiprows=1)[:, 0])
+        rows = np.loadtxt(path, delimiter=",", skiprows=1)
+        np.testing.assert_allclose(ref[0], rows[:, 1:3], rtol=0, atol=1e-9)  # the file's rows
+        result, _ = run(setup)
+        logs[name] = tmp_path / f"{name}.npz"
+        np.savez(logs[name], **result.log)
+    fresh = calibrate(config, tmp_path / "a", echo=lambda m: None, progress=False)
+    replayed = calibrate(config, tmp_path / "b", from_log=[logs["fit"], logs["fit_2"]],
+                         validate_on=logs["validation"], echo=lambda m: None,
+                         progress=False)  # fmt: skip
+    a = yaml.safe_load((tmp_path / "a" / "calibration.yaml").read_text())
+    b = yaml.safe_load((tmp_path / "b" / "calibration.yaml").read_text())
+    for body_a, body_b in zip(a["bodies"], b["bodies"], strict=True):
+        np.testing.assert_allclose(body_b["mass"], body_a["mass"], rtol=1e-6)
+        np.testing.assert_allclose(body_b["inertia"], body_a["inertia"], rtol=1e-6, atol=1e-6)
+    # (both at the noise-free floor, 2e-8 N·m: equal there, to its own round-off)
+    np.testing.assert_allclose(replayed["validation_residual_rms_calibrated"],
+                               fresh["validation_residual_rms_calibrated"],
+                               rtol=0, atol=1e-8)  # fmt: skip
+    assert json.loads((tmp_path / "plan" / "excitation.json").read_text())["joint_names"]

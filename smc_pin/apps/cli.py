@@ -16,7 +16,7 @@ import smc_pin
 from smc_pin import __version__
 from smc_pin.control import CONTROLLERS, VELOCITY_SOURCES
 from smc_pin.dynamics import load_robot, shipped_robot_names
-from smc_pin.errors import SmcPinError
+from smc_pin.errors import ConfigError, SmcPinError
 from smc_pin.files import write_text_atomic
 from smc_pin.sim.plants import PLANTS
 
@@ -84,6 +84,14 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from smc_pin.apps.calibration import calibrate
+
+    if args.plan:
+        from smc_pin.apps.calibration.plan import plan
+
+        if args.from_log or args.validate_on:
+            raise ConfigError("--plan: plans the excitation only (no --from-log, --validate-on)")
+        plan(Path(args.config), args.out, overrides=args.set or [])
+        return 0
 
     calibrate(
         Path(args.config), args.out, overrides=args.set or [],
@@ -189,6 +197,11 @@ def _add_calibrate(sub: Any) -> None:
         help="identify from recorded data: a log.npz of smc-pin run, or a CSV with t, "
         "q_<joint>..., tau_<joint>... or i_<joint>..., optionally dq_<joint>... (no "
         "simulation; repeat to stack logs)",
+    )  # fmt: skip
+    cal.add_argument(
+        "--plan", action="store_true",
+        help="plan the excitations and write them (excitation.csv...) for a robot to track; "
+        "nothing is run",
     )  # fmt: skip
     cal.add_argument(
         "--validate-on",

@@ -73,7 +73,8 @@ def identify(
     duration = float(rec.segments[-1].t[-1] - first.t[0]) + rec.period
     replay = [  # a reference is needed to build the controller side; its torque is not used
         f"reference.q={json.dumps([repr(float(x)) for x in first.q[0]])}",
-        "reference.sinusoid=null", "reference.waypoints=null", "reference.check_limits=false",
+        "reference.sinusoid=null", "reference.waypoints=null", "reference.cartesian=null",
+        "reference.file=null", "reference.check_limits=false",
         f"sim.control_dt={rec.period!r}", f"sim.duration={duration!r}", "plant.q0=null",
         "detection.enabled=false",
     ]  # fmt: skip

@@ -24,11 +24,11 @@ from smc_pin.setup.common import Parts, _vector
 from smc_pin.setup.control import build_events, build_observer_controller, parameter_bounds
 from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 from smc_pin.setup.plants import build_plant
+from smc_pin.setup.references import build_reference, check_reference, payload_from_reference
 from smc_pin.setup.robot import build_models, build_robot, resolved_package_dirs, resolved_urdf
 from smc_pin.setup.scenario import (
     _check_signals,
     build_faults,
-    build_reference,
     build_scenario,
 )
 from smc_pin.setup.schema import Config
@@ -128,15 +128,17 @@ def build_parts(cfg: Config, base_dir: Path, meshes: bool = True) -> tuple[Parts
     robot = build_robot(cfg, base_dir, meshes=meshes)
     n = robot.nv
     plant_model, controller_model = build_models(cfg, robot, base_dir)
-    scenario = build_scenario(cfg, robot)
-    reference = build_reference(cfg, robot)
+    reference = build_reference(cfg, robot, base_dir)
+    scenario = build_scenario(cfg, robot, payload_from_reference(cfg, reference))
+    limit_warnings = check_reference(cfg, robot, robot, reference, scenario.payload_mass)
     q0 = reference.sample(np.zeros(1))[0][0] if cfg.plant.q0 is None else cfg.plant.q0
     q0 = _vector(q0, n, "plant.q0")
     dq0 = _vector(cfg.plant.dq0, n, "plant.dq0")
     check_start(cfg, robot, q0, dq0)
     _check_signals(cfg, scenario, reference)
     p0, p_min, p_max = parameter_bounds(cfg, scenario.disturbance_input.shape[1])
-    parts = Parts(cfg, robot, plant_model, controller_model, scenario, q0, p0, p_min, p_max)
+    parts = Parts(cfg, robot, plant_model, controller_model, scenario, q0, p0, p_min, p_max,
+                  warnings=limit_warnings)  # fmt: skip
     return parts, reference, dq0
 
 
@@ -159,7 +161,8 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         reference=reference, controller=controller, plant=plant,
         events=build_events(parts),
         faults=build_faults(cfg, robot),
-        settings=settings, q0=q0, dq0=dq0, resolved=resolved, warnings=warnings + plant_warnings,
+        settings=settings, q0=q0, dq0=dq0, resolved=resolved,
+        warnings=parts.warnings + warnings + plant_warnings,
         notes=list(robot.notes),
     )  # fmt: skip
 

@@ -4,7 +4,7 @@ and an algorithm's ValueError turned into a ConfigError that names the config se
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +61,7 @@ class Parts:
     p0: list[float]  # p̂(0), p_min, p_max of [m_p, d]
     p_min: list[float]
     p_max: list[float]
+    warnings: list[str] = field(default_factory=list)  # what the builders found (not errors)
 
     @property
     def b_d(self) -> Array:

@@ -8,7 +8,7 @@ import numpy as np
 from smc_pin.control.gains import disturbance_map
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError, suggest
-from smc_pin.setup.common import _guard, _vector
+from smc_pin.setup.common import _guard
 from smc_pin.setup.schema import (
     ActuatorFaultConfig,
     CollisionFaultConfig,
@@ -16,18 +16,13 @@ from smc_pin.setup.schema import (
 )
 from smc_pin.sim.faults import ActuatorFault, CollisionFault, Fault, FaultInjector, SensorFault
 from smc_pin.sim.plants import Scenario
-from smc_pin.sim.references import (
-    ExpressionReference,
-    Reference,
-    SinusoidReference,
-    WaypointReference,
-    check_limits,
-)
+from smc_pin.sim.references import Reference
 from smc_pin.sim.signals import Signal
 
 
-def build_scenario(cfg: Config, robot: RobotModel) -> Scenario:
-    """m_p(t), d(t) and B_d (``plant.payload_mass``, ``plant.disturbance[_input]``)."""
+def build_scenario(cfg: Config, robot: RobotModel, payload: str | None = None) -> Scenario:
+    """m_p(t), d(t) and B_d (``plant.payload_mass``, or ``payload`` when the reference sets
+    it, e.g. a Cartesian pick-and-place; ``plant.disturbance[_input]``)."""
     n, k = robot.nv, len(cfg.plant.disturbance)
     b_d = _guard("plant", lambda: disturbance_map(cfg.plant.disturbance_input, n, k))
     if 1 + k > n:
@@ -36,60 +31,10 @@ def build_scenario(cfg: Config, robot: RobotModel) -> Scenario:
             f"({robot.name} has {n} joints): Φ^T Φ would be singular. Use at most {n - 1}."
         )
     return Scenario(
-        payload_mass=Signal(cfg.plant.payload_mass),
+        payload_mass=Signal(cfg.plant.payload_mass if payload is None else payload),
         disturbance=[Signal(s) for s in cfg.plant.disturbance],
         disturbance_input=b_d,
     )
-
-
-def build_reference(cfg: Config, robot: RobotModel) -> Reference:
-    """The reference of ``cfg`` for ``robot``; checked against the joint limits unless told not."""
-    rc, n, names = cfg.reference, robot.nv, robot.joint_names
-    if rc is None:
-        raise ConfigError(
-            "reference: a run needs one (q, sinusoid or waypoints); only `smc-pin calibrate "
-            "--from-log` and `smc-pin identify` work without"
-        )
-    joints = f"one per joint of {robot.name}: {', '.join(names)}"
-    reference: Reference
-    if rc.q is not None:
-        if len(rc.q) != n:
-            raise ConfigError(f"reference.q: expected {n} signals ({joints}), got {len(rc.q)}")
-        reference = ExpressionReference([Signal(s) for s in rc.q])
-    elif rc.sinusoid is not None:
-        s = rc.sinusoid
-        parts = {
-            key: _vector(getattr(s, key), n, f"reference.sinusoid.{key}")
-            for key in ("offset", "amplitude", "frequency", "phase")
-        }
-        reference = SinusoidReference(**parts)
-    else:
-        w = rc.waypoints
-        assert w is not None
-        bad = [i for i, q in enumerate(w.q) if len(q) != n]
-        if bad:
-            raise ConfigError(
-                f"reference.waypoints.q[{bad[0]}]: expected {n} values ({joints}), "
-                f"got {len(w.q[bad[0]])}"
-            )
-        if len(w.t) != len(w.q):
-            raise ConfigError(f"reference.waypoints: {len(w.t)} times for {len(w.q)} waypoints")
-        try:
-            reference = WaypointReference(w.t, w.q, repeat=w.repeat)
-        except ValueError as exc:
-            raise ConfigError(f"reference.{exc}") from None
-    if rc.check_limits:
-        t = np.arange(0.0, cfg.sim.duration + 1e-12, min(cfg.sim.control_dt, 0.01))
-        try:
-            check_limits(
-                reference, t, robot.position_lower, robot.position_upper, robot.velocity_limit,
-                names,
-            )  # fmt: skip
-        except ValueError as exc:
-            raise ConfigError(
-                f"reference: {exc} (set reference.check_limits: false to allow it)"
-            ) from None
-    return reference
 
 
 def _check_signals(cfg: Config, scenario: Scenario, reference: Reference) -> None:

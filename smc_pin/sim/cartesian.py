@@ -16,7 +16,6 @@ an error that names the point.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -33,14 +32,26 @@ MAX_STEPS = 20
 TURN_LENGTH = 0.1
 
 
-@dataclass
-class CartesianPlan:
-    """The joint reference and what planning it found."""
+class CartesianReference(SampledReference):
+    """The joint reference of a Cartesian path, and when it is where: ``arrivals[i]`` (s) the
+    frame reaches point i (``arrivals[0]``: the start, at 0), ``departures[i]`` it leaves it
+    (after its dwell); ``targets`` the straight-line path at the IK's samples; ``error_max``
+    the IK's largest distance from it (m)."""
 
-    reference: SampledReference
-    times: Array  # s: when the frame is at each point (the start first)
-    targets: Array  # (samples, 3): the straight-line path, m
-    error_max: float  # m: the largest distance of the IK's frame from its target
+    arrivals: Array
+    departures: Array
+    targets: Array
+    error_max: float
+
+    def payload_signal(self, masses: Sequence[float]) -> str:
+        """The payload mass as an expression of t: ``masses[i]`` kg from the arrival at point
+        i on (0 before the first point)."""
+        terms, before = [], 0.0
+        for tp, m in zip(self.arrivals[1:], masses, strict=True):
+            if m != before:
+                terms.append(f"({float(m) - before!r})*step(t - {float(tp)!r})")
+            before = float(m)
+        return " + ".join(terms) if terms else "0"
 
 
 def rpy_matrix(rpy: Sequence[float]) -> Array:
@@ -53,8 +64,8 @@ def plan_cartesian(
     robot: RobotModel, q0: Array, frame: str, points: Sequence[Sequence[float]],
     max_velocity: float, max_acceleration: float,
     orientations: Sequence[Sequence[float]] | None = None, rate: float = 100.0,
-    posture_cost: float = 1e-3,
-) -> CartesianPlan:  # fmt: skip
+    posture_cost: float = 1e-3, dwell: Sequence[float] | None = None,
+) -> CartesianReference:  # fmt: skip
     """Plan the path (see the module's docstring); raises ValueError naming the point."""
     import pink
     from pink.tasks import FrameTask, PostureTask
@@ -79,9 +90,12 @@ def plan_cartesian(
         if len(orientations) != len(pts):
             raise ValueError(f"cartesian.orientations: {len(orientations)} for {len(pts)} points")
         rotations = [start.rotation, *(rpy_matrix(o) for o in orientations)]
+    rests = np.zeros(len(pts)) if dwell is None else np.asarray(dwell, dtype=np.float64)
+    if rests.shape != (len(pts),) or np.any(rests < 0):
+        raise ValueError(f"cartesian.dwell: one time >= 0 per point ({len(pts)}), got {dwell}")
     # time-scaling: each segment rest to rest along its length (a turn counts TURN_LENGTH m/rad)
     otg = Ruckig(1)
-    scalings, times = [], [0.0]
+    scalings, times, departures = [], [0.0], [0.0]
     for i in range(len(pts)):
         turn = float(np.linalg.norm(pin.log3(rotations[i].T @ rotations[i + 1])))
         length = max(float(np.linalg.norm(positions[i + 1] - positions[i])), TURN_LENGTH * turn)
@@ -93,19 +107,19 @@ def plan_cartesian(
         if length > 0 and otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
             raise ValueError(f"cartesian.points[{i}]: no time-scaling of the segment to it")
         scalings.append((length, traj))
-        times.append(times[-1] + (float(traj.duration) if length > 0 else 0.0))
-    t = np.arange(0.0, times[-1] + 0.5 / rate, 1.0 / rate)
-    t[-1] = min(t[-1], times[-1])
-    if t[-1] < times[-1]:
-        t = np.append(t, times[-1])
-    for tp in times:  # every point is a sample: the reference passes through it exactly
-        t = np.append(t, tp)
-    t = np.unique(np.round(t, 12))
+        times.append(departures[-1] + (float(traj.duration) if length > 0 else 0.0))
+        departures.append(times[-1] + float(rests[i]))
+    end = departures[-1]
+    t = np.arange(0.0, end + 0.5 / rate, 1.0 / rate)
+    t = np.unique(np.round(np.concatenate([t[t < end], times, departures, [end]]), 12))
+    # (every arrival and departure is a sample: the reference is on each point exactly)
 
     def target(tk: float) -> tuple[pin.SE3, int]:
-        i = min(int(np.searchsorted(times, tk, side="right")) - 1, len(pts) - 1)
+        # the segment toward point i runs from departures[i] to times[i + 1]
+        i = min(max(int(np.searchsorted(departures, tk, side="right")) - 1, 0), len(pts) - 1)
         length, traj = scalings[i]
-        s = float(traj.at_time(min(tk - times[i], float(traj.duration)))[0][0]) if length else 0
+        local = min(max(tk - departures[i], 0.0), float(traj.duration))
+        s = float(traj.at_time(local)[0][0]) if length else 0.0
         f = s / length if length > 0 else 1.0
         p = positions[i] + f * (positions[i + 1] - positions[i])
         R = rotations[i] @ pin.exp3(f * pin.log3(rotations[i].T @ rotations[i + 1]))
@@ -143,4 +157,7 @@ def plan_cartesian(
             )
         worst = max(worst, error)
         Q[k] = configuration.q
-    return CartesianPlan(SampledReference(t, Q), np.array(times), targets, worst)
+    reference = CartesianReference(t, Q)
+    reference.arrivals, reference.departures = np.array(times), np.array(departures)
+    reference.targets, reference.error_max = targets, worst
+    return reference

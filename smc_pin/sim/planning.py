@@ -17,7 +17,7 @@ from smc_pin.control.base import Reference
 from smc_pin.dynamics.interface import Array
 
 
-def _per_joint(value: float | Sequence[float], n: int, key: str) -> Array:
+def _per_joint(value: float | Sequence[float] | Array, n: int, key: str) -> Array:
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
     if not np.all(arr > 0):
         raise ValueError(f"{key}: every limit must be > 0, got {arr.tolist()}")
@@ -32,9 +32,9 @@ class LimitedWaypointReference(Reference):
     def __init__(
         self,
         q: Sequence[Sequence[float]] | Array,
-        max_velocity: float | Sequence[float],
-        max_acceleration: float | Sequence[float],
-        max_jerk: float | Sequence[float] | None = None,
+        max_velocity: float | Sequence[float] | Array,
+        max_acceleration: float | Sequence[float] | Array,
+        max_jerk: float | Sequence[float] | Array | None = None,
         velocities: Sequence[Sequence[float]] | Array | None = None,
     ) -> None:
         from ruckig import InputParameter, Result, Ruckig, Trajectory

@@ -157,3 +157,15 @@ def check_limits(
                 f"the {name} reference of joint {joint_names[j]!r} is {arr[k, j]:.4g} at "
                 f"t = {t[k]:.3f} s, outside its limits [{bounds[j][0]:.4g}, {bounds[j][1]:.4g}]"
             )
+
+
+def _register_sampled() -> None:
+    """The references sampled before the run: a planned Cartesian path and a trajectory file."""
+    from smc_pin.sim.cartesian import CartesianReference
+    from smc_pin.sim.trajectory import SampledReference
+
+    REFERENCES.add("cartesian", CartesianReference)
+    REFERENCES.add("file", SampledReference)
+
+
+_register_sampled()

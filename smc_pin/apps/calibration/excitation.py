@@ -94,7 +94,8 @@ def excitation_overrides(cfg: Config, expressions: list[str], q0: Array, dq0: Ar
     k = len(cfg.plant.disturbance)
     return [
         f"reference.q={json.dumps(expressions)}", "reference.sinusoid=null",
-        "reference.waypoints=null", "reference.check_limits=true",
+        "reference.waypoints=null", "reference.cartesian=null", "reference.file=null",
+        "reference.check_limits=true",
         "controller.type=computed_torque", "controller.residual_compensation=false",
         "identifier.enabled=false", "identifier.events.enabled=false",
         f"plant.payload_mass={cfg.calibration.payload_mass}",
