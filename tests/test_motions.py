@@ -145,3 +145,167 @@ def test_a_planned_excitation_replayed_by_file_calibrates_as_calibrate_does(tmp_
                                fresh["validation_residual_rms_calibrated"],
                                rtol=0, atol=1e-8)  # fmt: skip
     assert json.loads((tmp_path / "plan" / "excitation.json").read_text())["joint_names"]
+
+
+# -- from the config -----------------------------------------------------------------------------
+def _config(tmp_path, reference, robot="ur5", frame="tool0", **extra):
+    import yaml
+
+    data = {"robot": {"urdf": robot, "payload_frame": frame}, "reference": reference,
+            "sim": {"duration": 3.0}, "viz": {"html": False}, **extra}  # fmt: skip
+    path = tmp_path / "motion.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+UR5_Q0 = [0.0, -1.2, 1.3, -1.6, -1.57, 0.0]
+
+
+def test_limited_waypoints_from_the_config_run_and_track(tmp_path):
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
+
+    q = [UR5_Q0, [0.4, -1.0, 1.1, -1.4, -1.3, 0.5], UR5_Q0]
+    path = _config(tmp_path, {"waypoints": {"q": q, "max_velocity": 1.0,
+                                            "max_acceleration": [3, 3, 3, 5, 5, 5],
+                                            "max_jerk": 30}})  # fmt: skip
+    setup = load_setup(path, ["sim.duration=4"])
+    assert isinstance(setup.reference, LimitedWaypointReference)
+    _, s = run(setup)
+    assert not s["diverged"] and max(s["tracking_max"]) < 5e-3
+
+
+@pytest.mark.parametrize(("reference", "match"), [
+    ({"waypoints": {"q": [UR5_Q0, [9.0, 0, 0, 0, 0, 0]], "max_velocity": 1,
+                    "max_acceleration": 1}},
+     r"reference\.waypoints\.q\[1\]: joint 'shoulder_pan_joint' at 9 rad is outside"),
+    ({"waypoints": {"q": [UR5_Q0, UR5_Q0], "max_velocity": 0, "max_acceleration": 1}},
+     r"reference\.waypoints\.max_velocity"),
+    ({"waypoints": {"q": [UR5_Q0, UR5_Q0], "t": [0, 1], "max_velocity": 1}},
+     r"give the times or the limits, not both"),
+    ({"cartesian": {"frame": "tool0", "start": UR5_Q0, "points": [[2.0, 0.0, 0.5]],
+                    "max_velocity": 0.2, "max_acceleration": 1.0}},
+     r"reference\.cartesian\.points\[0\] \[2\.0, 0\.0, 0\.5\]: the frame 'tool0' stays"),
+    ({"cartesian": {"frame": "tool0", "points": [[0.4, 0.1, 0.4]], "max_velocity": 0.2,
+                    "max_acceleration": 1.0}},
+     r"reference\.cartesian\.start: the joint configuration"),
+    ({"cartesian": {"frame": "tool0", "start": UR5_Q0, "points": [[0.4, 0.1, 0.4]],
+                    "max_velocity": -1, "max_acceleration": 1.0}},
+     r"reference\.cartesian\.max_velocity"),
+])  # fmt: skip
+def test_bad_motions_are_named(tmp_path, reference, match):
+    from smc_pin import ConfigError
+    from smc_pin.setup.build import load_setup
+
+    with pytest.raises(ConfigError, match=match):
+        load_setup(_config(tmp_path, reference))
+
+
+def _trajectory_csv(path, names, t, q, header_extra=()):
+    rows = [",".join(["t", *(f"q_{j}" for j in names), *header_extra])]
+    rows += [",".join(repr(float(x)) for x in (tk, *qk)) for tk, qk in zip(t, q, strict=True)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_a_trajectory_file_is_replayed_equal_to_its_rows(tmp_path):
+    """Rows at 37 Hz (not the control rate): the reference equals the file at its rows."""
+    from smc_pin.setup.build import load_setup
+
+    robot = load_robot("ur5")
+    t = np.arange(0.0, 3.0, 1 / 37)
+    q = np.array(UR5_Q0) + 0.3 * np.sin(np.outer(t, np.linspace(0.5, 1.5, 6)))
+    path = _trajectory_csv(
+        tmp_path / "traj.csv", list(reversed(robot.joint_names)), t, q[:, ::-1]
+    )  # fmt: skip  (columns in another order: matched by name)
+    setup = load_setup(_config(tmp_path, {"file": str(path)}))
+    y = setup.reference.sample(t)[0]
+    np.testing.assert_allclose(y, q, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (lambda t, q: (np.r_[t[:5], t[4], t[6:]], q), r"row 6: t = .* repeats"),
+    (lambda t, q: (t, q[:, :5]), r"missing q_wrist_3_joint"),
+])  # fmt: skip
+def test_bad_trajectory_files_are_named(tmp_path, edit, match):
+    from smc_pin import ConfigError
+    from smc_pin.setup.build import load_setup
+
+    robot = load_robot("ur5")
+    t = np.arange(0.0, 1.0, 0.1)
+    q = np.tile(UR5_Q0, (t.size, 1))
+    t2, q2 = edit(t, q)
+    path = _trajectory_csv(tmp_path / "bad.csv", robot.joint_names[: q2.shape[1]], t2, q2)
+    with pytest.raises(ConfigError, match=match):
+        load_setup(_config(tmp_path, {"file": str(path)}))
+    text = path.read_text().replace("t,", "t,q_knee,", 1).replace("\n0.", "\n0,0.")
+    (tmp_path / "knee.csv").write_text(text)
+    with pytest.raises(ConfigError, match=r"column 'q_knee': the robot has no joint 'knee'"):
+        load_setup(_config(tmp_path, {"file": str(tmp_path / "knee.csv")}))
+
+
+def test_the_torque_a_reference_needs_is_checked_error_or_warning(tmp_path):
+    from smc_pin import ConfigError
+    from smc_pin.setup.build import load_setup
+
+    fast = {"sinusoid": {"offset": UR5_Q0, "amplitude": 0.2, "frequency": 1.5,
+                         "phase": -1.5707963267948966}, "check_limits": True}  # fmt: skip
+    with pytest.raises(ConfigError, match=r"the torque the reference needs on joint .* beyond"):
+        load_setup(_config(tmp_path, fast), ["robot.torque_limit=5"])
+    setup = load_setup(_config(tmp_path, {**fast, "on_limit": "warn"}), ["robot.torque_limit=5"])
+    assert any("the torque the reference needs" in w for w in setup.warnings)
+
+
+@pytest.mark.slow  # a full-length run
+def test_the_shipped_pick_and_place():
+    """The payload attaches at the grasp and leaves at the place: a payload event within 0.3 s
+    of each change; m̂_p within 2% of the 1 kg from 0.5 s after the grasp (from 1 s after the
+    place: the release's transient, measured 0.85 s, docs); the TCP within 2 mm of its path
+    (3 mm in the 0.5 s after a change)."""
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
+
+    from .conftest import REPO
+
+    setup = load_setup(REPO / "configs" / "panda_pick_place.yaml", ["viz.html=false"])
+    result, s = run(setup)
+    log, t = result.log, result.log["t"]
+    m = log["p_true"][:, 0]
+    changes = t[np.flatnonzero(np.diff(m) != 0) + 1]
+    assert len(changes) == 2 and len(s["payload_events"]) == 2
+    for change, event, settle in zip(changes, s["payload_events"], (0.5, 1.0), strict=True):
+        assert 0 <= event["t"] - change <= 0.3
+        window = (t >= change + settle) & (t < change + settle + 0.5)
+        assert np.max(np.abs(log["p_hat"][window, 0] - m[window])) <= 0.02
+    model, data = setup.robot.model, setup.robot.model.createData()
+    fid = model.getFrameId("panda_hand_tcp")
+    for k in range(0, len(t), 50):  # the measured TCP against the reference's
+        pin.framesForwardKinematics(model, data, log["q"][k])
+        measured = data.oMf[fid].translation.copy()
+        pin.framesForwardKinematics(model, data, log["q_ref"][k])
+        deviation = np.linalg.norm(measured - data.oMf[fid].translation)
+        # within 0.5 s of a payload change the arm is pushed (2.27 mm at the release, measured)
+        after_change = np.any((t[k] >= changes) & (t[k] < changes + 0.5))
+        assert deviation < (3e-3 if after_change else 2e-3), (t[k], deviation)
+
+
+ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "z1", "so101", "talos_arm"]
+
+
+@pytest.mark.slow  # a run per arm
+@pytest.mark.parametrize("name", ARMS)
+def test_init_writes_a_config_that_runs_and_tracks(tmp_path, name):
+    from smc_pin.apps.init import write_starter
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
+
+    path = write_starter(name, tmp_path / f"{name}.yaml")
+    assert path is not None
+    setup = load_setup(path, ["sim.duration=4", "viz.html=false"])
+    _, s = run(setup)
+    assert not s["diverged"]
+    # tracking: the error's rms at most a tenth of each joint's motion
+    amplitude = np.array(setup.config.reference.sinusoid.amplitude)
+    assert np.all(np.array(s["tracking_rms"]) < 0.1 * amplitude), (s["tracking_rms"], amplitude)
+    with pytest.raises(Exception, match="exists"):
+        write_starter(name, path)

@@ -109,6 +109,15 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_init(args: argparse.Namespace) -> int:
+    from smc_pin.apps.init import write_starter
+
+    path = write_starter(args.robot, Path(args.out) if args.out else None)
+    if path is not None:
+        print(f"wrote {path}: smc-pin run {path}")
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
 
     from smc_pin.output.log_csv import log_to_csv
@@ -229,6 +238,14 @@ def _add_identify(sub: Any) -> None:
     ident.set_defaults(func=_cmd_identify)
 
 
+def _add_init(sub: Any) -> None:
+    """``smc-pin init``."""
+    init = sub.add_parser("init", help="write a starter config for a robot (a name or a URDF)")
+    init.add_argument("robot", help="a shipped robot's name (smc-pin robots) or a URDF path")
+    init.add_argument("--out", metavar="FILE", help="write it here (default: print it)")
+    init.set_defaults(func=_cmd_init)
+
+
 def _add_export(sub: Any) -> None:
     """``smc-pin export``."""
     export = sub.add_parser("export", help="write a run's log.npz as a CSV (log.csv)")
@@ -324,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_view,
         _add_calibrate,
         _add_identify,
+        _add_init,
         _add_export,
         _add_compare,
         _add_sweep,

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.robot import RobotModel
+from smc_pin.dynamics.robot import RobotModel, frame_id
 
 #: names of the estimated payload parameters
 MOMENT_NAMES = ("m", "mcx", "mcy", "mcz")
@@ -33,7 +33,7 @@ class PayloadMoments:
             raise ValueError(f"robot {robot.name!r} was loaded without a payload_frame")
         self.robot = robot
         model = robot.model
-        frame = model.frames[model.getFrameId(str(robot.payload_frame))]
+        frame = model.frames[frame_id(model, str(robot.payload_frame))]
         self.joint = int(frame.parentJoint)
         self.T = _displacement_map(frame.placement)
         c0 = np.asarray(robot.payload_com, dtype=np.float64)

@@ -145,7 +145,7 @@ class RobotModel:
                 f"Available frames: {listing(self.frame_names, 60)}.",
                 argument="payload_frame",
             )
-        f = self.model.frames[self.model.getFrameId(frame)]
+        f = self.model.frames[frame_id(self.model, frame)]
         if f.parentJoint == 0:
             raise FrameError(
                 f"payload frame {frame!r} of robot {self.name!r} is fixed to the base: a payload "
@@ -436,3 +436,13 @@ class RobotModel:
     def __repr__(self) -> str:
         payload = f", payload on {self.payload_frame!r}" if self.has_payload else ""
         return f"RobotModel({self.name!r}, nv={self.nv}{payload})"
+
+
+def frame_id(model: pin.Model, name: str) -> int:
+    """The id of the frame ``name``; when several frames share it (a URDF naming a joint and a
+    link alike), the link's (BODY) frame, else the first."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        return int(model.getFrameId(name))  # (its own error: no such frame)
+    bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    return (bodies or ids)[0]

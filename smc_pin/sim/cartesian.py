@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.robot import RobotModel
+from smc_pin.dynamics.robot import RobotModel, frame_id
 from smc_pin.sim.trajectory import SampledReference
 
 #: m: the frame within this of its target at every sample, or the path is refused
@@ -80,7 +80,7 @@ def plan_cartesian(
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 1:
         raise ValueError("cartesian.points: a list of [x, y, z] (m), at least one")
     data = model.createData()
-    fid = model.getFrameId(frame)
+    fid = frame_id(model, frame)
     pin.framesForwardKinematics(model, data, q0)
     start = data.oMf[fid].copy()
     positions = np.vstack([start.translation, pts])

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.robot import RobotModel
+from smc_pin.dynamics.robot import RobotModel, frame_id
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,7 @@ class FaultInjector:
         model = self.robot.model
         out = {}
         for f in self.collisions:
-            parent = model.frames[model.getFrameId(f.frame)].parentJoint
+            parent = model.frames[frame_id(model, f.frame)].parentJoint
             if parent > 0:
                 out[f.frame] = model.names[parent]
         return out
@@ -129,7 +129,7 @@ class FaultInjector:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         for f in active:
-            fid = model.getFrameId(f.frame)
+            fid = frame_id(model, f.frame)
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             force = f.scale(t) * np.asarray(f.force, dtype=np.float64)
             arm = data.oMf[fid].rotation @ np.asarray(f.point, dtype=np.float64)

@@ -30,7 +30,7 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.robot import RobotModel
+from smc_pin.dynamics.robot import RobotModel, frame_id
 from smc_pin.files import write_text_atomic
 from smc_pin.viz.server import MeshcatServer
 from smc_pin.viz.static import RecordingWindow
@@ -96,7 +96,7 @@ class RobotScene:
         self.reach = self._reach()
         self.payload_frame_id: int | None = None
         if robot.payload_frame is not None:
-            self.payload_frame_id = self.model.getFrameId(robot.payload_frame)
+            self.payload_frame_id = frame_id(self.model, robot.payload_frame)
             self.payload_radius = payload_radius or 0.05 * max(self.reach, 0.6)
             self.payload_mass_ref = max(float(payload_mass_ref), 1e-9)
             vis["payload"].set_object(
