@@ -37,7 +37,9 @@ nav:
       - Identification: concepts/identification.md
       - Architecture: concepts/architecture.md
   - How-to guides:
+      - A starter config for your robot: howto/init.md
       - Your own robot loop: howto/own-loop.md
+      - "Motions: waypoints, Cartesian paths, files": howto/motions.md
       - Faults: howto/faults.md
       - Other robots and gains: howto/other-robots.md
       - Calibration: howto/calibration.md

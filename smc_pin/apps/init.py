@@ -112,14 +112,13 @@ def starter_config(source: str) -> str:
     offset, amplitude, frequency = _reference(robot, payload)
     urdf = source if not Path(source).suffix else str(Path(source).resolve())
     damping = _damping(robot, offset)
-    friction_line = (
-        ""
-        if damping is None
-        else (
-            f"  friction: {_fmt(damping, 3)}   # N·m·s/rad: the URDF's damping, lowered where it is "
-            "stiffer than a 1 kHz loop integrates (set your robot's; or a smaller sim.control_dt)\n"
+    friction_line = ""
+    if damping is not None:
+        friction_line = (
+            f"  friction: {_fmt(damping, 3)}   # N·m·s/rad: the URDF's damping, lowered where "
+            "it is stiffer than a 1 kHz loop integrates (set yours, or a smaller "
+            "sim.control_dt)\n"
         )
-    )
     if damping is not None:
         robot = load_robot(source, payload_frame=frame, locked_joints=locked, friction=damping)
     v_s = _coulomb_velocity(robot, offset)

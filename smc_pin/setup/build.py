@@ -20,7 +20,7 @@ from smc_pin.control.observer_controller import ObserverController
 from smc_pin.dynamics.interface import Array, DynamicsModel
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
-from smc_pin.setup.common import Parts, _vector
+from smc_pin.setup.common import Parts, _resolve_path, _vector
 from smc_pin.setup.control import build_events, build_observer_controller, parameter_bounds
 from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 from smc_pin.setup.plants import build_plant
@@ -152,6 +152,8 @@ def build(cfg: Config, base_dir: Path) -> Setup:
     resolved = cfg.to_dict()
     resolved["robot"]["urdf"] = resolved_urdf(cfg, base_dir)
     resolved["robot"]["package_dirs"] = resolved_package_dirs(cfg, base_dir)
+    if cfg.reference is not None and cfg.reference.file is not None:  # rerunnable from anywhere
+        resolved["reference"]["file"] = _resolve_path(cfg.reference.file, base_dir)
     q_hat0 = q0 if cfg.observer.q_hat0 is None else cfg.observer.q_hat0
     resolved["observer"]["q_hat0"] = np.asarray(q_hat0, dtype=float).tolist()
     resolved["plant"]["q0"] = q0.tolist()
