@@ -9,12 +9,12 @@ from smc_pin import load_robot
 from smc_pin.dynamics.parameters import (
     apply,
     armature_of,
-    body_problems,
     fit,
     layout,
     nominal_parameters,
     regressor,
 )
+from smc_pin.dynamics.physical import body_problems
 
 
 def _samples(rng, n, count):

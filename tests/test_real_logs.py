@@ -14,8 +14,8 @@ import yaml
 
 from smc_pin import ConfigError, load_robot
 from smc_pin.apps.calibration import calibrate
-from smc_pin.dynamics.parameters import Fit, body_problems, fit, layout, nominal_parameters
-from smc_pin.dynamics.physical import physical_fit, pseudo_inertia
+from smc_pin.dynamics.parameters import Fit, fit, layout, nominal_parameters
+from smc_pin.dynamics.physical import body_problems, physical_fit, pseudo_inertia
 from smc_pin.dynamics.robot import RobotModel
 
 RATIOS = np.array([100.0, 100.0, 80.0, 50.0, 50.0, 50.0])

@@ -56,4 +56,5 @@ def test_the_robot_that_is_not_its_model_runs_and_is_reported_honestly():
 
 def test_every_config_in_the_repo_is_tested():
     shipped = {p.stem for p in (REPO / "configs").glob("*.yaml")}
-    assert shipped == {"two_link", *ARMS, "ur5_mujoco", "ur5_faults"}  # (test_faults.py)
+    # (ur5_faults: test_faults.py; panda_pick_place: test_motions.py)
+    assert shipped == {"two_link", *ARMS, "ur5_mujoco", "ur5_faults", "panda_pick_place"}

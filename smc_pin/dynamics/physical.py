@@ -1,5 +1,7 @@
 """Physically consistent identification: the parameters the data ask for, among robots that can
-exist.
+exist. :func:`body_problems` says why a parameter vector is not physical; :func:`make_physical`
+moves a fit within what the data cannot see until it is (the data's optimum kept exactly, when a
+physical point of it exists); :func:`physical_fit` otherwise solves the constrained problem.
 
 A body is physical when its pseudo-inertia J = [[½ tr(Ī) 1 − Ī, m c], [(m c)ᵀ, m]] (Ī about the
 joint frame) is positive semi-definite (Wensing, Kim & Slotine 2017): mass ≥ 0, inertia about the
@@ -33,8 +35,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.parameters import Fit, Layout, nonnegative
+from smc_pin.dynamics.inertia import inertia_problem
+from smc_pin.dynamics.interface import Array, BoolArray
+from smc_pin.dynamics.parameters import Fit, Layout
 
 #: the default of ``calibration.prior_weight``
 PRIOR_WEIGHT = 1e-3
@@ -58,6 +61,153 @@ class PhysicalFit:
     unexcited: list[str] = field(default_factory=list)  # parameters kept near the nominal
     converged: bool = True
     message: str = ""
+
+
+#: a fitted friction or armature below minus this is impossible; above it, noise around 0
+FRICTION_TOLERANCE = 1e-3
+
+
+def clip_noise(params: Array, lay: Layout, std: Array | None = None) -> Array:
+    """Friction and armature fitted slightly below zero (noise around a true 0: within
+    ``FRICTION_TOLERANCE``, or three of its standard deviations ``std``) set to 0."""
+    out = params.copy()
+    signed = nonnegative(lay)
+    tolerance = np.full(lay.size, FRICTION_TOLERANCE)
+    if std is not None:
+        tolerance = np.maximum(tolerance, 3.0 * std)
+    out[signed & (out < 0) & (out > -tolerance)] = 0.0
+    return out
+
+
+def nonnegative(lay: Layout) -> BoolArray:
+    """Per parameter, True for a friction or an armature (≥ 0 for a physical robot)."""
+    out = np.zeros(lay.size, dtype=bool)
+    for kind in ("viscous", "coulomb", "armature"):
+        if kind in lay.per_joint:
+            out[lay.index(kind)] = True
+    return out
+
+
+def body_problems(params: Array, lay: Layout) -> list[str]:
+    """Why each body of ``params`` is not physical (negative mass, an inertia about its COM that
+    is not positive semi-definite or breaks the triangle inequality), and each negative friction
+    or armature; an empty list when all are physical."""
+    problems = []
+    names = lay.names()
+    for i in np.flatnonzero(nonnegative(lay)):
+        if params[i] < -FRICTION_TOLERANCE:
+            problems.append(f"{names[i]} = {params[i]:.4g} (negative)")
+    for b, name in enumerate(lay.bodies):
+        p = params[10 * b : 10 * b + 10]
+        m, I_com = com_inertia(p)
+        if m < 0:
+            problems.append(f"the body of joint {name!r}: mass {m:.4g} kg")
+            continue
+        if m == 0:
+            continue
+        problem = inertia_problem(I_com)
+        if problem:
+            problems.append(f"the body of joint {name!r}: its inertia {problem}")
+    return problems
+
+
+def com_inertia(p: Array) -> tuple[float, Array]:
+    """A body's mass and its rotational inertia about its COM, from its ten parameters."""
+    m = float(p[0])
+    c = p[1:4] / m if m > 0 else np.zeros(3)
+    ixx, ixy, iyy, ixz, iyz, izz = p[4:]
+    I_origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return m, I_origin - m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
+
+
+def _slack(params: Array, lay: Layout) -> Array:
+    """Per body, the smallest of: mass, the least principal moment about the COM, and the
+    triangle slacks a + b − c (≥ 0 for a physical body)."""
+    out = []
+    for b in range(len(lay.bodies)):
+        m, I_c = com_inertia(params[10 * b : 10 * b + 10])
+        if m <= 0:
+            out.append(m)
+            continue
+        e = np.linalg.eigvalsh(0.5 * (I_c + I_c.T))
+        out.append(min(m, e[0], e[0] + e[1] - e[2]))
+    return np.array(out)
+
+
+def make_physical(result: Fit, lay: Layout, margin: float = 1e-7) -> Array:
+    """The fitted parameters moved, within what the data cannot see (the null space of the
+    stacked regressor: the base parameters, and every prediction on the data, stay the same),
+    until every body is physical (mass ≥ 0, inertia about the COM positive semi-definite, the
+    triangle inequality) and every armature ≥ 0. The minimum-norm correction alone can break a
+    body that the nominal had near its limit (a thin rod: I_xx + I_zz ≈ I_yy; a base link whose
+    inertia about the axis is all the data see), or share a correction between a joint's
+    armature and its link's inertia about the axis, which the data see only as their sum. The
+    smallest move in those directions (SLSQP); the fitted parameters unchanged when none is
+    found."""
+    params = result.parameters
+    n = len(lay.joints)
+    arm = lay.index("armature") if lay.armature else slice(lay.size, lay.size)
+    if np.all(_slack(params, lay) >= margin) and np.all(params[arm] >= 0):
+        return params
+    # the directions the data cannot see and that leave friction as fitted: the null space of
+    # [basis; the friction rows]. An armature is free to move: the data see it only with its
+    # link's inertia about the same axis (a joint near the base). First within the rotational
+    # inertias (masses and first moments kept: the constraints are then smooth in the move),
+    # then, if that finds nothing, in every direction the data cannot see.
+    # (and the offsets, which the data see directly)
+    kinds = [k for k in lay.per_joint for _ in range(n)]
+    friction = np.eye(lay.size)[lay.n_inertial :][
+        [i for i, k in enumerate(kinds) if k != "armature"]
+    ]
+    first_moments = np.eye(lay.size)[[10 * b + i for b in range(len(lay.bodies)) for i in range(4)]]
+    for fixed, triangle in ((np.vstack([friction, first_moments]), True), (friction, False),
+                            (friction, True)):  # fmt: skip
+        moved = _physical_in_null_space(params, result.basis, fixed, lay, arm, margin, triangle)
+        if moved is not None:
+            return moved
+    return params
+
+
+def _physical_in_null_space(
+    params: Array, basis: Array, fixed: Array, lay: Layout, arm: slice, margin: float,
+    triangle: bool,
+) -> Array | None:  # fmt: skip
+    """The smallest move of ``params`` in the null space of [basis; fixed] that makes every
+    body physical and every armature ≥ 0 (SLSQP), or None. The bodies' constraints: ``triangle``
+    the least eigenvalue of Σ = ½ tr(I_c) 1 − I_c (Σ ⪰ 0 is the triangle inequality and makes
+    I_c ⪰ 0; concave in the move when m and m c are held), else the least eigenvalue of I_c and
+    the triangle slack λ1 + λ2 − λ3 (what SLSQP handles better when masses move)."""
+    from scipy.optimize import minimize
+
+    _, s, Vt = np.linalg.svd(np.vstack([basis, fixed]))
+    N = Vt[int(np.sum(s > 1e-9 * s[0])) :].T
+    if N.shape[1] == 0:
+        return None
+
+    # the armatures the move can change (one the data identify stays as fitted, a −1e-11 of
+    # noise around 0 included: clip_noise takes that)
+    movable = np.flatnonzero(np.linalg.norm(N[arm], axis=1) > 1e-9) + arm.start
+
+    def slacks(z: Array) -> Array:  # per body: m and its inertia's; per armature: itself
+        p = params + N @ z
+        out = []
+        for b in range(len(lay.bodies)):
+            m, I_c = com_inertia(p[10 * b : 10 * b + 10])
+            I_c = 0.5 * (I_c + I_c.T)
+            if triangle:
+                out += [m, np.linalg.eigvalsh(0.5 * np.trace(I_c) * np.eye(3) - I_c)[0]]
+            else:
+                e = np.linalg.eigvalsh(I_c)
+                out += [m, e[0], e[0] + e[1] - e[2]]
+        return np.concatenate([np.array(out) - 2 * margin, p[movable]])
+
+    solution = minimize(
+        lambda z: float(z @ z), np.zeros(N.shape[1]), jac=lambda z: 2 * z, method="SLSQP",
+        constraints=[{"type": "ineq", "fun": slacks}], options={"maxiter": 500, "ftol": 1e-14},
+    )  # fmt: skip
+    moved = params + N @ solution.x
+    physical = np.all(_slack(moved, lay) >= 0) and np.all(moved[movable] > -FRICTION_TOLERANCE)
+    return moved if physical else None
 
 
 def pseudo_inertia(p: Array) -> Array:

@@ -8,91 +8,43 @@ configuration reference's source; split, a reader would look for a key in severa
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    AfterValidator,
-    BaseModel,
     BeforeValidator,
-    ConfigDict,
     Field,
-    field_validator,
     model_validator,
 )
 
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS
 from smc_pin.control.reactions import Reaction
 from smc_pin.control.velocity import VelocitySource
-from smc_pin.registry import Registry
+from smc_pin.setup.schema_calibration import (  # noqa: F401  (the schema's names, in one place)
+    CalibrationConfig,
+    CouplingConfig,
+    TransmissionConfig,
+)
+from smc_pin.setup.schema_motion import (  # noqa: F401
+    CartesianConfig,
+    ReferenceConfig,
+    SinusoidConfig,
+    WaypointsConfig,
+)
+from smc_pin.setup.schema_types import (  # noqa: F401
+    GAIN_LIMIT,
+    Gain,
+    NegativeGain,
+    NonNegativeGain,
+    NonPositiveGain,
+    PositiveGain,
+    SignalText,
+    _gain_check,
+    _registered,
+    _renamed,
+    _Section,
+    _yaml_off,
+)
 from smc_pin.sim.plants import PLANTS
-
-SignalText = str | float
-
-
-#: Larger magnitudes are not gains anyone means (a typo, a unit mix-up): refused, not simulated.
-GAIN_LIMIT = 1e6
-
-
-def _gain_check(test: Any, words: str, bounded: bool = True) -> AfterValidator:
-    def check(value: float | list[float]) -> float | list[float]:
-        values = value if isinstance(value, list) else [value]
-        if not values:
-            raise ValueError("expected a number or a non-empty list of numbers")
-        bad = [v for v in values if not test(v)]
-        if bad:
-            raise ValueError(f"every value must be {words}; {bad[0]} is not")
-        huge = [v for v in values if bounded and abs(v) > GAIN_LIMIT]
-        if huge:
-            raise ValueError(f"{huge[0]:g} is beyond the sane range ±{GAIN_LIMIT:g}")
-        return value
-
-    return AfterValidator(check)
-
-
-def _finite(v: float) -> bool:
-    return v == v and abs(v) < float("inf")
-
-
-#: A diagonal gain: a scalar for every joint or one value per joint.
-Gain = Annotated[float | list[float], _gain_check(_finite, "finite")]
-PositiveGain = Annotated[
-    float | list[float], _gain_check(lambda v: _finite(v) and v > 0, "positive")
-]
-NonNegativeGain = Annotated[
-    float | list[float], _gain_check(lambda v: _finite(v) and v >= 0, ">= 0")
-]
-NegativeGain = Annotated[
-    float | list[float], _gain_check(lambda v: _finite(v) and v < 0, "negative")
-]
-NonPositiveGain = Annotated[
-    float | list[float], _gain_check(lambda v: _finite(v) and v <= 0, "<= 0")
-]
-
-
-def _registered(registry: Registry[Any]) -> Any:
-    """A name of ``registry``: checked against it, its names listed in the JSON schema (and so in
-    the configuration reference)."""
-    return Annotated[
-        str,
-        AfterValidator(registry.check),
-        Field(json_schema_extra={"enum": list(registry.names())}),
-    ]
-
-
-def _renamed(old: str, new: str) -> BeforeValidator:
-    def check(value: Any) -> Any:
-        if value == old:
-            raise ValueError(f"{old!r} is now called {new!r}")
-        return value
-
-    return BeforeValidator(check)
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(
-        extra="forbid", populate_by_name=True, frozen=False, use_attribute_docstrings=True
-    )
 
 
 class RobotConfig(_Section):
@@ -139,95 +91,6 @@ class ModelConfig(_Section):
     #: a nominal URDF other than the plant's (a CAD model against the "real" robot), relative to
     #: the config; model.error applies on top of it
     urdf: str | None = None
-
-
-class CouplingConfig(_Section):
-    """One motor turning a second joint too (a coupled wrist: the TX40's motor 6 turns
-    q5 + q6)."""
-
-    motor: str
-    """The joint whose motor this is, by name."""
-    joint: str
-    """The other joint it turns, by name."""
-    ratio: float
-    """Motor radians per radian of `joint` (32 for the TX40's motor 6 on q5)."""
-
-
-class TransmissionConfig(_Section):
-    """Gear ratios between the motors and the joints: a log's positions, velocities, torques
-    and currents are then the motors' (q_motor = R q, τ = Rᵀ τ_motor)."""
-
-    ratios: list[float] = Field(min_length=1)
-    """Motor radians per joint radian, one per joint (negative: the motor turns the other
-    way)."""
-    couplings: list[CouplingConfig] = Field(default_factory=list)
-    """Entries of R off its diagonal: a motor that turns another joint too."""
-
-    @field_validator("ratios")
-    @classmethod
-    def _nonzero(cls, v: list[float]) -> list[float]:
-        if any(r == 0 or not math.isfinite(r) for r in v):
-            raise ValueError(f"every ratio must be finite and nonzero, got {v}")
-        return v
-
-
-class CalibrationConfig(_Section):
-    """``smc-pin calibrate``: the excitation, and what is identified."""
-
-    payload_mass: float = Field(0.0, ge=0, description="kg, known, during the excitation")
-    armature: bool = False  # identify the armature (rotor inertia) per joint too
-    duration: float = Field(20.0, gt=0, le=600, description="s of each excitation trajectory")
-    #: excitation trajectories fitted (each planned and run on its own); one more validates
-    excitations: int = Field(2, ge=1, le=10)
-    harmonics: int = Field(5, ge=1, le=20)
-    """Harmonics of each joint's Fourier-series excitation."""
-    base_frequency: float = Field(0.1, gt=0, le=10)
-    """Hz, the fundamental of the excitation."""
-    amplitude: float = Field(0.8, gt=0, le=1, description="share of the admissible range")
-    candidates: int = Field(40, ge=1, le=10000)
-    """Random excitations tried; the best conditioned is run."""
-    seed: int = 0
-    """Seed of the candidates."""
-    filter_hz: float = Field(15.0, gt=0, description="zero-phase low-pass of the measurements")
-    #: rad/s: a joint's equations near a moment it moves slower than this are not fitted (dry
-    #: friction near rest is not F_c sign(q̇)); 0 fits every sample
-    min_velocity: float = Field(0.05, ge=0)
-    """rad/s: a joint's equations near a moment it moves slower than this are not fitted (dry
-    friction near rest is not F_c sign(q̇)); 0 fits every sample."""
-    max_condition: float = Field(1e4, gt=1)
-    """The largest condition number of the regressor accepted."""
-    #: a sample whose residual on any joint exceeds this many of that joint's residual RMS is
-    #: left out of the fit with the samples around it (a burst of motion above filter_hz, a
-    #: glitch); null fits every sample
-    outlier_threshold: float | None = Field(5.0, gt=1)
-    physical: bool = True
-    """Fit physically consistent parameters (every body's pseudo-inertia positive
-    semi-definite, friction and armature ≥ 0); false writes the unconstrained fit."""
-    prior_weight: float = Field(1e-3, gt=0, le=1)
-    """How strongly what the data cannot see is kept at the nominal: moving a parameter by its
-    own scale costs this share of the fit's weighted residual."""
-    offset: bool = False
-    """Identify a constant torque offset per joint (a current sensor's or a gravity
-    compensation's bias)."""
-    torque_constants: list[float] | None = None
-    """N·m/A per joint (at the motor with a ``transmission``): a log's ``i_<joint>`` currents
-    times these are its torques."""
-    transmission: TransmissionConfig | None = None
-    """The log is the motors' (positions, velocities, torques or currents)."""
-    joint_offsets: list[float] | None = None
-    """rad per joint, added to the log's joint positions (after the transmission): where the
-    encoders' zero is not the URDF's."""
-    torque_timing: Literal["auto", "held", "sampled"] = "auto"
-    """``held``: each logged torque was applied until the next sample (a ``smc-pin run`` log);
-    ``sampled``: measured at its instant (a robot's currents); ``auto``: held for a log.npz,
-    sampled for a CSV."""
-    max_gap: float = Field(10.0, ge=1.5)
-    """Sampling periods: a longer gap between two rows splits the log in two."""
-
-
-def _yaml_off(value: Any) -> Any:
-    """YAML 1.1 reads an unquoted ``off`` as False."""
-    return "off" if value is False else value
 
 
 class MuJoCoConfig(_Section):
@@ -325,106 +188,6 @@ class PlantConfig(_Section):
     faults: list[FaultConfig] = Field(default_factory=list)
     """Faults of the arm, its actuators and its sensors, injected on the plant side (each with
     its ``kind``: collision, actuator, sensor)."""
-
-
-class SinusoidConfig(_Section):
-    """``offset + amplitude sin(2π frequency t + phase)``; each a scalar or one per joint."""
-
-    offset: Gain = 0.0
-    """rad, the centre of each joint's motion."""
-    amplitude: Gain
-    """rad, the amplitude of each joint's motion."""
-    frequency: PositiveGain
-    """Hz, the frequency of each joint's motion."""
-    phase: Gain = 0.0
-    """rad, the phase of each joint's motion."""
-
-
-class WaypointsConfig(_Section):
-    """Joint waypoints, in one of two forms: ``t`` (each waypoint reached at its time,
-    rest-to-rest minimum-jerk segments), or limits (``max_velocity``, ``max_acceleration``,
-    optionally ``max_jerk``: time-optimal jerk-limited segments planned by Ruckig, the first
-    waypoint the start)."""
-
-    t: list[float] | None = Field(None, min_length=2)
-    """s, the time each waypoint is reached, strictly increasing (the times form)."""
-    q: list[list[float]] = Field(min_length=2)
-    """rad, the waypoints, one value per joint each."""
-    repeat: bool = False
-    """Cycle through the waypoints back to the first."""
-    max_velocity: PositiveGain | None = None
-    """rad/s, one per joint or one for all (the limits form)."""
-    max_acceleration: PositiveGain | None = None
-    """rad/s², one per joint or one for all (the limits form)."""
-    max_jerk: PositiveGain | None = None
-    """rad/s³, one per joint or one for all; null: no jerk limit."""
-    velocities: list[list[float]] | None = None
-    """rad/s, the velocity at each waypoint (the limits form; default: at rest on each)."""
-
-    @model_validator(mode="after")
-    def _one_form(self) -> WaypointsConfig:
-        limits = [k for k in ("max_velocity", "max_acceleration", "max_jerk", "velocities")
-                  if getattr(self, k) is not None]  # fmt: skip
-        if self.t is None and not {"max_velocity", "max_acceleration"} <= set(limits):
-            raise ValueError(
-                "give t (the time of each waypoint) or max_velocity and max_acceleration "
-                "(time-optimal under those limits)"
-            )
-        if self.t is not None and limits:
-            raise ValueError(f"t and {', '.join(limits)}: give the times or the limits, not both")
-        return self
-
-
-class CartesianConfig(_Section):
-    """A tool path: straight segments through ``points``, time-scaled under the limits, turned
-    into a joint trajectory before the run by differential inverse kinematics (pink)."""
-
-    frame: str
-    """The frame that follows the path (``robot.payload_frame`` is a natural choice)."""
-    start: list[float] | None = None
-    """rad, the joint configuration the path starts from (default: ``plant.q0``)."""
-    points: list[list[float]] = Field(min_length=1)
-    """m, [x, y, z] in the world frame, in order; the path starts where the frame is."""
-    orientations: list[list[float]] | None = None
-    """rad, [roll, pitch, yaw] in the world frame, one per point; null: the start's held."""
-    max_velocity: float = Field(gt=0)
-    """m/s along each segment."""
-    max_acceleration: float = Field(gt=0)
-    """m/s² along each segment."""
-    dwell: list[float] | None = None
-    """s at rest on each point (a grasp, a release), one per point."""
-    payload: list[float] | None = None
-    """kg carried from each point on (one per point: the payload attaches at a grasp and leaves
-    at a place); replaces ``plant.payload_mass``."""
-    rate: float = Field(100.0, gt=0, le=10000)
-    """Hz, the inverse kinematics' samples (a C² spline between them)."""
-
-
-class ReferenceConfig(_Section):
-    q: list[SignalText] | None = Field(None, min_length=1)
-    """One expression of t per joint (rad); its derivatives are symbolic."""
-    sinusoid: SinusoidConfig | None = None
-    waypoints: WaypointsConfig | None = None
-    cartesian: CartesianConfig | None = None
-    file: str | None = None
-    """A trajectory file: a CSV with t, q_<joint>... (optionally dq_<joint>, ddq_<joint>), or a
-    run's log.npz (its reference); relative to the config."""
-    check_limits: bool = True
-    """Check the reference against the URDF's position, velocity and torque limits (the torque
-    by RNEA on the model with its payload)."""
-    on_limit: Literal["error", "warn"] = "error"
-    """What a reference outside the limits is: an error, or a warning and the run goes on."""
-
-    @model_validator(mode="after")
-    def _exactly_one(self) -> ReferenceConfig:
-        kinds = ("q", "sinusoid", "waypoints", "cartesian", "file")
-        given = [k for k in kinds if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise ValueError(
-                "give exactly one of q (expressions), sinusoid, waypoints, cartesian, file"
-                + (f"; got {', '.join(given)}" if given else "")
-            )
-        return self
 
 
 class ObserverConfig(_Section):

@@ -58,8 +58,52 @@ def rpy_matrix(rpy: Sequence[float]) -> Array:
     return np.asarray(pin.rpy.rpyToMatrix(*[float(x) for x in rpy]))
 
 
-# longer than ~60 lines: the time-scaling and the IK loop share the path; split, each would take
-# it all
+class StraightPath:
+    """Straight segments between ``positions`` (the start first), each time-scaled rest to rest
+    along its length under the limits (Ruckig on one degree of freedom; a turn counts
+    ``TURN_LENGTH`` m per rad), the orientation turned along the same fraction; ``rests`` s at
+    each point. ``arrivals[i]``, ``departures[i]``: when the frame reaches and leaves point i."""
+
+    def __init__(self, positions: Array, rotations: list[Array], rests: Array,
+                 max_velocity: float, max_acceleration: float) -> None:  # fmt: skip
+        from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+        self.positions, self.rotations = positions, rotations
+        otg = Ruckig(1)
+        self.scalings: list[tuple[float, Trajectory]] = []
+        arrivals, departures = [0.0], [0.0]
+        for i in range(len(positions) - 1):
+            turn = float(np.linalg.norm(pin.log3(rotations[i].T @ rotations[i + 1])))
+            length = max(float(np.linalg.norm(positions[i + 1] - positions[i])),
+                         TURN_LENGTH * turn)  # fmt: skip
+            inp = InputParameter(1)
+            inp.current_position, inp.target_position = [0.0], [length]
+            inp.max_velocity, inp.max_acceleration = [max_velocity], [max_acceleration]
+            inp.max_jerk = [np.inf]
+            traj = Trajectory(1)
+            if length > 0 and otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
+                raise ValueError(f"cartesian.points[{i}]: no time-scaling of the segment to it")
+            self.scalings.append((length, traj))
+            arrivals.append(departures[-1] + (float(traj.duration) if length > 0 else 0.0))
+            departures.append(arrivals[-1] + float(rests[i]))
+        self.arrivals, self.departures = np.array(arrivals), np.array(departures)
+
+    def at(self, t: float) -> tuple[pin.SE3, int]:
+        """The frame's target at ``t`` and the index of the point it is heading to."""
+        # the segment toward point i runs from departures[i] to arrivals[i + 1]
+        last = len(self.scalings) - 1
+        i = min(max(int(np.searchsorted(self.departures, t, side="right")) - 1, 0), last)
+        length, traj = self.scalings[i]
+        local = min(max(t - self.departures[i], 0.0), float(traj.duration))
+        s = float(traj.at_time(local)[0][0]) if length else 0.0
+        f = s / length if length > 0 else 1.0
+        a, b = self.positions[i], self.positions[i + 1]
+        Ra, Rb = self.rotations[i], self.rotations[i + 1]
+        return pin.SE3(Ra @ pin.exp3(f * pin.log3(Ra.T @ Rb)), a + f * (b - a)), i
+
+
+# longer than ~60 lines: each argument checked with its own message, then the IK loop over the
+# samples
 def plan_cartesian(
     robot: RobotModel, q0: Array, frame: str, points: Sequence[Sequence[float]],
     max_velocity: float, max_acceleration: float,
@@ -69,7 +113,6 @@ def plan_cartesian(
     """Plan the path (see the module's docstring); raises ValueError naming the point."""
     import pink
     from pink.tasks import FrameTask, PostureTask
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
 
     if not (max_velocity > 0 and max_acceleration > 0):
         raise ValueError("cartesian: max_velocity and max_acceleration must be > 0")
@@ -93,37 +136,11 @@ def plan_cartesian(
     rests = np.zeros(len(pts)) if dwell is None else np.asarray(dwell, dtype=np.float64)
     if rests.shape != (len(pts),) or np.any(rests < 0):
         raise ValueError(f"cartesian.dwell: one time >= 0 per point ({len(pts)}), got {dwell}")
-    # time-scaling: each segment rest to rest along its length (a turn counts TURN_LENGTH m/rad)
-    otg = Ruckig(1)
-    scalings, times, departures = [], [0.0], [0.0]
-    for i in range(len(pts)):
-        turn = float(np.linalg.norm(pin.log3(rotations[i].T @ rotations[i + 1])))
-        length = max(float(np.linalg.norm(positions[i + 1] - positions[i])), TURN_LENGTH * turn)
-        inp = InputParameter(1)
-        inp.current_position, inp.target_position = [0.0], [length]
-        inp.max_velocity, inp.max_acceleration = [max_velocity], [max_acceleration]
-        inp.max_jerk = [np.inf]
-        traj = Trajectory(1)
-        if length > 0 and otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
-            raise ValueError(f"cartesian.points[{i}]: no time-scaling of the segment to it")
-        scalings.append((length, traj))
-        times.append(departures[-1] + (float(traj.duration) if length > 0 else 0.0))
-        departures.append(times[-1] + float(rests[i]))
-    end = departures[-1]
+    path = StraightPath(positions, rotations, rests, max_velocity, max_acceleration)
+    end = path.departures[-1]
     t = np.arange(0.0, end + 0.5 / rate, 1.0 / rate)
-    t = np.unique(np.round(np.concatenate([t[t < end], times, departures, [end]]), 12))
+    t = np.unique(np.round(np.concatenate([t[t < end], path.arrivals, path.departures, [end]]), 12))
     # (every arrival and departure is a sample: the reference is on each point exactly)
-
-    def target(tk: float) -> tuple[pin.SE3, int]:
-        # the segment toward point i runs from departures[i] to times[i + 1]
-        i = min(max(int(np.searchsorted(departures, tk, side="right")) - 1, 0), len(pts) - 1)
-        length, traj = scalings[i]
-        local = min(max(tk - departures[i], 0.0), float(traj.duration))
-        s = float(traj.at_time(local)[0][0]) if length else 0.0
-        f = s / length if length > 0 else 1.0
-        p = positions[i] + f * (positions[i + 1] - positions[i])
-        R = rotations[i] @ pin.exp3(f * pin.log3(rotations[i].T @ rotations[i + 1]))
-        return pin.SE3(R, p), i
 
     configuration = pink.Configuration(model, model.createData(), np.array(q0, dtype=float))
     task = FrameTask(frame, position_cost=1.0, orientation_cost=1.0)
@@ -134,7 +151,7 @@ def plan_cartesian(
     worst = 0.0
     dt = 1.0 / rate
     for k, tk in enumerate(t):
-        goal, i = target(float(tk))
+        goal, i = path.at(float(tk))
         task.set_target(goal)
         targets[k] = goal.translation
         for _ in range(MAX_STEPS):
@@ -158,6 +175,6 @@ def plan_cartesian(
         worst = max(worst, error)
         Q[k] = configuration.q
     reference = CartesianReference(t, Q)
-    reference.arrivals, reference.departures = np.array(times), np.array(departures)
+    reference.arrivals, reference.departures = path.arrivals, path.departures
     reference.targets, reference.error_max = targets, worst
     return reference

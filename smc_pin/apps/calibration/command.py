@@ -47,18 +47,14 @@ from smc_pin.apps.calibration.report import (
 from smc_pin.apps.results import check_out_dir
 from smc_pin.apps.run import run
 from smc_pin.dynamics.interface import Array, BoolArray
-from smc_pin.dynamics.parameters import (
-    Fit,
-    Layout,
+from smc_pin.dynamics.parameters import Fit, Layout, fit, layout, nominal_parameters, per_joint_rms
+from smc_pin.dynamics.physical import (
     body_problems,
     clip_noise,
-    fit,
-    layout,
     make_physical,
-    nominal_parameters,
-    per_joint_rms,
+    physical_fit,
+    unexcited,
 )
-from smc_pin.dynamics.physical import physical_fit, unexcited
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
 from smc_pin.setup.build import build, load_setup

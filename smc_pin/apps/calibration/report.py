@@ -13,7 +13,8 @@ from lxml import etree
 
 from smc_pin.apps.calibration.data import REST_WINDOW
 from smc_pin.dynamics.interface import Array
-from smc_pin.dynamics.parameters import Fit, Layout, armature_of, com_inertia, offset_of
+from smc_pin.dynamics.parameters import Fit, Layout, armature_of, offset_of
+from smc_pin.dynamics.physical import com_inertia
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.files import write_atomic, write_text_atomic
 from smc_pin.setup.schema import Config
