@@ -281,7 +281,8 @@ def _simulate_live(
     ) as viewer:
         echo(f"MeshCat viewer (local only): {viewer.url}")
         q0 = setup.q0
-        viewer.show(q0, setup.reference.sample(np.zeros(1))[0][0], m_ref, t=0.0)
+        m0 = float(setup.scenario.payload(np.zeros(1))[0])  # (a pick-and-place starts empty)
+        viewer.show(q0, setup.reference.sample(np.zeros(1))[0][0], m0, t=0.0)
         if vc.start_delay > 0:
             echo(f"starting in {vc.start_delay:g} s (viz.start_delay)")
             time.sleep(vc.start_delay)
