@@ -11,6 +11,7 @@ comment saying what to change.
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -129,10 +130,18 @@ def starter_config(source: str) -> str:
         else ""
     )
     limits = ", ".join(f"{x:.3g}" for x in robot.torque_limit)
-    return f"""# Starter config for {robot.name} written by `smc-pin init` ({robot.nv} joints:
-# {", ".join(robot.joint_names)}). Run it with `smc-pin run THIS_FILE`; change what the
-# comments say, then see docs/howto/other-robots.md for gains and docs/reference/config.md for
-# every key.
+    joints = "\n".join(
+        textwrap.wrap(
+            f"Joints: {', '.join(robot.joint_names)}.",
+            95,
+            initial_indent="# ",
+            subsequent_indent="# ",
+        )  # fmt: skip
+    )
+    return f"""# Starter config for {robot.name} ({robot.nv} joints) written by `smc-pin init`.
+{joints}
+# Run it with `smc-pin run THIS_FILE`; change what the comments say, then see
+# docs/howto/other-robots.md for gains and docs/reference/config.md for every key.
 robot:
   urdf: {urdf}
   payload_frame: {frame}          # where the payload sits (`smc-pin robots {source}` lists frames)
