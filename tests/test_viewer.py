@@ -219,3 +219,37 @@ def test_replay_does_not_import_trimesh_when_viser_is_absent():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     ).stdout.split()
     assert out == ["False", "trimesh-after", "trimesh"]
+
+
+def _replay_commands(html: str) -> list[bytes]:
+    import base64
+    import gzip
+    import re
+
+    return [gzip.decompress(base64.b64decode(c))
+            for c in re.findall(r'^"([A-Za-z0-9+/=]+)",?$', html, re.M)]  # fmt: skip
+
+
+def test_the_replay_marks_each_detection():
+    """A run's detections become a red sphere on the isolated joint (the payload frame for a
+    payload change) while they last, in the HTML replay; none without detections."""
+    import numpy as np
+
+    from smc_pin import load_robot
+    from smc_pin.apps.run import replay_log
+    from smc_pin.viz import record_html
+
+    robot = load_robot("ur5", payload_frame="tool0")
+    t = np.arange(0.0, 1.0, 0.01)
+    q = np.tile([0.0, -1.2, 1.3, -1.6, -1.57, 0.0], (t.size, 1))
+    log = {"t": t, "q": q, "q_ref": q, "p_true": np.ones((t.size, 2))}
+    summary = {"faults": {"detections": [{"t": 0.3, "end_t": 0.5, "joint": 4},
+                                         {"t": 0.7, "end_t": None, "joint": None}]}}  # fmt: skip
+    marked = replay_log(log, summary)
+    np.testing.assert_array_equal(marked["detection_marks"][:, 2], [4, -1])
+    assert np.isnan(marked["detection_marks"][1, 1])
+    with_marks = _replay_commands(record_html(robot, marked, fps=10))
+    without = _replay_commands(record_html(robot, log, fps=10))
+    assert any(b"detection" in c for c in with_marks)
+    assert not any(b"detection" in c for c in without)
+    assert replay_log(log, {"faults": {"detections": []}}) is log

@@ -372,7 +372,7 @@ def _write_with_helpers(
     which = ("tracking", "identification") + (("faults",) if "faults" in summary else ())
     jobs: dict[str, Any] = {"figures": {**figure_args, "which": which}}
     if "replay" in helpers:
-        jobs["replay"] = result.log
+        jobs["replay"] = replay_log(result.log, summary)
     problems: dict[str, str] = {}
     threads = [
         Thread(
@@ -390,7 +390,7 @@ def _write_with_helpers(
         if problem:  # do here what the helper could not
             echo(f"note: writing the {kind} in this process ({problem})")
             if kind == "replay":
-                write_animation(out_dir, setup.robot, setup.config.viz, result.log)
+                write_animation(out_dir, setup.robot, setup.config.viz, jobs["replay"])
             else:
                 from smc_pin.output.plots import write_figures  # matplotlib: 0.5 s to import
 
@@ -441,3 +441,14 @@ def view_run(
 def _sleep_forever() -> None:
     while True:
         time.sleep(3600)
+
+
+def replay_log(log: dict[str, Array], summary: dict[str, Any]) -> dict[str, Array]:
+    """The log for the HTML replay: with the detections to mark (``detection_marks``: t,
+    end_t (NaN: still on), joint (−1: a payload change)), when there are any."""
+    detections = (summary.get("faults") or {}).get("detections") or []
+    if not detections:
+        return log
+    marks = [[d["t"], np.nan if d.get("end_t") is None else d["end_t"],
+              -1 if d.get("joint") is None else d["joint"]] for d in detections]  # fmt: skip
+    return {**log, "detection_marks": np.array(marks, dtype=float)}

@@ -219,7 +219,8 @@ def record_html(
     ghost: bool = True,
     payload_radius: float | None = None,
 ) -> str:
-    """A self-contained HTML replay of ``log`` (keys ``t``, ``q``, ``q_ref``, ``p_true``)."""
+    """A self-contained HTML replay of ``log`` (keys ``t``, ``q``, ``q_ref``, ``p_true``; with
+    ``detection_marks``, each detection marked while it lasts)."""
     window = RecordingWindow()
     vis = meshcat.Visualizer(window=window)
     scene = RobotScene(
@@ -237,8 +238,41 @@ def record_html(
         scene.add_frame(
             anim, frame, q[k], None if q_ref is None else q_ref[k], None if m_p is None else m_p[k]
         )
+    marks = log.get("detection_marks")
+    if marks is not None and len(marks) and len(idx):
+        _mark_detections(vis, scene, anim, np.asarray(marks, dtype=float), t, q, idx)
     vis.set_animation(anim, play=True, repetitions=1_000_000)
     return window.html(title=title)
+
+
+#: m, the radius of the sphere that marks a detection in the replay
+MARK_RADIUS = 0.06
+
+
+def _mark_detections(vis: meshcat.Visualizer, scene: RobotScene, anim: Animation,
+                     marks: Array, t: Array, q: Array, idx: Array) -> None:  # fmt: skip
+    """A red sphere on the joint a detection isolated (on the payload frame for a payload
+    change, ``joint`` −1) while it lasts: ``marks`` rows (t, end_t (NaN: to the end), joint)."""
+    vis["detection"].set_object(
+        mg.Sphere(MARK_RADIUS), mg.MeshLambertMaterial(color=0xE02020, opacity=0.55,
+                                                      transparent=True),
+    )  # fmt: skip
+    model, data = scene.model, scene.data
+    for frame, k in enumerate(idx):
+        tk = t[k]
+        live = [m for m in marks if m[0] <= tk and (np.isnan(m[1]) or tk <= m[1])]
+        position, scale = [0.0, 0.0, 0.0], 1e-6
+        if live:
+            joint = int(live[-1][2])
+            pin.framesForwardKinematics(model, data, q[k])
+            if joint >= 0 or scene.payload_frame_id is None:
+                position = data.oMi[max(joint, 0) + 1].translation.tolist()
+            else:
+                position = data.oMf[scene.payload_frame_id].translation.tolist()
+            scale = 1.0
+        with anim.at_frame(vis, frame) as f:
+            f["detection"].set_property("position", "vector3", position)
+            f["detection"].set_property("scale", "vector3", [scale, scale, scale])
 
 
 def write_html(
