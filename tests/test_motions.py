@@ -289,7 +289,7 @@ def test_the_shipped_pick_and_place():
         assert deviation < (3e-3 if after_change else 2e-3), (t[k], deviation)
 
 
-ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "z1", "so101", "talos_arm"]
+ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so101", "talos_arm"]
 
 
 @pytest.mark.slow  # a run per arm

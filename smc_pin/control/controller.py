@@ -26,6 +26,7 @@ from smc_pin.dynamics.interface import (
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
+    dry_friction_velocity_of,
 )
 
 
@@ -71,6 +72,7 @@ class SlidingModeController(Controller):
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.disturbance_feedforward = disturbance_feedforward
         self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
         self.eta0 = np.zeros(n)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
@@ -113,7 +115,7 @@ class SlidingModeController(Controller):
         a_des = self.desired_acceleration(q, dq_hat, y_r, dy_r, ddy_r)
         u = self.model.inverse_dynamics(q, dq_hat, a_des, m_p) + self.model.friction * dq_hat
         if self._dry is not None:  # the model's dry friction, compensated (smooth)
-            u = u + dry_friction_torque(self._dry, dq_hat)
+            u = u + dry_friction_torque(self._dry, dq_hat, self._dry_vs)
         if self.disturbance_feedforward and d is not None:
             u = u - self.disturbance_input.dot(d)  # .dot: half the call cost of @ here
         if self.adaptive:  # eq. (15)

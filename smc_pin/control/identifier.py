@@ -42,6 +42,7 @@ from smc_pin.dynamics.interface import (
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
+    dry_friction_velocity_of,
 )
 
 
@@ -102,6 +103,7 @@ class ProjectedIdentifier(ProjectedEstimate):
         self.min_rcond = float(min_rcond)
         self.min_column_norm = float(min_column_norm)
         self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
         # [Φ | ω] in one column-major buffer: the columns written each sample are contiguous, the
@@ -128,7 +130,7 @@ class ProjectedIdentifier(ProjectedEstimate):
         np.subtract(u, tau0, out=omega)
         omega -= self.model.friction * dq_hat
         if self._dry is not None:
-            omega -= dry_friction_torque(self._dry, dq_hat)
+            omega -= dry_friction_torque(self._dry, dq_hat, self._dry_vs)
         return phi, omega
 
     def step(self, q: Array, dq_hat: Array, a: Array | None, u: Array) -> Array:

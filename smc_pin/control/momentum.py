@@ -40,6 +40,7 @@ from smc_pin.dynamics.interface import (
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
+    dry_friction_velocity_of,
 )
 from smc_pin.dynamics.payload_moments import PayloadMoments
 from smc_pin.dynamics.robot import RobotModel
@@ -68,6 +69,7 @@ class MomentumRegression:
         self.tau = float(tau)
         self.alpha = 1.0 - math.exp(-self.period / self.tau)
         self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
         self.n = model.nv
         self.reset()
 
@@ -94,7 +96,7 @@ class MomentumRegression:
         p1, p2, f1, f2 = self.model.momentum_affine(q, v)
         f1 = f1 - self.model.friction * v
         if self._dry is not None:
-            f1 = f1 - dry_friction_torque(self._dry, v)
+            f1 = f1 - dry_friction_torque(self._dry, v, self._dry_vs)
         prev, self._prev = self._prev, (p1, p2, f1, f2)
         if self.moments is not None:
             prev4, self._prev4 = self._prev4, self.moments.momentum_columns(q, v)

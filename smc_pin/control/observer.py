@@ -27,6 +27,7 @@ from smc_pin.dynamics.interface import (
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
+    dry_friction_velocity_of,
 )
 
 
@@ -75,6 +76,7 @@ class SlidingObserver:
         self.disturbance_input = np.ones((n, 1)) if disturbance_input is None else disturbance_input
         self.use_disturbance = use_disturbance
         self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
         self.x_hat = np.zeros((2, n))
         self.theta = np.zeros((2, n))
 
@@ -121,7 +123,7 @@ class SlidingObserver:
         switch = np.tanh(self.k * s_o)  # = −tanh(k_o S_o)
         tau = u - self.model.friction * dq_hat
         if self._dry is not None:
-            tau = tau - dry_friction_torque(self._dry, dq_hat)
+            tau = tau - dry_friction_torque(self._dry, dq_hat, self._dry_vs)
         if self.use_disturbance:
             tau = tau + self.disturbance_input.dot(d)  # .dot: half the call cost of @
         model_acc = self.model.forward_dynamics(q, dq_hat, tau, m_p)

@@ -23,6 +23,7 @@ from smc_pin.dynamics.interface import (
     DynamicsModel,
     dry_friction_of,
     dry_friction_torque,
+    dry_friction_velocity_of,
 )
 
 
@@ -63,6 +64,7 @@ class SlotineLi(Controller):
         self.p_min = np.asarray(p_min, dtype=np.float64)
         self.p_max = np.asarray(p_max, dtype=np.float64)
         self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
         self.eta = np.zeros(n)
         self.s_c = np.zeros(n)
 
@@ -100,7 +102,7 @@ class SlotineLi(Controller):
         y_m = tau_1 - tau_m  # H2 a_r + C2 v_r + G2 (affine in m_p)
         u = tau_m + model.friction * dq - self.disturbance_input @ d_hat - self.kd * s
         if self._dry is not None:
-            u = u + dry_friction_torque(self._dry, dq)
+            u = u + dry_friction_torque(self._dry, dq, self._dry_vs)
         regressor = np.column_stack([y_m, -self.disturbance_input])
         p = self.p_hat - dt * self.gamma * (regressor.T @ s)
         self.p_hat = np.minimum(np.maximum(p, self.p_min), self.p_max)

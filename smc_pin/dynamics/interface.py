@@ -96,6 +96,12 @@ def dry_friction_of(model: object) -> Array | None:
     return np.asarray(fc, dtype=np.float64)
 
 
+def dry_friction_velocity_of(model: object) -> float:
+    """v_s of the model's smooth dry friction: its ``coulomb_velocity`` (the plant's, when the
+    model is the plant's dynamics), or ``DRY_FRICTION_VELOCITY``."""
+    return float(getattr(model, "coulomb_velocity", DRY_FRICTION_VELOCITY))
+
+
 def dry_friction_torque(fc: Array, v: Array, v_s: float = DRY_FRICTION_VELOCITY) -> Array:
     """F_c tanh(q̇ / v_s): the smooth dry friction torque at the velocity ``v``."""
     return fc * np.tanh(v / v_s)

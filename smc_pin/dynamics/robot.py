@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from smc_pin.dynamics.inertia import inertia_from_parameters, inertia_problem, moments
-from smc_pin.dynamics.interface import Array, PayloadSplit
+from smc_pin.dynamics.interface import DRY_FRICTION_VELOCITY, Array, PayloadSplit
 from smc_pin.errors import FrameError, RobotLoadError, listing, suggest
 
 
@@ -94,6 +94,8 @@ class RobotModel:
         #: dry (Coulomb) friction per joint, N·m: the URDF's ``<dynamics friction>``. The
         #: models' algorithms exclude it; a plant may apply it.
         self.coulomb_friction: Array = np.array(model.friction, dtype=np.float64)
+        #: rad/s, v_s of F_c tanh(q̇ / v_s) where an algorithm compensates that dry friction
+        self.coulomb_velocity = DRY_FRICTION_VELOCITY
         if torque_limit is None:
             lim = np.array(model.effortLimit, dtype=np.float64)
             lim[~(lim > 0)] = np.inf  # an effort of 0 in a URDF means "not given"

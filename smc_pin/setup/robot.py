@@ -170,6 +170,9 @@ def build_models(
         if cfg.model.urdf:
             base = other_urdf(cfg, robot, base_dir)
         model = base.perturbed(cfg.model.error, seed=cfg.model.seed)
+    if cfg.model.dynamics == "plant" and isinstance(model, RobotModel):
+        # the plant's dynamics, its smooth dry friction included
+        model.coulomb_velocity = cfg.plant.coulomb_velocity
     problems = model.physical_problems() if isinstance(model, RobotModel) else []
     if problems and not offline:  # (a calibration from a log starts from it, and says so)
         raise ConfigError(

@@ -171,7 +171,11 @@ class PlantConfig(_Section):
     """The Pinocchio plant's dynamics: `urdf` or `paper_closed_form` (eqs. 42-45)."""
     #: the Pinocchio plant's dry friction from the URDF's <dynamics friction>: smooth or off
     coulomb_friction: Annotated[Literal["smooth", "off"], BeforeValidator(_yaml_off)] = "smooth"
-    coulomb_velocity: float = Field(0.01, gt=0, description="rad/s, v_s of F_c tanh(v / v_s)")
+    coulomb_velocity: float = Field(
+        0.01, gt=0,
+        description="rad/s, v_s of F_c tanh(v / v_s); the model compensates with the same "
+        "when model.dynamics is plant",
+    )  # fmt: skip
     mujoco: MuJoCoConfig = Field(default_factory=MuJoCoConfig)
     payload_mass: SignalText = 0.0
     payload_com: list[float] | None = Field(None, min_length=3, max_length=3)
