@@ -255,28 +255,16 @@ class FaultDetector:
         d.end_t = t
         self.active = None
         self._quiet_until = t + REFRACTORY
-        # a payload detection is confirmed, and a collision may turn out a payload change (a step
-        # of mass at the tool, faster than the alignment test), once the identified mass has had
-        # time to settle
-        if d.kind in ("payload", "collision"):
+        if d.kind == "payload":  # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
                                   self._peak.copy()))  # fmt: skip
 
-    def _confirm_payload(self, d: Detection, t: float, m_before: float, peak: Array) -> None:
+    def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
         """A payload detection whose identified mass came back is a push along the payload's
-        pattern (a downward force near the tool): a collision, isolated from its peaks. A
-        collision after which the identified mass stays moved is a payload change (a grasp is
-        never a collision)."""
+        pattern (a downward force near the tool): a collision, isolated from its peaks."""
         change = self._m_hat - m_before
         if abs(change) >= PAYLOAD_MIN:
-            if d.kind == "collision":
-                d.kind, d.joint, d.joint_name = "payload", None, None
             d.magnitude = float(change)
-            # the loop settling on the new payload is the same event: a crossing soon after
-            # re-opens it instead of starting another
-            self._quiet_until = max(self._quiet_until, t + REFRACTORY)
-            return
-        if d.kind == "collision":
             return
         assert self.threshold is not None
         above = np.flatnonzero(peak > self.threshold)
