@@ -10,7 +10,6 @@ column is named.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.errors import ConfigError
+from smc_pin.setup.csv_tables import check_joint_columns, read_table
 
 
 def read_trajectory(path: Path, joint_names: list[str]) -> tuple[Array, Array, Array | None,
@@ -28,38 +28,11 @@ def read_trajectory(path: Path, joint_names: list[str]) -> tuple[Array, Array, A
         raise ConfigError(f"{where}: no such file")
     if path.suffix == ".npz":
         return _npz(path, joint_names, where)
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(row for row in fh if not row.startswith("#"))
-            head = [h.strip() for h in next(reader, [])]
-            rows = list(reader)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-    if "t" not in head:
-        raise ConfigError(f"{where}: no column t; the header is {', '.join(head[:8])}")
-    for h in head:
-        prefix, _, joint = h.partition("_")
-        if h != "t" and (prefix not in ("q", "dq", "ddq") or joint not in joint_names):
-            raise ConfigError(
-                f"{where}: column {h!r}: "
-                + (f"the robot has no joint {joint!r}" if prefix in ("q", "dq", "ddq")
-                   else "not t, q_<joint>, dq_<joint> or ddq_<joint>")
-                + f" (its joints: {', '.join(joint_names)})"
-            )  # fmt: skip
+    head, data = read_table(path, where, comments=True)
+    check_joint_columns(head, ("q", "dq", "ddq"), joint_names, where)
     missing = [f"q_{j}" for j in joint_names if f"q_{j}" not in head]
     if missing:
         raise ConfigError(f"{where}: missing {', '.join(missing)} (every joint needs its q_)")
-    data = np.empty((len(rows), len(head)))
-    for k, row in enumerate(rows):
-        if len(row) != len(head):
-            raise ConfigError(f"{where}: row {k + 1} has {len(row)} fields, the header "
-                              f"{len(head)}")  # fmt: skip
-        try:
-            data[k] = [float(x) for x in row]
-        except ValueError:
-            raise ConfigError(
-                f"{where}: row {k + 1}: not numbers ({', '.join(row[:4])}...)"
-            ) from None
     bad = ~np.isfinite(data)
     if bad.any():
         k, c = (int(x) for x in np.argwhere(bad)[0])

@@ -15,7 +15,6 @@ segments, each prepared on its own. :class:`Recording` says what was found.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ import numpy as np
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
+from smc_pin.setup.csv_tables import check_joint_columns, read_table
 from smc_pin.setup.schema import CalibrationConfig
 
 #: a period within this share of the median is on the grid (no resampling)
@@ -141,34 +141,8 @@ def _npz(path: Path, robot: RobotModel) -> tuple[Array, Array, Array, Array | No
 def _csv(
     path: Path, names: list[str], cc: CalibrationConfig
 ) -> tuple[Array, Array, Array, Array | None]:
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            head = [h.strip() for h in next(reader, [])]
-            rows = list(reader)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"--from-log {path}: {exc}") from None
-    if len(rows) < 2:
-        raise ConfigError(f"--from-log {path}: a header and at least two rows are needed")
+    head, data = read_table(path, f"--from-log {path}")
     _check_columns(path, head, names, cc)
-    try:
-        data = np.array(rows, dtype=np.float64)
-    except ValueError:
-        for k, row in enumerate(rows):
-            if len(row) != len(head):
-                raise ConfigError(
-                    f"--from-log {path}: row {k + 1} (line {k + 2}) has {len(row)} fields, the "
-                    f"header {len(head)}"
-                ) from None
-            for h, x in zip(head, row, strict=True):
-                try:
-                    float(x)
-                except ValueError:
-                    raise ConfigError(
-                        f"--from-log {path}: row {k + 1} (line {k + 2}), column {h}: {x!r} is "
-                        "not a number"
-                    ) from None
-        raise
     col = {h: data[:, i] for i, h in enumerate(head)}
     q = np.column_stack([col[f"q_{j}"] for j in names])
     if all(f"tau_{j}" in col for j in names):
@@ -188,17 +162,7 @@ def _csv(
 def _check_columns(path: Path, head: list[str], names: list[str], cc: CalibrationConfig) -> None:
     """Every column known, every joint's position and torque (or current) present."""
     where = f"--from-log {path}"
-    if "t" not in head:
-        raise ConfigError(f"{where}: no column t (s); the header is {', '.join(head[:8])}")
-    for h in head:
-        prefix, _, joint = h.partition("_")
-        if h != "t" and (prefix not in ("q", "dq", "tau", "i") or joint not in names):
-            raise ConfigError(
-                f"{where}: column {h!r}: "
-                + (f"the robot has no joint {joint!r}" if prefix in ("q", "dq", "tau", "i")
-                   else "not t, q_<joint>, dq_<joint>, tau_<joint> or i_<joint>")
-                + f" (its joints: {', '.join(names)})"
-            )  # fmt: skip
+    check_joint_columns(head, ("q", "dq", "tau", "i"), names, where)
     missing = [f"q_{j}" for j in names if f"q_{j}" not in head]
     missing += [f"tau_{j}" for j in names if f"tau_{j}" not in head and f"i_{j}" not in head]
     if missing:
