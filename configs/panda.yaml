@@ -19,8 +19,8 @@ reference:
     frequency: [0.25, 0.3, 0.35, 0.3, 0.4, 0.35, 0.5]
     phase: -1.5707963267948966
 observer:
-  gamma1: 200   # the paper: 10; 200 lets the observer take its own estimate fast and carry the
-  gamma2: 10000 # residual (identifier.residual_gain must stay below gamma1; README)
+  gamma1: 400   # the paper: 10; (s + 200)²: the observer takes its own estimate fast and,
+  gamma2: 40000 # told the residual, the loop with residual_gain 150 is damped 0.25 (docs)
   k: 10
   theta1_0: -10
   theta2_0: -100
@@ -34,13 +34,13 @@ identifier:
   # survives noise"), and its residual rejects per joint what the model misses
   method: momentum
   momentum: {tau: 0.1}
-  residual_gain: 150      # 1/s, below observer.gamma1
+  residual_gain: 150      # 1/s, below observer.gamma1; damping warned below 0.2
   p0: [0.0, 0.0]
   p_min: [0.0, -10.0]
   p_max: [10.0, 10.0]
   feedback:   # short filters: a lagged d̂ is a large acceleration error on light wrist joints
     controller: {mode: lowpass, tau: 0.01}
-    observer: {mode: lowpass, tau: 0.02}   # stable for tau > 1/gamma1 = 0.005 s
+    observer: {mode: lowpass, tau: 0.02}   # stable for tau > 1/gamma1 = 0.0025 s
 sim:
   duration: 10.0
 detection:

@@ -23,7 +23,7 @@ reference:
     amplitude: [0.6, 0.4, 0.5, 0.5, 0.5, 0.6]
     frequency: [0.25, 0.3, 0.35, 0.4, 0.3, 0.5]
     phase: -1.5707963267948966
-observer: {gamma1: 200, gamma2: 10000, k: 10, theta1_0: -10, theta2_0: -100, dq_hat0: 0.0}
+observer: {gamma1: 400, gamma2: 40000, k: 10, theta1_0: -10, theta2_0: -100, dq_hat0: 0.0}
 controller: {residual_compensation: true, psi: 20, k: 1, eta0: -5}
 identifier:
   method: momentum

@@ -296,6 +296,30 @@ def test_locked_fingers_leave_seven_panda_joints(panda):
     assert panda.torque_limit.tolist() == [87.0] * 4 + [12.0] * 3
 
 
+def test_locking_in_the_urdf_is_pinocchios_reduction(rng):
+    """A joint locked at its neutral value is fixed in the URDF: the same dynamics as
+    pin.buildReducedModel, and it also works where the reduction refuses (SO-100's joint
+    ``gripper`` and its link ``gripper``)."""
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    robot = load_robot("panda", payload_frame="panda_hand_tcp", locked_joints=fingers)
+    full = load_robot("panda").model
+    reduced = pin.buildReducedModel(full, [full.getJointId(j) for j in fingers], pin.neutral(full))
+    data = reduced.createData()
+    for _ in range(5):
+        q, v = rng.uniform(-1, 1, 7), rng.uniform(-1, 1, 7)
+        np.testing.assert_allclose(robot.mass_matrix(q), pin.crba(reduced, data, q), atol=1e-12)
+        np.testing.assert_allclose(
+            robot.bias(q, v), pin.nonLinearEffects(reduced, data, q, v), atol=1e-10
+        )
+    with pytest.raises(ValueError, match="Several frames"):
+        so100 = load_robot("so100").model
+        pin.buildReducedModel(so100, [so100.getJointId("gripper")], pin.neutral(so100))
+    so100 = load_robot("so100", payload_frame="gripper", locked_joints=["gripper"])
+    assert so100.nv == 5 and "gripper" not in so100.joint_names
+    model, geom = so100.visual_model()  # the viewer's model has the same joints
+    assert model.nv == 5 and geom.ngeoms > 0
+
+
 # -- errors --------------------------------------------------------------------------------------
 def test_missing_urdf_file(tmp_path):
     with pytest.raises(RobotLoadError, match="not found"):

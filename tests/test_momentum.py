@@ -106,7 +106,9 @@ def test_residual_compensation_holds_a_ur10_whose_model_is_10_percent_off():
     assert max(s["tracking_max"]) <= 0.02, s["tracking_max"]
     assert max(s["saturation_fraction"]) == 0.0
     off, _, _ = _summary("ur5", "robot.urdf=ur10", "model.error=0.1", *PAPER)
-    assert max(off["tracking_max"]) > 0.5  # the paper's scheme alone: a limit cycle
+    # the paper's scheme alone: 0.34 rad on wrist_3 (a limit cycle of 2.3 rad with the slower
+    # observer, Γ1 = 200, Γ2 = 1e4)
+    assert max(off["tracking_max"]) > 10 * max(s["tracking_max"])
 
 
 def test_the_residual_is_logged_and_is_what_the_model_misses():
@@ -122,13 +124,44 @@ def test_the_residual_is_logged_and_is_what_the_model_misses():
 @pytest.mark.parametrize(
     "overrides, words",
     [
-        (["identifier.residual_gain=250"], "not below observer.gamma1"),
+        (["identifier.residual_gain=450"], "not below observer.gamma1"),
         (["identifier.residual_gain=1500", "observer.gamma1=2000"], r"residual_gain \* control_dt"),
     ],
 )
 def test_unstable_residual_gains_are_refused(overrides, words):
     with pytest.raises(ConfigError, match=words):
         load_setup(CONFIGS / "ur5.yaml", overrides)
+
+
+def test_the_observer_residual_loops_damping():
+    """ζ of s³ + Γ1 s² + Γ2 s + K_O Γ2 from its roots; a lightly damped loop is a warning that
+    names the key and the largest gain that is damped enough (the shipped gains are not)."""
+    from smc_pin.control.momentum import residual_gain_for_damping, residual_loop_damping
+
+    # K_O → 0: the observer's own pair, s² + Γ1 s + Γ2 (ζ = Γ1 / 2√Γ2)
+    assert residual_loop_damping(10, 5000, 1e-6) == pytest.approx(10 / (2 * 5000**0.5), rel=1e-4)
+    assert residual_loop_damping(200, 1e4, 150) == pytest.approx(0.0614, abs=1e-3)
+    assert residual_loop_damping(200, 1e4, 199.99) < 1e-4  # the stability limit K_O = Γ1
+    best = residual_gain_for_damping(200, 1e4, 0.2)
+    assert residual_loop_damping(200, 1e4, best) == pytest.approx(0.2, abs=1e-6)
+    setup = load_setup(CONFIGS / "ur5.yaml", ["observer.gamma1=200", "observer.gamma2=10000"])
+    (warning,) = [w for w in setup.warnings if "damped" in w]
+    assert "identifier.residual_gain" in warning and "damped 0.06" in warning
+    assert f"residual_gain <= {best:.3g}" in warning
+    assert not [w for w in load_setup(CONFIGS / "ur5.yaml").warnings if "damped" in w]
+
+
+def test_a_payload_step_does_not_ring_the_residual():
+    """The release of the shipped pick-and-place, on the UR5: after a payload step the residual
+    settles, it does not ring (it rang for 0.8 s with Γ1 = 200, Γ2 = 1e4, K_O = 150)."""
+    mass = "plant.payload_mass=2 - 1.5*step(t - 3)"
+    settled = {}
+    for name, gains in (("shipped", []), ("ringing", ["observer.gamma1=200",
+                                                      "observer.gamma2=10000"])):  # fmt: skip
+        _, log, _ = _summary("ur5", "model.error=0", "sim.duration=4.5", mass, *gains)
+        late = log["t"] >= 3.3
+        settled[name] = np.abs(log["residual"][late]).max()
+    assert settled["shipped"] < 0.5 * settled["ringing"], settled
 
 
 def test_step_is_for_payloads_not_references():

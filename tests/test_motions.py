@@ -259,9 +259,9 @@ def test_the_torque_a_reference_needs_is_checked_error_or_warning(tmp_path):
 @pytest.mark.slow  # a full-length run
 def test_the_shipped_pick_and_place():
     """The payload attaches at the grasp and leaves at the place: a payload event within 0.3 s
-    of each change; m̂_p within 2% of the 1 kg from 0.5 s after the grasp (from 1 s after the
-    place: the release's transient, measured 0.85 s, docs); the TCP within 2 mm of its path
-    (3 mm in the 0.5 s after a change)."""
+    of each change; m̂_p within 2% of the 1 kg from 0.5 s after each change until the next (or
+    the end); the TCP within 2 mm of its path throughout; no fault alarm (a grasp is not a
+    collision)."""
     from smc_pin.apps.run import run
     from smc_pin.setup.build import load_setup
 
@@ -273,10 +273,12 @@ def test_the_shipped_pick_and_place():
     m = log["p_true"][:, 0]
     changes = t[np.flatnonzero(np.diff(m) != 0) + 1]
     assert len(changes) == 2 and len(s["payload_events"]) == 2
-    for change, event, settle in zip(changes, s["payload_events"], (0.5, 1.0), strict=True):
+    ends = [*changes[1:], np.inf]
+    for change, event, end in zip(changes, s["payload_events"], ends, strict=True):
         assert 0 <= event["t"] - change <= 0.3
-        window = (t >= change + settle) & (t < change + settle + 0.5)
+        window = (t >= change + 0.5) & (t < end)
         assert np.max(np.abs(log["p_hat"][window, 0] - m[window])) <= 0.02
+    assert s["faults"]["false_alarms"] == 0
     model, data = setup.robot.model, setup.robot.model.createData()
     fid = model.getFrameId("panda_hand_tcp")
     for k in range(0, len(t), 50):  # the measured TCP against the reference's
@@ -284,12 +286,10 @@ def test_the_shipped_pick_and_place():
         measured = data.oMf[fid].translation.copy()
         pin.framesForwardKinematics(model, data, log["q_ref"][k])
         deviation = np.linalg.norm(measured - data.oMf[fid].translation)
-        # within 0.5 s of a payload change the arm is pushed (2.27 mm at the release, measured)
-        after_change = np.any((t[k] >= changes) & (t[k] < changes + 0.5))
-        assert deviation < (3e-3 if after_change else 2e-3), (t[k], deviation)
+        assert deviation < 2e-3, (t[k], deviation)
 
 
-ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so101", "talos_arm"]
+ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so100", "so101", "talos_arm"]
 
 
 @pytest.mark.slow  # a run per arm

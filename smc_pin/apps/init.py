@@ -3,9 +3,9 @@
 What it fills in from the URDF: gripper joints (finger, jaw, claw, gripper in the name) locked,
 the suggested payload frame, a payload of 5% of the arm's mass (at most 1 kg), a sinusoid per
 joint around the middle of its range, inside its position and velocity limits and, by RNEA with
-the payload, within half its torque limit, starting at rest; the controller's gains those the
-shipped arms run with (the momentum identifier, the per-joint residual). Every value carries a
-comment saying what to change.
+the payload, within half its torque limit, starting at rest; a disturbance d(t) scaled to the
+lightest joint's inertia; the controller's gains those the shipped arms run with (the momentum
+identifier, the per-joint residual). Every value carries a comment saying what to change.
 """
 
 from __future__ import annotations
@@ -24,6 +24,10 @@ from smc_pin.files import write_text_atomic
 GRIPPER_WORDS = ("finger", "gripper", "jaw", "claw")
 #: share of each joint's torque limit the reference may need (with the payload)
 TORQUE_SHARE = 0.5
+#: d(t)'s amplitude per kg·m² of the lightest joint's inertia: the shipped Panda's (0.2 N·m on
+#: its wrist's 0.0067 kg·m²); at most DISTURBANCE_MAX N·m
+DISTURBANCE_PER_INERTIA = 30.0
+DISTURBANCE_MAX = 0.05
 
 
 def gripper_joints(robot: RobotModel) -> list[str]:
@@ -97,15 +101,18 @@ def _damping(robot: RobotModel, offset: np.ndarray, period: float = 1e-3) -> np.
     return np.minimum(robot.friction, cap) if np.any(robot.friction > cap) else None
 
 
+def _disturbance(robot: RobotModel, offset: np.ndarray) -> tuple[float, float]:
+    """(d(t)'s amplitude, the lightest joint's inertia at ``offset``): the same disturbance
+    relative to the arm's lightest joint on every arm (a hobby arm's wrist moves 1e-4 kg·m²)."""
+    lightest = float(np.min(np.diag(robot.mass_matrix(offset))))
+    return float(f"{min(DISTURBANCE_MAX, DISTURBANCE_PER_INERTIA * lightest):.2g}"), lightest
+
+
 def starter_config(source: str) -> str:
     """The YAML text of a starter config for ``source`` (a shipped robot's name or a URDF)."""
     probe = load_robot(source)
     locked = gripper_joints(probe)
-    try:
-        robot = load_robot(source, locked_joints=locked)
-    except ValueError:  # Pinocchio cannot reduce it (a frame named like the joint): not locked
-        locked = []
-        robot = load_robot(source)
+    robot = load_robot(source, locked_joints=locked)
     frame = robot.suggested_payload_frame()
     robot = load_robot(source, payload_frame=frame, locked_joints=locked)
     mass = sum(float(robot.model.inertias[j].mass) for j in range(1, robot.model.njoints))
@@ -113,6 +120,7 @@ def starter_config(source: str) -> str:
     offset, amplitude, frequency = _reference(robot, payload)
     urdf = source if not Path(source).suffix else str(Path(source).resolve())
     damping = _damping(robot, offset)
+    d_amplitude, lightest = _disturbance(robot, offset)
     friction_line = ""
     if damping is not None:
         friction_line = (
@@ -152,7 +160,8 @@ model:
   error: 0.1                      # the controller's model 10% off (the paper's test); 0: exact
 plant:
   payload_mass: "{payload:g}"     # kg: 5% of the arm's {mass:.3g} kg (an expression of t works)
-  disturbance: ["0.05*sin(2*t)"]   # N·m on every joint: the paper's d(t), scaled down
+  disturbance: ["{d_amplitude:g}*sin(2*t)"]   # N·m on every joint: the paper's d(t), scaled to the
+                                  # lightest joint ({lightest:.2g} kg·m²)
 {friction}reference:
   sinusoid:                       # around the middle of each joint's range, starting at rest
     offset: {_fmt(offset)}
@@ -160,8 +169,8 @@ plant:
     frequency: {_fmt(frequency)}   # Hz
     phase: -1.5707963267948966
 observer:                         # the gains the shipped arms run with
-  gamma1: 200
-  gamma2: 10000
+  gamma1: 400
+  gamma2: 40000
   k: 10
   theta1_0: -10
   theta2_0: -100

@@ -295,3 +295,26 @@ class MomentumResidual:
             e = reg.y - reg.phi_m * p_hat[0] - self.disturbance_input.dot(p_hat[1:])
             self.r = self.r + self.beta * (e - self.r)  # a new array: a returned r keeps its value
         return self.r
+
+
+def residual_loop_damping(gamma1: float, gamma2: float, gain: float) -> float:
+    """The damping ratio of the loop the observer told the residual closes (``1.0`` when its
+    poles are real): s³ + Γ1 s² + Γ2 s + K_O Γ2 (stable for K_O < Γ1). A lightly damped loop
+    rings after every step of the torque the model misses (a grasp, a release, a collision):
+    Γ1 = 200, Γ2 = 1e4 give ζ = 0.23 at K_O = 80 and 0.06 at K_O = 150."""
+    roots = np.roots([1.0, gamma1, gamma2, gain * gamma2])
+    complex_roots = roots[np.abs(roots.imag) > 1e-9 * np.abs(roots)]
+    if complex_roots.size == 0:
+        return 1.0
+    return float(np.min(-complex_roots.real / np.abs(complex_roots)))
+
+
+def residual_gain_for_damping(gamma1: float, gamma2: float, damping: float) -> float:
+    """The largest K_O whose loop (:func:`residual_loop_damping`) has at least ``damping``."""
+    low, high = 0.0, float(gamma1)  # the damping falls as K_O grows to Γ1 (where it is 0)
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (
+            (mid, high) if residual_loop_damping(gamma1, gamma2, mid) >= damping else (low, mid)
+        )
+    return low

@@ -418,21 +418,16 @@ class RobotModel:
         Meshes resolve through ``package_dirs``. Raises RobotLoadError when a mesh file named by
         the URDF does not exist.
         """
-        full = pin.buildModelFromXML(self._prepared_xml)
+        model = pin.buildModelFromXML(self._prepared_xml)  # locked joints fixed in it
         try:
             geom = pin.buildGeomFromUrdfString(
-                full, self._prepared_xml, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
+                model, self._prepared_xml, pin.GeometryType.VISUAL, package_dirs=self.package_dirs
             )
         except (RuntimeError, ValueError) as exc:
             raise RobotLoadError(
                 f"robot {self.name!r}: cannot load its visual geometry ({exc}); "
                 f"package dirs searched: {self.package_dirs}"
             ) from exc
-        if self.locked_joints:
-            ids = [full.getJointId(j) for j in self.locked_joints]
-            model, geom = pin.buildReducedModel(full, geom, ids, pin.neutral(full))
-        else:
-            model = full
         return model, geom
 
     def __repr__(self) -> str:

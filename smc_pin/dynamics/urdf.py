@@ -126,12 +126,17 @@ def check_urdf_elements(xml_text: str, origin: str, ignore: Sequence[str] = ()) 
     return notes
 
 
-def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
-    """Check the URDF's joints and read continuous joints as unbounded revolute ones.
+def _prepare_urdf(xml_text: str, origin: str, locked: Sequence[str] = ()) -> tuple[str, list[str]]:
+    """Check the URDF's joints, read continuous joints as unbounded revolute ones and make the
+    ``locked`` ones fixed.
 
     A continuous joint has the same dynamics as a revolute joint; Pinocchio would represent its
     angle by (cos, sin) (nq = 2, nv = 1), which the paper's state space x1 = q ∈ R^n cannot hold.
     Reading it as revolute with infinite position limits keeps q an angle, exactly.
+
+    A joint locked at its neutral value (0: the joint's origin) is a fixed joint at that origin;
+    fixing it in the URDF, rather than with ``pin.buildReducedModel``, also works when a link
+    is named like the joint (SO-100's ``gripper``), which the reduction refuses.
     """
     try:
         root = ET.fromstring(xml_text)
@@ -140,10 +145,16 @@ def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
     if root.tag != "robot":
         raise RobotLoadError(f"{origin}: the root element is <{root.tag}>, a URDF needs <robot>")
     continuous: list[str] = []
+    movable: list[str] = []
     for joint in root.iter("joint"):
         if joint.get("type") is None and joint.find("parent") is None:
             continue  # e.g. a <joint> inside <transmission>
         name, jtype = joint.get("name", "?"), joint.get("type", "")
+        if jtype != "fixed":
+            movable.append(name)
+        if name in locked:
+            joint.set("type", "fixed")
+            continue
         if jtype not in _SUPPORTED_JOINTS:
             raise RobotLoadError(
                 f"{origin}: joint {name!r} is of type {jtype!r}; smc-pin supports "
@@ -160,6 +171,13 @@ def _prepare_urdf(xml_text: str, origin: str) -> tuple[str, list[str]]:
             limit.set("upper", "1e10")
             limit.set("effort", limit.get("effort", "0"))
             limit.set("velocity", limit.get("velocity", "0"))
+    unknown = [j for j in locked if j not in movable]
+    if unknown:
+        raise FrameError(
+            f"{origin} has no joint {unknown[0]!r} to lock.{suggest(unknown[0], movable)} "
+            f"Joints: {listing(movable, 60)}.",
+            argument="locked_joints",
+        )
     return ET.tostring(root, encoding="unicode"), continuous
 
 
@@ -197,10 +215,10 @@ def load_robot(
         FrameError: an unknown payload frame or locked joint (the message lists what exists).
     """
     name, xml_text, source_dir, dirs = _read_source(source, package_dirs)
-    prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}")
-    notes = check_urdf_elements(xml_text, f"URDF of {name!r}", ignore=list(locked_joints))
     locked = list(locked_joints)
-    model = _locked(_pinocchio_model(prepared, name, continuous), locked, name)
+    prepared, continuous = _prepare_urdf(xml_text, f"URDF of {name!r}", locked)
+    notes = check_urdf_elements(xml_text, f"URDF of {name!r}", ignore=locked)
+    model = _checked(_pinocchio_model(prepared, name, continuous), locked, name)
 
     try:
         robot = RobotModel(
@@ -289,21 +307,8 @@ def _pinocchio_model(prepared: str, name: str, continuous: list[str]) -> pin.Mod
     return full
 
 
-def _locked(full: pin.Model, locked: list[str], name: str) -> pin.Model:
-    """The model with ``locked`` joints fixed at their neutral value, checked for use."""
-    if locked:
-        names = [full.names[i] for i in range(1, full.njoints)]
-        unknown = [j for j in locked if j not in names]
-        if unknown:
-            raise FrameError(
-                f"robot {name!r} has no joint {unknown[0]!r} to lock.{suggest(unknown[0], names)} "
-                f"Joints: {listing(names, 60)}.",
-                argument="locked_joints",
-            )
-        ids = [full.getJointId(j) for j in locked]
-        model = pin.buildReducedModel(full, ids, pin.neutral(full))
-    else:
-        model = full
+def _checked(model: pin.Model, locked: list[str], name: str) -> pin.Model:
+    """The model (its ``locked`` joints already fixed), checked for use."""
     if model.nv == 0:
         raise RobotLoadError(f"robot {name!r} has no movable joint (after locking {locked})")
     if not np.all(np.isfinite([model.inertias[j].mass for j in range(model.njoints)])):

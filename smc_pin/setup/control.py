@@ -28,7 +28,12 @@ from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifie
 from smc_pin.control.detection import FaultDetector
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
-from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
+from smc_pin.control.momentum import (
+    MomentumIdentifier,
+    MomentumResidual,
+    residual_gain_for_damping,
+    residual_loop_damping,
+)
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.dynamics.interface import Array, DynamicsModel
 from smc_pin.errors import ConfigError
@@ -177,6 +182,31 @@ def build_identifier(parts: Parts) -> Identifier:
     return IDENTIFIER_SETTINGS[cls](cls, parts)
 
 
+#: below this damping ratio the observer-residual loop rings after every step of the torque the
+#: model misses (a grasp, a release, a collision), and a warning says so
+MIN_RESIDUAL_DAMPING = 0.2
+
+
+def _residual_damping_warnings(parts: Parts, observer: SlidingObserver, gain: float) -> list[str]:
+    """A warning when the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is lightly damped on a joint."""
+    gamma1, gamma2 = observer.gamma
+    damping = [residual_loop_damping(g1, g2, gain) for g1, g2 in zip(gamma1, gamma2, strict=True)]
+    j = int(np.argmin(damping))
+    if damping[j] >= MIN_RESIDUAL_DAMPING:
+        return []
+    where = (
+        f"identifier.residual_gain: the observer told the residual is the loop s³ + Γ1 s² + "
+        f"Γ2 s + K_O Γ2, damped {damping[j]:.2f} on joint {parts.model.joint_names[j]!r} "
+        f"(Γ1 = {gamma1[j]:g}, Γ2 = {gamma2[j]:g}, K_O = {gain:g} 1/s): it rings after each "
+        "step of the torque the model misses (a grasp, a release, a collision); "
+    )
+    best = min(residual_gain_for_damping(g1, g2, MIN_RESIDUAL_DAMPING)
+               for g1, g2 in zip(gamma1, gamma2, strict=True))  # fmt: skip
+    if best > 0:
+        return [where + f"residual_gain <= {best:.3g} gives {MIN_RESIDUAL_DAMPING:g}"]
+    return [where + "the observer's own gains are that lightly damped (raise observer.gamma1)"]
+
+
 def build_residual(
     parts: Parts, identifier: Identifier | None, observer: SlidingObserver
 ) -> tuple[MomentumResidual | None, list[str]]:
@@ -202,11 +232,8 @@ def build_residual(
             "residual is the loop s³ + Γ1 s² + Γ2 s + K_O Γ2, unstable for K_O ≥ Γ1. Lower "
             "identifier.residual_gain or raise observer.gamma1."
         )
-    if cfg.controller.residual_compensation and np.any(gain > 0.8 * gamma1):
-        warnings.append(
-            f"identifier.residual_gain: {gain:g} 1/s is within 20% of the stability limit "
-            f"observer.gamma1 = {float(np.min(gamma1)):g} (expect a lightly damped residual)"
-        )
+    if cfg.controller.residual_compensation:
+        warnings += _residual_damping_warnings(parts, observer, gain)
     residual = MomentumResidual(
         parts.model, disturbance_input=parts.b_d, period=T, gain=gain, regression=shared
     )

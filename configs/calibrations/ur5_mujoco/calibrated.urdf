@@ -56,10 +56,10 @@
     <origin rpy="0.0 0.0 0.0" xyz="0.0 0.0 0.089159"/>
     <axis xyz="0 0 1"/>
     <limit effort="150.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.15"/>
-    <dynamics damping="2.00021727992" friction="2.99987329597"/>
+    <dynamics damping="2.00019270464" friction="2.99988978541"/>
   </joint>
   <link name="shoulder_link">
-    <inertial><origin xyz="2.51410470457e-15 1.04928670167e-14 3.3856221144e-15" rpy="0 0 0"/><mass value="3.7"/><inertia ixx="0.0148247586" ixy="2.40859872338e-10" ixz="-4.8475594335e-09" iyy="0.0148247493691" iyz="8.8188371329e-10" izz="0.029649107969"/></inertial><visual>
+    <inertial><origin xyz="9.2613754735e-17 -1.31251004141e-15 5.02964741271e-15" rpy="0 0 0"/><mass value="3.7"/><inertia ixx="0.0148266227969" ixy="3.11793793482e-11" ixz="2.62246406617e-09" iyy="0.0148266180426" iyz="4.06635635615e-10" izz="0.0296528408396"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/shoulder.dae"/>
       </geometry>
@@ -76,10 +76,10 @@
     <origin rpy="0.0 1.57079632679 0.0" xyz="0.0 0.13585 0.0"/>
     <axis xyz="0 1 0"/>
     <limit effort="150.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.15"/>
-    <dynamics damping="1.99982602408" friction="3.00014874229"/>
+    <dynamics damping="1.99982472871" friction="3.00014834499"/>
   </joint>
   <link name="upper_arm_link">
-    <inertial><origin xyz="-2.63890887498e-07 0.000856625077412 0.278809704689" rpy="0 0 0"/><mass value="8.39348838568"/><inertia ixx="0.246306566072" ixy="-7.73383829653e-05" ixz="-8.48082185841e-05" iyy="0.279218463027" iyz="0.00192309959098" izz="0.0329426985608"/></inertial><visual>
+    <inertial><origin xyz="-3.89647256359e-07 0.000856780522352 0.278810106428" rpy="0 0 0"/><mass value="8.39348847431"/><inertia ixx="0.246303923229" ixy="-9.8885209316e-05" ixz="-0.000109471355828" iyy="0.279218244242" iyz="0.00192207300576" izz="0.0329453255459"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/upperarm.dae"/>
       </geometry>
@@ -96,10 +96,10 @@
     <origin rpy="0.0 0.0 0.0" xyz="0.0 -0.1197 0.425"/>
     <axis xyz="0 1 0"/>
     <limit effort="150.0" lower="-3.14159265359" upper="3.14159265359" velocity="3.15"/>
-    <dynamics damping="1.50006340185" friction="1.99995010338"/>
+    <dynamics damping="1.5001356638" friction="1.99990637165"/>
   </joint>
   <link name="forearm_link">
-    <inertial><origin xyz="7.71287331708e-07 0.000389845984789 0.246421369383" rpy="0 0 0"/><mass value="2.28148538435"/><inertia ixx="0.065540132005" ixy="-8.18940347861e-06" ixz="-1.77922854254e-05" iyy="0.0505258071811" iyz="0.000899312189385" izz="0.0191915935012"/></inertial><visual>
+    <inertial><origin xyz="3.40089267417e-07 0.00039017323468 0.246420270957" rpy="0 0 0"/><mass value="2.28148701883"/><inertia ixx="0.0655223416376" ixy="2.76751889207e-08" ixz="-1.58525597428e-05" iyy="0.0505332880813" iyz="0.0008983439778" izz="0.0192161195828"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/forearm.dae"/>
       </geometry>
@@ -116,10 +116,10 @@
     <origin rpy="0.0 1.57079632679 0.0" xyz="0.0 0.0 0.39225"/>
     <axis xyz="0 1 0"/>
     <limit effort="28.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.2"/>
-    <dynamics damping="0.500021212572" friction="0.99998233183"/>
+    <dynamics damping="0.500026572084" friction="0.99997777464"/>
   </joint>
   <link name="wrist_1_link">
-    <inertial><origin xyz="-2.37598227204e-07 0.000508547840639 -0.000219013861434" rpy="0 0 0"/><mass value="1.22435625351"/><inertia ixx="0.12421568749" ixy="-7.44464491481e-06" ixz="-1.54657894609e-05" iyy="0.10970745723" iyz="5.23413820779e-06" izz="0.233922739919"/></inertial><visual>
+    <inertial><origin xyz="-9.43493538823e-07 0.00050952752668 -0.000218685142019" rpy="0 0 0"/><mass value="1.22435506589"/><inertia ixx="0.124217434627" ixy="-5.31499114062e-06" ixz="-2.94658411675e-05" iyy="0.109709576442" iyz="1.68778168928e-05" izz="0.233926590653"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/wrist1.dae"/>
       </geometry>
@@ -136,10 +136,10 @@
     <origin rpy="0.0 0.0 0.0" xyz="0.0 0.093 0.0"/>
     <axis xyz="0 0 1"/>
     <limit effort="28.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.2"/>
-    <dynamics damping="0.500014621581" friction="0.999998773819"/>
+    <dynamics damping="0.499983938189" friction="1.00001747956"/>
   </joint>
   <link name="wrist_2_link">
-    <inertial><origin xyz="6.66919700585e-07 -8.96906508072e-07 -0.000219370402515" rpy="0 0 0"/><mass value="1.22464304026"/><inertia ixx="0.11223362551" ixy="1.88937749252e-06" ixz="-6.65290259722e-06" iyy="0.112569578324" iyz="-8.85939624093e-08" izz="0.219065845474"/></inertial><visual>
+    <inertial><origin xyz="-1.7088331417e-08 2.08205922614e-07 -0.000219925974263" rpy="0 0 0"/><mass value="1.22464200568"/><inertia ixx="0.112231895192" ixy="1.0930740258e-06" ixz="-4.38158843837e-06" iyy="0.112580858275" iyz="5.45635921475e-06" izz="0.219065268568"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/wrist2.dae"/>
       </geometry>
@@ -156,10 +156,10 @@
     <origin rpy="0.0 0.0 0.0" xyz="0.0 0.0 0.09465"/>
     <axis xyz="0 1 0"/>
     <limit effort="28.0" lower="-6.28318530718" upper="6.28318530718" velocity="3.2"/>
-    <dynamics damping="0.499994537009" friction="1.00000267115"/>
+    <dynamics damping="0.499994480671" friction="1.00000252874"/>
   </joint>
   <link name="wrist_3_link">
-    <inertial><origin xyz="2.94456473815e-07 -5.63063622263e-06 1.3509457262e-07" rpy="0 0 0"/><mass value="0.193581013726"/><inertia ixx="0.017490318825" ixy="-3.61134847652e-07" ixz="-2.2145926022e-06" iyy="0.0171383655672" iyz="5.08336385217e-07" izz="0.0341749288026"/></inertial><visual>
+    <inertial><origin xyz="8.90668289592e-07 -1.35069458992e-06 3.04768771829e-07" rpy="0 0 0"/><mass value="0.19357997099"/><inertia ixx="0.0174893451878" ixy="-3.96899855018e-07" ixz="-2.07071350938e-06" iyy="0.0171378047888" iyz="5.87414465976e-08" izz="0.0341735956996"/></inertial><visual>
       <geometry>
         <mesh filename="package://example-robot-data/robots/ur_description/meshes/ur5/visual/wrist3.dae"/>
       </geometry>

@@ -40,16 +40,12 @@ PAYLOAD_BODY = "smc_pin_payload"
 
 def mujoco_urdf(robot: RobotModel) -> str:
     """The robot's URDF as MuJoCo's importer should read it: no geometry, static bodies kept,
-    inertias as given, the robot's locked joints fixed."""
+    inertias as given, the robot's locked joints fixed (they are in its prepared URDF)."""
     root = ET.fromstring(robot._prepared_xml)
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
                 link.remove(element)
-    locked = set(robot.locked_joints)
-    for joint in root.iter("joint"):
-        if joint.get("name") in locked:
-            joint.set("type", "fixed")
     for old in root.findall("mujoco"):
         root.remove(old)
     extension = ET.Element("mujoco")
