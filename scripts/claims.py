@@ -206,7 +206,7 @@ def main(out: str = "docs/claims.md") -> None:
         "Exact model (and the UR5 also with the 10% model error). *paper*: eq. (32); "
         "*momentum*: the filtered momentum balance (τ_f = 0.1 s). *residual*: the momentum "
         "residual fed back per joint (`controller.residual_compensation`; K_O = 150 1/s on the "
-        "UR5 with its observer's Γ1 = 200, Γ2 = 10000; 8 1/s on the two-link, whose Γ1 = 10 "
+        "UR5 with its observer's Γ1 = 400, Γ2 = 40000; 8 1/s on the two-link, whose Γ1 = 10 "
         "bounds it). Payload error in % of the mean payload.",
         "",
         "| robot | model error | condition | method | residual | tracking_max (rad) "

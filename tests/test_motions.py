@@ -8,6 +8,7 @@ import pinocchio as pin
 import pytest
 
 from smc_pin import load_robot
+from smc_pin.dynamics.catalog import ARMS, SHORT_NAMES
 from smc_pin.sim.cartesian import plan_cartesian
 from smc_pin.sim.planning import LimitedWaypointReference
 from smc_pin.sim.trajectory import SampledReference
@@ -289,10 +290,11 @@ def test_the_shipped_pick_and_place():
         assert deviation < 2e-3, (t[k], deviation)
 
 
-ARMS = ["ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so100", "so101", "talos_arm"]
+def test_the_arms_are_shipped_robots():
+    assert set(ARMS) <= set(SHORT_NAMES) and len(ARMS) == len(set(ARMS))
 
 
-@pytest.mark.slow  # a run per arm
+@pytest.mark.slow  # a run per arm (every arm `smc-pin robots` lists)
 @pytest.mark.parametrize("name", ARMS)
 def test_init_writes_a_config_that_runs_and_tracks(tmp_path, name):
     from smc_pin.apps.init import write_starter

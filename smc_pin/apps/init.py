@@ -40,8 +40,9 @@ def _fmt(values: np.ndarray, digits: int = 4) -> str:
     return "[" + ", ".join(f"{float(v):.{digits}g}" for v in values) + "]"
 
 
-def _reference(robot: RobotModel, payload: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(offset, amplitude, frequency) of a sinusoid per joint inside the limits."""
+def _reference(robot: RobotModel, payload: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """(offset, amplitude, frequency, where the offset is) of a sinusoid per joint inside the
+    limits."""
     n = robot.nv
     low, high = robot.position_lower, robot.position_upper
     finite = np.isfinite(low) & np.isfinite(high) & (high > low)
@@ -54,15 +55,41 @@ def _reference(robot: RobotModel, payload: float) -> tuple[np.ndarray, np.ndarra
     base = np.minimum(0.15 * np.minimum(span, 2 * math.pi), 0.5)
     vmax = np.where(robot.velocity_limit > 0, robot.velocity_limit, np.inf)
     base = np.minimum(base, 0.5 * vmax / (2 * math.pi * frequency))
-    for offset in (middle, near_zero):
+    inner = (
+        np.where(finite, lo + 0.1 * span, -math.pi),
+        np.where(finite, hi - 0.1 * span, math.pi),
+    )
+    postures = (
+        ("the middle of each joint's range", lambda: middle),
+        ("the zero posture, moved inside the ranges", lambda: near_zero),
+        ("the posture gravity loads least", lambda: _least_gravity(robot, payload, *inner)),
+    )
+    for where, posture in postures:
+        offset = posture()
         room = np.where(finite, np.minimum(offset - lo, hi - offset), np.inf)
         amplitude = _fit_torque(robot, payload, offset, np.minimum(base, 0.9 * room), frequency)
         if amplitude is not None:
-            return offset, amplitude, frequency
+            return offset, amplitude, frequency, where
     raise ConfigError(
         f"init: {robot.name} needs more than {TORQUE_SHARE:g} of a joint's torque limit to hold "
-        "its mid-range and its zero posture: write reference.sinusoid.offset by hand"
+        "its mid-range, its zero posture and the posture gravity loads least: write "
+        "reference.sinusoid.offset by hand"
     )
+
+
+def _least_gravity(
+    robot: RobotModel, payload: float, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """The posture within [low, high] whose gravity torque (with the payload) takes the least of
+    the torque limits (a heavy arm hanging rather than held out), rounded to 3 decimals."""
+    from scipy.optimize import minimize  # scipy imports in 0.2 s: only for the heavy arms
+
+    def load(q: np.ndarray) -> float:
+        return float(np.sum((robot.gravity(q, payload) / robot.torque_limit) ** 2))
+
+    start = np.clip(np.zeros(robot.nv), low, high)
+    found = minimize(load, start, method="L-BFGS-B", bounds=list(zip(low, high, strict=True)))
+    return np.round(np.clip(found.x, low, high), 3)
 
 
 def _fit_torque(robot: RobotModel, payload: float, offset: np.ndarray, amplitude: np.ndarray,
@@ -117,10 +144,24 @@ def starter_config(source: str) -> str:
     robot = load_robot(source, payload_frame=frame, locked_joints=locked)
     mass = sum(float(robot.model.inertias[j].mass) for j in range(1, robot.model.njoints))
     payload = float(f"{min(1.0, 0.05 * mass):.2g}")
-    offset, amplitude, frequency = _reference(robot, payload)
+    offset, amplitude, frequency, where = _reference(robot, payload)
     urdf = source if not Path(source).suffix else str(Path(source).resolve())
     damping = _damping(robot, offset)
     d_amplitude, lightest = _disturbance(robot, offset)
+    ranges = zip(robot.joint_names, robot.position_lower, robot.position_upper, strict=True)
+    no_range = [j for j, lo, hi in ranges if not hi > lo]
+    limits_line = (
+        f"  check_limits: false             # the URDF gives {', '.join(no_range)} no range\n"
+        "                                  # (lower = upper): write their limits, remove this\n"
+        if no_range
+        else ""
+    )
+    momentum_line = (
+        "  momentum: {tau: 0.1, window: 0.5}   # as many joints as unknowns (m_p, d): a 0.5 s "
+        "window makes the estimate a fit, not a solve\n"
+        if robot.nv <= 2
+        else "  momentum: {tau: 0.1}\n"
+    )
     friction_line = ""
     if damping is not None:
         friction_line = (
@@ -163,7 +204,7 @@ plant:
   disturbance: ["{d_amplitude:g}*sin(2*t)"]   # N·m on every joint: the paper's d(t), scaled to the
                                   # lightest joint ({lightest:.2g} kg·m²)
 {friction}reference:
-  sinusoid:                       # around the middle of each joint's range, starting at rest
+{limits_line}  sinusoid:                       # around {where}, starting at rest
     offset: {_fmt(offset)}
     amplitude: {_fmt(amplitude)}   # inside the limits, at most {TORQUE_SHARE:g} of the torque
     frequency: {_fmt(frequency)}   # Hz
@@ -181,8 +222,7 @@ controller:
   eta0: -5
 identifier:
   method: momentum                # no acceleration needed; robust to encoder noise
-  momentum: {{tau: 0.1}}
-  residual_gain: 150              # 1/s, below observer.gamma1
+{momentum_line}  residual_gain: 150              # 1/s, below observer.gamma1
   p0: [0.0, 0.0]
   p_min: [0.0, -10.0]
   p_max: [{max(10.0, 10 * payload):g}, 10.0]            # kg, N·m: the estimate's bounds

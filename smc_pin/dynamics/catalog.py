@@ -55,6 +55,13 @@ SHORT_NAMES: dict[str, str] = {
     "icub": "icub_description/robots/icub_reduced.urdf",
 }
 
+#: The short names of the arms (fixed-base manipulators, a finger and pendulums included): the
+#: robots ``smc-pin init`` is tested on
+ARMS: tuple[str, ...] = (
+    "ur3", "ur5", "ur10", "panda", "kinova", "xarm7", "z1", "so100", "so101", "talos_arm",
+    "double_pendulum", "double_pendulum_continuous", "asr_twodof", "finger_edu", "baxter",
+)  # fmt: skip
+
 
 @dataclass(frozen=True)
 class ShippedRobot:
