@@ -124,22 +124,23 @@ def test_bench_bad_options_name_the_option_and_allowed_values():
 
 
 def test_a_diverging_loop_is_not_timed_and_the_other_rows_are_kept(tmp_path, capsys):
-    """With the UR5's residual compensation the light 24-joint chain diverges (0.63 s): its row
-    says so instead of timing a broken run, the rows before it are kept, and the command fails
-    after printing them."""
+    """With the UR5's residual compensation (K_O = 150 1/s) the light 24-joint chain diverges
+    (0.81 s): its row says so instead of timing a broken run, the rows before it are kept, and
+    the command fails after printing them."""
     import pytest
 
     from smc_pin.apps.bench import BenchDiverged, format_table, main, run_benchmark
 
-    unstable = ["identifier.method=momentum", "controller.residual_compensation=true"]
-    results = run_benchmark(steps=100, robots=(), chains=(6, 24), overrides=unstable)
+    unstable = ["identifier.method=momentum", "controller.residual_compensation=true",
+                "identifier.residual_gain=150"]  # fmt: skip
+    results = run_benchmark(steps=400, robots=(), chains=(6, 24), overrides=unstable)
     assert results["chain6"]["step_us"] > 0
     assert set(results["chain24"]) == {"n", "diverged"}
     assert "dq_hat of joint 'j23'" in results["chain24"]["diverged"]
     table = format_table(results)
     assert "chain24" in table and "not timed" in table
     with pytest.raises(BenchDiverged, match="chain24"):
-        main(steps=100, robots=(), chains=(6, 24), overrides=unstable)
+        main(steps=400, robots=(), chains=(6, 24), overrides=unstable)
     assert "chain6" in capsys.readouterr().out  # printed before the error
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -118,3 +120,85 @@ def test_a_burst_of_five_nan_samples_costs_at_most_twice_the_tracking_error():
     burst = float(np.max(np.abs(q - y_r)[t >= 2.0]))
     assert oc.bad_samples == 5 and [d.kind for d in oc.detections] == ["sensor"]
     assert burst <= 2 * base, (burst, base)
+
+
+# -- frozen and jumping measurements -------------------------------------------------------
+def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
+    from smc_pin.control.measurement_check import MeasurementCheck
+
+    check = MeasurementCheck(2, freeze_distance=2e-3, jump=0.01, max_jump_samples=3)
+    check.reset(np.zeros(2), np.zeros(2))
+    q = np.zeros(2)
+    # at rest, a value that repeats is an encoder at rest: healthy
+    for k in range(50):
+        assert check.step(k * 1e-3, q, q, np.zeros(2)) == (None, "")
+    # a coarse encoder (1e-3 rad counts) moving at 0.1 rad/s repeats for 10 samples: healthy
+    for k in range(50, 150):
+        y = np.array([0.1 * (k - 50) * 1e-3, 0.0])
+        measured = np.floor(y / 1e-3) * 1e-3
+        assert check.step(k * 1e-3, measured, y, y)[0] is None, k
+    # joint 0 stops changing while its reference moves on at 1 rad/s: frozen after 2 mrad
+    frozen_at = []
+    for k in range(150, 160):
+        y = np.array([0.01 + (k - 150) * 1e-3, 0.0])
+        bad, mode = check.step(k * 1e-3, np.array([0.0095, 0.0]), y, y)
+        if bad is not None:
+            frozen_at.append(k)
+            assert mode == "freeze" and bad.tolist() == [True, False]
+    assert frozen_at and frozen_at[0] <= 153 and frozen_at == list(range(frozen_at[0], 160))
+    assert check.onset == pytest.approx(0.151)  # the first repeated sample
+    # it changes again: released (the caller re-anchors), not a jump
+    bad, _ = check.step(0.160, np.array([0.02, 0.0]), np.array([0.0095, 0.0]), np.zeros(2))
+    assert bad is None and check.released.tolist() == [True, False]
+    # joint 1 jumps 0.05 rad from the prediction: bad at once; lasting, it is an offset taken
+    # as measured after max_jump_samples
+    flags = []
+    measured, predicted = np.array([0.02, 0.05]), np.array([0.02, 0.0])
+    for k in range(161, 165):
+        bad, mode = check.step(k * 1e-3, measured, predicted, np.zeros(2))
+        flags.append(None if bad is None else (mode, bad.tolist()))
+    assert flags == [("jump", [False, True])] * 3 + [None]
+    assert check.offset is not None and check.offset.tolist() == [False, True]
+    # re-anchored by the caller (the prediction is the measurement): healthy again
+    assert check.step(0.165, measured, measured, np.zeros(2))[0] is None
+    with pytest.raises(ValueError, match="freeze_distance"):
+        MeasurementCheck(2, freeze_distance=0.0)
+
+
+@pytest.mark.slow  # full 10 s runs
+@pytest.mark.parametrize(
+    "config, fault, within, stops",
+    [
+        ("ur5", {"joint": "elbow_joint", "mode": "freeze", "duration": 0.2}, 0.01, False),
+        ("panda", {"joint": "panda_joint4", "mode": "freeze", "duration": 0.5}, 0.03, True),
+        ("ur5", {"joint": "wrist_3_joint", "mode": "freeze"}, 0.03, True),
+        ("panda", {"joint": "panda_joint2", "mode": "offset", "value": -0.05}, 0.0, False),
+        ("ur5", {"joint": "shoulder_lift_joint", "mode": "offset", "value": 0.02}, 0.0, False),
+    ],
+)
+def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, fault, within, stops):
+    """A frozen or jumping (offset) measurement is detected as a sensor fault of its joint,
+    ridden through and reacted to (``hold``); blind for longer than ``detection.max_blind``
+    (0.25 s) the controller stops and the run ends with its results. The arm does not flail
+    (before: 5.1 rad of tracking error on the UR5's elbow frozen for 0.5 s, 272 rad on its
+    wrist_3 frozen for good)."""
+    injected = json.dumps([{"kind": "sensor", "t": 5.0, **fault}])
+    setup = load_setup(
+        REPO / "configs" / f"{config}.yaml",
+        ["sensor.noise_std=1e-5", f"plant.faults={injected}", "viz.html=false"],
+    )
+    result, s = run(setup)
+    (event,) = s["faults"]["events"]
+    assert event["detected_kind"] == "sensor" and event["detected_joint"] == fault["joint"]
+    assert 0 <= event["delay"] <= within + 1e-9
+    assert not s["diverged"] and s["stopped"] == stops
+    t, q = result.log["t"], result.log["q"]
+    if stops:  # 0.25 s after the detection
+        assert t[-1] == pytest.approx(5.0 + event["delay"] + 0.25, abs=0.005)
+    # held where the arm was: within 0.3 rad while a joint is blind (measured: 0.27 rad on the
+    # Panda's wrist frozen for 0.25 s, 0.045 on the UR5's), within 0.05 once it is back
+    held = q[np.searchsorted(t, 5.0 + within + 0.011)]
+    deviation = np.abs(q - held).max(axis=1)
+    assert deviation[t >= 5.0 + within + 0.011].max() < 0.3
+    if "duration" in fault and not stops:
+        assert deviation[t >= 5.0 + fault["duration"] + 0.5].max() < 0.05

@@ -152,6 +152,7 @@ class FaultDetector:
         self._half = (np.zeros(self.n), np.zeros(self.n))
         self._half_peak = np.zeros(self.n)
         self._u_on = np.zeros(self.n)  # the torque lagged as r is, from the detection's onset
+        self._hold_until = -math.inf
 
     @property
     def armed(self) -> bool:
@@ -193,7 +194,7 @@ class FaultDetector:
             self._continue(t, r, u, ratio, active)
             return None
         above = ratio > 1.0
-        if not above.any():
+        if not above.any() or t < self._hold_until:
             return None
         last = self._last
         if last is not None and t < self._quiet_until and last.kind != "sensor":
@@ -201,6 +202,21 @@ class FaultDetector:
             self.active = last
             return None
         return self._open(t, r, u, ratio, phi_m)
+
+    def withdraw_since(self, t0: float) -> Detection | None:
+        """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
+        found since caused it) and returned; None otherwise."""
+        d = self.active
+        if d is None or d.t < t0:
+            return None
+        self.active = self._last = None
+        self._pending = [p for p in self._pending if p[0] is not d]
+        return d
+
+    def hold_off(self, until: float) -> None:
+        """Open no detection before ``until`` (s): the observer re-anchored after a sensor
+        fault, the residual settling."""
+        self._hold_until = max(self._hold_until, until)
 
     def _open(
         self, t: float, r: Array, u: Array, ratio: Array, phi_m: Array | None

@@ -36,6 +36,12 @@ class IdentificationPaths(Reactions):
         """The momentum path, from sample k's velocity and u[k−1] (known before u[k]): the
         momentum identifier's step and the residual r; returns r."""
         identifier, u_prev = self.identifier, self._applied_prev  # held over [t_{k−1}, t_k]
+        if self.k < self._settle_k:  # after a bad measurement run: the observer re-anchoring
+            if identifier is not None:
+                identifier.skip()
+            if self.residual is not None:
+                self.residual.skip()
+            return self.residual_torque
         if self._momentum:
             assert identifier is not None
             self._accept(identifier.step(q, v_c, None, u_prev), identifier)

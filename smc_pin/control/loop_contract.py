@@ -10,9 +10,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from smc_pin.control.controller import saturate
 from smc_pin.control.detection import Detection
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
+
+#: s after a bad measurement run during which the fault detector opens nothing: the observer
+#: re-anchors on the measurement and the residual settles (K_O = 150 1/s: 7 ms; Γ1 = 400)
+SENSOR_SETTLE = 0.1
+#: s after a bad measurement run during which the identifier and the residual skip their
+#: samples: the observer's velocity re-converging on the measurement (5/Γ1 at Γ1 = 400: 12.5 ms)
+REANCHOR = 0.02
 
 
 def _finite(x: Array) -> bool:
@@ -75,7 +83,13 @@ class LoopContract(Reactions):
         and the velocity filter skip the sample."""
         observer, T = self.observer, self.period
         p_obs = self.observer_feedback.value
-        observer.step(q_used, self._applied_prev, T, p_obs[0], p_obs[1:])
+        # told the torque r estimates, as on a measured sample: the model alone misses it
+        u_obs = self._applied_prev + self.residual_torque if self.compensate_residual else (
+            self._applied_prev)  # fmt: skip
+        if self._history is not None:
+            self._history.append((observer.x_hat, observer.theta, q_used, u_obs, p_obs,
+                                  self.residual_torque))  # fmt: skip
+        observer.step(q_used, u_obs, T, p_obs[0], p_obs[1:])
         if self.identifier is not None:
             self.identifier.skip()
         if self.residual is not None:
@@ -85,35 +99,124 @@ class LoopContract(Reactions):
         self._dq_hat_prev = observer.x_hat[1]
         self.k += 1
 
-    def _ride_through(self, t: float, q: Array) -> Array:
-        """A non-finite measurement: a sensor fault. The observer predicts through it (the good
-        joints still measured), the torque is held; after ``max_bad_samples`` in a row the
-        ``sensor`` reaction applies."""
+    def _check_measurement(self, t: float, q: Array, k: int) -> Array | None:
+        """The measurement with its frozen or jumping joints made NaN (to ride through), or
+        None when it is good; a joint whose fault ended re-anchors the observer (x̂1 = q)."""
+        check = self._measurement
+        assert check is not None
+        i = k - self._ref_first
+        y = self._ref[0][i] if 0 <= i < self._ref_len else self.reference_at(k)[0]
+        bad, mode = check.step(t, q, self.observer.q_hat, y)
+        if check.released is not None:
+            if check.offset is not None:  # a lasting offset: measured from now on, reacted to
+                d = self._sensor_detection
+                if d is not None:
+                    d.details["offset"] = float((q - self.observer.q_hat)[check.offset][0])
+                self._react("sensor", q)
+            self.observer.x_hat[0, check.released] = q[check.released]
+        if bad is None:
+            return None
+        self._measurement_mode = mode
+        return np.where(bad, np.nan, q)
+
+    def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:
+        """A bad measurement (non-finite, or NaN where a joint is frozen or jumps): a sensor
+        fault. The observer predicts the bad joints (the good ones still measured), the torque
+        is held; after ``max_bad_samples`` in a row the ``sensor`` reaction applies, and the
+        controller acts on the prediction (a lasting fault is not flown on one torque)."""
         self.bad_samples += 1
         self._bad_run += 1
         if self._bad_run == 1:
+            if mode != "non-finite":
+                onset = self._onset(t, mode)
+                self._withdraw_since(onset)
+                self._replay_from(t, onset, ~np.isfinite(q))
             bad = np.flatnonzero(~np.isfinite(q))
             joint = int(bad[0]) if bad.size else None
             self._sensor_detection = self._detected(Detection(
                 t=t, kind="sensor", joint=joint,
                 joint_name=None if joint is None else self.controller.model.joint_names[joint],
-                magnitude=1.0, details={"mode": "non-finite"},
+                magnitude=1.0, details={"mode": mode, "onset": self._onset(t, mode)},
             ))  # fmt: skip
         elif self._sensor_detection is not None:
             self._sensor_detection.magnitude = float(self._bad_run)
         q_used = np.where(np.isfinite(q), q, self.observer.q_hat)
         if self._bad_run == self.max_bad_samples + 1:
             self._react("sensor", q_used)
+        if self._bad_run == self._max_blind_samples + 1 and not self.stopped:
+            # blind too long: a prediction does not hold a light joint for seconds (measured: a
+            # Panda wrist frozen for good spun off by 126 rad); the run ends with zero torque
+            self.mode, self._special, self.stopped = "stop", True, True
+            if self._sensor_detection is not None:
+                self._sensor_detection.details["stopped"] = t
         if self.mode in ("compliant", "stop"):
             self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value)
+        elif self._bad_run > self.max_bad_samples:
+            self._control_on_prediction(q_used)
         self._propagate(q_used)
         return self.u
+
+    def _control_on_prediction(self, q_used: Array) -> None:
+        """The controller's step on the observer's prediction of the bad joints (x̂2 as the
+        velocity), toward the held posture under ``hold``; the identification waits."""
+        k = self.k
+        if self._hold is not None:
+            y, dy, ddy = self._hold, self._zeros, self._zeros
+        else:
+            y, dy, ddy = self.reference_at(k)
+        p = self.feedback.value
+        u_cmd = self.controller.step(
+            q_used, self.observer.x_hat[1], y, dy, ddy, self.period, p[0], p[1:]
+        )
+        if self.compensate_residual:  # as it was before the fault (restored at its onset)
+            u_cmd = u_cmd - self.residual_torque
+        if self._special:
+            u, acting = self._reacted(q_used, u_cmd, p)
+        else:
+            u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
+        self.u_cmd, self.u, self._applied_prev = u_cmd, u, acting
+
+    def _onset(self, t: float, mode: str) -> float:
+        """When the bad run's fault began: a freeze before it was seen."""
+        return self._measurement.onset if mode == "freeze" and self._measurement else t
+
+    def _replay_from(self, t: float, onset: float, bad: Array) -> None:
+        """A fault found late (since ``onset``): the observer's steps since then replayed with
+        the ``bad`` joints predicted instead of measured, and the residual as it was before."""
+        history = self._history
+        late = int(round((t - onset) / self.period))
+        if history is None or not 0 < late < len(history):
+            return
+        observer, T = self.observer, self.period
+        steps = list(history)[-late:]
+        observer.x_hat, observer.theta = steps[0][0], steps[0][1]
+        for _, _, q, u, p_obs, _ in steps:
+            observer.step(np.where(bad, observer.x_hat[0], q), u, T, p_obs[0], p_obs[1:])
+        self.residual_torque = history[-late - 1][5]  # the last one computed before the onset
+        if self.residual is not None:
+            self.residual.r = self.residual_torque
+
+    def _withdraw_since(self, onset: float) -> None:
+        """A detection the detector opened since a sensor fault's onset (before the check
+        could see the fault: a freeze takes ``freeze_distance`` of travel) was the fault's
+        effect: withdrawn from ``detections`` (its details say so)."""
+        if self.detector is None:
+            return
+        gone = self.detector.withdraw_since(onset)
+        if gone is not None and gone in self.detections:
+            self.detections.remove(gone)
+            gone.details["withdrawn"] = "a sensor fault"
 
     def _end_bad_run(self, t: float) -> None:
         if self._sensor_detection is not None:
             self._sensor_detection.end_t = t
         self._sensor_detection = None
         self._bad_run = 0
+        # the observer re-anchors: the identification waits, the detector longer (the residual
+        # settles)
+        self._settle_k = self.k + max(1, round(REANCHOR / self.period))
+        if self.detector is not None:
+            self.detector.hold_off(t + SENSOR_SETTLE)
 
     def _refuse(self, t: float, why: str) -> None:
         expected = self.t0 + self.k * self.period

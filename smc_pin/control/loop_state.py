@@ -8,6 +8,7 @@ dict path (no split keys), and these are read on every sample.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +19,7 @@ if TYPE_CHECKING:  # types only: the mixins import nothing of each other
     from smc_pin.control.detection import Detection, FaultDetector
     from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
     from smc_pin.control.identifier import EstimateFilter
+    from smc_pin.control.measurement_check import MeasurementCheck
     from smc_pin.control.momentum import MomentumResidual
     from smc_pin.control.observer import SlidingObserver
     from smc_pin.control.velocity import FilteredDifference
@@ -37,7 +39,8 @@ class LoopState:
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
         "on_detection", "detections", "missed_samples", "repeated_samples", "bad_samples",
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
-        "_special", "_shape", "_zeros", "_applied_prev", "event",
+        "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
+        "_measurement_mode", "_settle_k", "_history", "_max_blind_samples",
     )  # fmt: skip
 
     # the parts
@@ -51,6 +54,12 @@ class LoopState:
     feedback: EstimateFilter
     observer_feedback: EstimateFilter
     on_detection: Callable[[Detection], None] | None
+    _measurement: MeasurementCheck | None
+    _measurement_mode: str
+    _settle_k: int
+    _max_blind_samples: int
+    #: per sample, what the observer's step took: (x̂, Θ before it, q, u, p̂ fed, r)
+    _history: deque[tuple[Array, Array, Array, Array, Array, Array]] | None
     # settings
     period: float
     n: int
@@ -108,3 +117,7 @@ class LoopState:
     _hold: Array | None
     _gain: Array | None
     _special: bool
+
+    def reference_at(self, k: int) -> tuple[Array, Array, Array]:  # pragma: no cover
+        """y_r, ẏ_r, ÿ_r at sample k: :class:`~smc_pin.control.ObserverController`'s."""
+        raise NotImplementedError

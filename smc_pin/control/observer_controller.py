@@ -27,6 +27,7 @@ identification paths are mixins in their own modules.)
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +43,7 @@ from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identification_paths import IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
+from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
@@ -61,6 +63,11 @@ class ObserverStart:
     dq_hat: GainLike = 0.0
     theta1: GainLike = -10.0
     theta2: GainLike = -100.0
+
+
+#: samples of the observer's steps kept to replay from a sensor fault's onset when the fault
+#: is found late (a freeze takes ``freeze_distance`` of the reference's travel)
+SAMPLE_HISTORY = 100
 
 
 class ObserverController(LoopContract, IdentificationPaths):
@@ -102,6 +109,11 @@ class ObserverController(LoopContract, IdentificationPaths):
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
         accommodate: compensate an actuator's identified gain (within the torque limits).
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
+        measurement_check: frozen and jumping joint measurements, ridden through as
+            non-finite ones (:class:`~smc_pin.control.measurement_check.MeasurementCheck`);
+            None for none.
+        max_blind: s of bad measurements in a row after which the controller stops (zero
+            torque, ``stopped``): a prediction does not hold a joint for long.
     """
 
     __slots__ = ()  # the state's slots: smc_pin.control.loop_state
@@ -134,6 +146,8 @@ class ObserverController(LoopContract, IdentificationPaths):
         reactions: Mapping[str, str] | None = None,
         accommodate: bool = True,
         on_detection: Callable[[Detection], None] | None = None,
+        measurement_check: MeasurementCheck | None = None,
+        max_blind: float = 0.25,
     ) -> None:
         _check_settings(velocity_source, pairing, period, velocity_cutoff_hz)
         n = observer.n
@@ -181,6 +195,14 @@ class ObserverController(LoopContract, IdentificationPaths):
             int(max_bad_samples),
         )
         self.detector, self.accommodate, self.on_detection = detector, accommodate, on_detection
+        self._measurement, self._measurement_mode = measurement_check, ""
+        if not max_blind > 0:
+            raise ValueError(f"max_blind must be positive (s), got {max_blind}")
+        self._max_blind_samples = max(1, int(round(max_blind / self.period)))
+        # the last samples' observer steps, to replay when a sensor fault is found late
+        self._history: deque[tuple[Array, Array, Array, Array, Array, Array]] | None = (
+            deque(maxlen=SAMPLE_HISTORY) if measurement_check is not None else None
+        )
         self.reactions = _reactions(reactions)
         self._shape = (n,)
         self._zeros = np.zeros(n)
@@ -213,6 +235,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.detections = []
         self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
         self._sensor_detection: Detection | None = None
+        self._settle_k = 0
         self._dt_velocity = self.period
         self.mode, self.stopped = "normal", False
         self._hold: Array | None = None
@@ -317,6 +340,8 @@ class ObserverController(LoopContract, IdentificationPaths):
             self.events.reset()
         if self.detector is not None:
             self.detector.reset()
+        if self._measurement is not None:
+            self._measurement.reset(q0, self.reference_at(0)[0])
         self._refresh_estimates()
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
@@ -379,6 +404,10 @@ class ObserverController(LoopContract, IdentificationPaths):
             velocity is not None and not np.isfinite(velocity).all()
         ):
             return self._ride_through(t, q)
+        if self._measurement is not None:
+            bad = self._check_measurement(t, q, k)
+            if bad is not None:
+                return self._ride_through(t, bad, self._measurement_mode)
         if self._bad_run:
             self._end_bad_run(t)
         observer, controller = self.observer, self.controller
@@ -415,8 +444,10 @@ class ObserverController(LoopContract, IdentificationPaths):
         # the observer is told the torque r estimates, as it is told d̂: r then integrates the
         # observer's correction (an extended state), which removes the observer's lag on what
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
-        observer.step(q, applied + r if self.compensate_residual else applied, T,
-                      p_obs[0], p_obs[1:])  # fmt: skip
+        u_obs = applied + r if self.compensate_residual else applied
+        if self._history is not None:
+            self._history.append((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
+        observer.step(q, u_obs, T, p_obs[0], p_obs[1:])
         self._after_observer(q, v_c, dq_hat_k, applied, k)
         self._dq_hat_prev = dq_hat_k
         self._applied_prev = applied

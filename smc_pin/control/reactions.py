@@ -82,6 +82,14 @@ class Reactions(LoopState):
         detector = self.detector
         assert detector is not None and self.residual is not None
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, float(self.p_hat[0]))
+        if new is not None and self._measurement is not None:
+            suspects = self._measurement.suspects()
+            if suspects is not None and np.any(r[suspects] != 0.0):
+                # a residual crossing while a joint's value repeats as its reference moves: that
+                # sensor is frozen (the next sample rides through it), not a collision
+                detector.withdraw_since(new.t)
+                self._measurement.freeze(suspects)
+                return
         if new is not None:
             self._detected(new)
             self._react(new.kind, self.observer.q_hat)

@@ -28,6 +28,7 @@ from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifie
 from smc_pin.control.detection import FaultDetector
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import (
     MomentumIdentifier,
     MomentumResidual,
@@ -273,6 +274,18 @@ def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
     )  # fmt: skip
 
 
+def build_measurement_check(cfg: Config, n: int) -> MeasurementCheck | None:
+    """Frozen and jumping measurements (``detection.freeze_distance``, ``detection.jump``),
+    armed after the warm-up; None when detection is off or both are null."""
+    dc = cfg.detection
+    if not dc.enabled or (dc.freeze_distance is None and dc.jump is None):
+        return None
+    return MeasurementCheck(
+        n, freeze_distance=dc.freeze_distance, jump=dc.jump,
+        max_jump_samples=dc.max_bad_samples, start=dc.warmup[1],
+    )  # fmt: skip
+
+
 def build_events(parts: Parts) -> PayloadChangeDetector | None:
     """The payload-change detector (``identifier.events``), None when off or nothing is
     identified; the mass's bounds are the identifier's (p_min[0], p_max[0])."""
@@ -327,6 +340,8 @@ def build_observer_controller(
             accommodate=cfg.detection.accommodate,
             max_bad_samples=cfg.detection.max_bad_samples,
             max_missed_samples=cfg.detection.max_missed_samples,
+            measurement_check=build_measurement_check(cfg, model.nv),
+            max_blind=cfg.detection.max_blind,
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings

@@ -411,7 +411,18 @@ class DetectionConfig(_Section):
     accommodate: bool = True
     """Compensate an actuator's identified gain, within the torque limits."""
     max_bad_samples: int = Field(10, ge=0, le=100000)
-    """Non-finite measurements in a row ridden through before the sensor reaction."""
+    """Bad measurements (non-finite, frozen, jumping) in a row ridden through before the sensor
+    reaction; a jump that lasts longer is an offset, taken as measured."""
+    max_blind: float = Field(0.25, gt=0, le=3600)
+    """s of bad measurements in a row (a joint predicted, not measured) after which the
+    controller stops: zero torque, the run ends with its results."""
+    freeze_distance: float | None = Field(2e-3, gt=0)
+    """rad: a joint whose value repeats bit for bit while its reference travels this far is a
+    frozen sensor (keep it above a few encoder counts: five of a 14-bit encoder); null: not
+    checked."""
+    jump: float | None = Field(0.01, gt=0)
+    """rad: a joint this far from the observer's prediction is a jumping sensor; null: not
+    checked."""
     max_missed_samples: int = Field(5, ge=0, le=100000)
     """Missed samples (a late call) bridged by the observer; a longer gap is an error."""
 

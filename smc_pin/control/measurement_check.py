@@ -1,0 +1,153 @@
+"""A joint measurement that is frozen or jumps: a sensor fault the measurement itself shows.
+
+A non-finite sample is one without doubt (:class:`~smc_pin.control.ObserverController` rides
+through it). Two more a real encoder chain gives are finite:
+
+- **frozen**: a joint's value repeats, bit for bit, while its reference travels more than
+  ``freeze_distance`` rad (a stalled bus, a driver that resends its last frame). An encoder
+  at rest repeats legitimately, and a coarse one repeats between counts while it moves slowly:
+  ``freeze_distance`` must exceed a few counts (the default 2e-3 rad is five counts of a 14-bit
+  encoder, 3.8e-4 rad; raise it for a coarser one). A joint frozen while its reference rests
+  cannot be told from one at rest.
+- **jumping**: a joint's value is more than ``jump`` rad from the observer's prediction for this
+  sample, x̂1[k] (a glitch, a lost count burst, an offset). The prediction tracks a healthy
+  measurement to far below that (the observer's error), so a jump is the sensor, not the arm.
+
+A bad joint is ridden through as a non-finite one (the observer predicts it). A frozen joint is
+released when its value changes, a jumping one when it has stayed away from the prediction for
+``max_jump_samples`` samples in a row (a lasting offset: the measurement is taken as it is, the
+fault reported); the caller re-anchors the observer on a released joint (x̂1 = q).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from smc_pin.dynamics.interface import Array
+
+Mask = npt.NDArray[np.bool_]
+
+
+class MeasurementCheck:
+    """Frozen and jumping joint measurements (see the module), per joint, sample by sample.
+
+    State: the last value and the reference's travel since it changed, per joint, and when it
+    last changed; which joints are frozen; for how many samples each has jumped. After
+    :meth:`step`: ``released``, the joints whose fault ended at this sample (or None),
+    ``offset``, those of them taken with a lasting offset (or None), and ``onset``, when the
+    bad joints' fault began (a freeze: its first repeated sample).
+    """
+
+    def __init__(
+        self, n: int, *, freeze_distance: float | None = 2e-3, jump: float | None = 0.01,
+        max_jump_samples: int = 10, start: float = 0.0,
+    ) -> None:  # fmt: skip
+        if freeze_distance is not None and not freeze_distance > 0:
+            raise ValueError(f"freeze_distance must be positive (or None), got {freeze_distance}")
+        if jump is not None and not jump > 0:
+            raise ValueError(f"jump must be positive (or None), got {jump}")
+        self.n = n
+        self.freeze_distance = freeze_distance
+        self.jump = jump
+        self.max_jump_samples = int(max_jump_samples)
+        self.start = float(start)  # s: armed from then on (past the observer's own transient)
+        self._jump2 = jump * jump if jump is not None else math.inf
+        self.reset(np.full(n, np.nan), np.zeros(n))
+
+    def reset(self, q: Array, y: Array) -> None:
+        """Start over at the measurement ``q`` with the reference at ``y``."""
+        self._last = np.array(q, dtype=np.float64)
+        self._y = np.array(y, dtype=np.float64)
+        self._travel = np.zeros(self.n)
+        self._since = np.zeros(self.n)  # s: each value's first repeat (while it repeats)
+        self._repeats = np.zeros(self.n, dtype=np.int64)  # samples each value has repeated
+        self.frozen: Mask = np.zeros(self.n, dtype=bool)
+        self._jumps = np.zeros(self.n, dtype=np.int64)
+        self.released: Mask | None = None
+        self.offset: Mask | None = None
+        self.onset = 0.0
+        self._busy = self._jumping = False  # some value repeating, some joint jumping
+
+    def suspects(self) -> Mask | None:
+        """The joints whose value has repeated for two samples or more while the reference
+        moved (not yet ``freeze_distance``): frozen, if something else says so too (the fault
+        detector's residual crossing on them); None when there is none."""
+        if self.freeze_distance is None or not self._repeats.any():
+            return None
+        suspect = (self._repeats >= 2) & (self._travel > 0.0) & ~self.frozen
+        return suspect if suspect.any() else None
+
+    def freeze(self, joints: Mask) -> None:
+        """Take ``joints`` as frozen from now on (released when their value changes)."""
+        self.frozen = self.frozen | joints
+        self._busy = True
+
+    def step(self, t: float, q: Array, q_pred: Array, y: Array) -> tuple[Mask | None, str]:
+        """The joints whose sample ``q`` at ``t`` is bad (None: all good) and why (``freeze``
+        or ``jump``, of the first bad one), given the observer's prediction ``q_pred`` and the
+        reference ``y`` at this sample."""
+        self.released = self.offset = None
+        last, y_prev = self._last, self._y
+        self._last, self._y = q, y
+        if t < self.start:
+            return None, ""
+        # the common case in four array operations: every value changed, none near a jump
+        repeats = self.freeze_distance is not None and (
+            self._busy or not (q - last).all()
+        )  # fmt: skip
+        e = q - q_pred
+        near = self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
+        if not (repeats or near):
+            return None, ""
+        bad: Mask | None = None
+        mode = ""
+        if repeats:
+            bad = self._freeze_step(t, q == last, np.abs(y - y_prev))
+            mode = "freeze" if bad is not None else ""
+        if near:
+            jumping = self._jump_step(np.abs(e))
+            if jumping is not None:
+                if bad is None:
+                    bad, mode, self.onset = jumping, "jump", t
+                else:
+                    bad = bad | jumping
+        return bad, mode
+
+    def _freeze_step(self, t: float, same: Mask, moved: Array) -> Mask | None:
+        """The repeats, the reference's travel since, the frozen joints (returned, or None)."""
+        new_run = same & (self._repeats == 0)
+        if new_run.any():
+            self._since[new_run] = t
+        self._repeats = np.where(same, self._repeats + 1, 0)
+        self._travel = np.where(same, self._travel + moved, 0.0)
+        was = self.frozen
+        distance = self.freeze_distance if self.freeze_distance is not None else math.inf
+        self.frozen = same & (was | (self._travel > distance))
+        ended = was & ~same
+        if ended.any():
+            self.released = ended
+        self._busy = bool(self._repeats.any())
+        if not self.frozen.any():
+            return None
+        self.onset = float(np.min(self._since[self.frozen]))
+        return self.frozen.copy()
+
+    def _jump_step(self, away: Array) -> Mask | None:
+        """The joints away from the prediction (returned, or None); a lasting one released
+        as an offset."""
+        if self.released is not None:
+            away[self.released] = 0.0  # back from a freeze: re-anchored, not a jump
+        away[self.frozen] = 0.0  # a frozen value drifts from the prediction: not a jump
+        jumping = away > (self.jump if self.jump is not None else math.inf)
+        self._jumps = np.where(jumping, self._jumps + 1, 0)
+        lasting = self._jumps > self.max_jump_samples
+        if lasting.any():  # an offset that stays: taken as it is
+            self.offset = lasting
+            self.released = lasting if self.released is None else self.released | lasting
+            self._jumps[lasting] = 0
+            jumping &= ~lasting
+        self._jumping = bool(self._jumps.any())
+        return jumping if jumping.any() else None
