@@ -131,36 +131,43 @@ def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     q = np.zeros(2)
     # at rest, a value that repeats is an encoder at rest: healthy
     for k in range(50):
-        assert check.step(k * 1e-3, q, q, np.zeros(2)) == (None, "")
-    # a coarse encoder (1e-3 rad counts) moving at 0.1 rad/s repeats for 10 samples: healthy
+        assert check.step(k * 1e-3, q, np.zeros(2)) == (None, "")
+
+    # a coarse encoder (1e-3 rad counts) moving at 0.1 rad/s repeats for 10 samples, and a
+    # joint swinging at 10 rad/s and 200 rad/s²: healthy
+    def curve(k):  # joint 1
+        return 0.5 * (1.0 - np.cos(20.0 * (k - 50) * 1e-3))  # from rest at k = 50
+
     for k in range(50, 150):
-        y = np.array([0.1 * (k - 50) * 1e-3, 0.0])
-        measured = np.floor(y / 1e-3) * 1e-3
-        assert check.step(k * 1e-3, measured, y, y)[0] is None, k
+        y = np.array([0.1 * (k - 50) * 1e-3, curve(k)])
+        measured = np.array([np.floor(y[0] / 1e-3) * 1e-3, y[1]])
+        assert check.step(k * 1e-3, measured, y)[0] is None, k
     # joint 0 stops changing while its reference moves on at 1 rad/s: frozen after 2 mrad
     frozen_at = []
     for k in range(150, 160):
-        y = np.array([0.01 + (k - 150) * 1e-3, 0.0])
-        bad, mode = check.step(k * 1e-3, np.array([0.0095, 0.0]), y, y)
+        y = np.array([0.01 + (k - 150) * 1e-3, curve(k)])
+        bad, mode = check.step(k * 1e-3, np.array([0.0095, y[1]]), y)
         if bad is not None:
             frozen_at.append(k)
             assert mode == "freeze" and bad.tolist() == [True, False]
     assert frozen_at and frozen_at[0] <= 153 and frozen_at == list(range(frozen_at[0], 160))
     assert check.onset == pytest.approx(0.151)  # the first repeated sample
     # it changes again: released (the caller re-anchors), not a jump
-    bad, _ = check.step(0.160, np.array([0.02, 0.0]), np.array([0.0095, 0.0]), np.zeros(2))
+    bad, _ = check.step(0.160, np.array([0.02, curve(160)]), np.zeros(2))
     assert bad is None and check.released.tolist() == [True, False]
-    # joint 1 jumps 0.05 rad from the prediction: bad at once; lasting, it is an offset taken
-    # as measured after max_jump_samples
+    # joint 1 jumps 0.05 rad off its course: bad at once; lasting, it is an offset taken as
+    # measured after max_jump_samples
     flags = []
-    measured, predicted = np.array([0.02, 0.05]), np.array([0.02, 0.0])
     for k in range(161, 165):
-        bad, mode = check.step(k * 1e-3, measured, predicted, np.zeros(2))
+        measured = np.array([0.02, curve(k) + 0.05])
+        bad, mode = check.step(k * 1e-3, measured, np.zeros(2))
         flags.append(None if bad is None else (mode, bad.tolist()))
     assert flags == [("jump", [False, True])] * 3 + [None]
     assert check.offset is not None and check.offset.tolist() == [False, True]
-    # re-anchored by the caller (the prediction is the measurement): healthy again
-    assert check.step(0.165, measured, measured, np.zeros(2))[0] is None
+    # then on its new course: healthy again
+    for k in range(165, 170):
+        measured = np.array([0.02, curve(k) + 0.05])
+        assert check.step(k * 1e-3, measured, np.zeros(2))[0] is None, k
     with pytest.raises(ValueError, match="freeze_distance"):
         MeasurementCheck(2, freeze_distance=0.0)
 

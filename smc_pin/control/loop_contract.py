@@ -106,7 +106,7 @@ class LoopContract(Reactions):
         assert check is not None
         i = k - self._ref_first
         y = self._ref[0][i] if 0 <= i < self._ref_len else self.reference_at(k)[0]
-        bad, mode = check.step(t, q, self.observer.q_hat, y)
+        bad, mode = check.step(t, q, y)
         if check.released is not None:
             if check.offset is not None:  # a lasting offset: measured from now on, reacted to
                 d = self._sensor_detection
@@ -126,6 +126,8 @@ class LoopContract(Reactions):
         controller acts on the prediction (a lasting fault is not flown on one torque)."""
         self.bad_samples += 1
         self._bad_run += 1
+        if mode == "non-finite" and self._measurement is not None:
+            self._measurement.skip()  # (the check did not see this sample)
         if self._bad_run == 1:
             if mode != "non-finite":
                 onset = self._onset(t, mode)

@@ -9,14 +9,16 @@ through it). Two more a real encoder chain gives are finite:
   ``freeze_distance`` must exceed a few counts (the default 2e-3 rad is five counts of a 14-bit
   encoder, 3.8e-4 rad; raise it for a coarser one). A joint frozen while its reference rests
   cannot be told from one at rest.
-- **jumping**: a joint's value is more than ``jump`` rad from the observer's prediction for this
-  sample, x̂1[k] (a glitch, a lost count burst, an offset). The prediction tracks a healthy
-  measurement to far below that (the observer's error), so a jump is the sensor, not the arm.
+- **jumping**: a joint's value is more than ``jump`` rad from its own extrapolation, the last
+  good value plus the last good rate (a glitch, a lost count burst, an offset). Between two
+  samples that extrapolation errs by the acceleration times T² (1e-3 rad at 1000 rad/s² and
+  1 kHz), far below ``jump``: a jump is the sensor, not the arm. The test needs no model and no
+  observer (an observer's own error grows with a fault it does not model: an actuator's).
 
 A bad joint is ridden through as a non-finite one (the observer predicts it). A frozen joint is
-released when its value changes, a jumping one when it has stayed away from the prediction for
-``max_jump_samples`` samples in a row (a lasting offset: the measurement is taken as it is, the
-fault reported); the caller re-anchors the observer on a released joint (x̂1 = q).
+released when its value changes, a jumping one when it has stayed away from its extrapolation
+for ``max_jump_samples`` samples in a row (a lasting offset: the measurement is taken as it is,
+the fault reported); the caller re-anchors the observer on a released joint (x̂1 = q).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ class MeasurementCheck:
         self.max_jump_samples = int(max_jump_samples)
         self.start = float(start)  # s: armed from then on (past the observer's own transient)
         self._jump2 = jump * jump if jump is not None else math.inf
-        self.reset(np.full(n, np.nan), np.zeros(n))
+        self.reset(np.zeros(n), np.zeros(n))
 
     def reset(self, q: Array, y: Array) -> None:
         """Start over at the measurement ``q`` with the reference at ``y``."""
@@ -66,6 +68,11 @@ class MeasurementCheck:
         self._repeats = np.zeros(self.n, dtype=np.int64)  # samples each value has repeated
         self.frozen: Mask = np.zeros(self.n, dtype=bool)
         self._jumps = np.zeros(self.n, dtype=np.int64)
+        # the extrapolation: the last good value, its rate per sample, samples since it
+        self._base = np.array(q, dtype=np.float64)
+        self._rate = np.zeros(self.n)
+        self._gap = np.ones(self.n)
+        self._gapped = False  # some gap above one sample
         self.released: Mask | None = None
         self.offset: Mask | None = None
         self.onset = 0.0
@@ -85,27 +92,32 @@ class MeasurementCheck:
         self.frozen = self.frozen | joints
         self._busy = True
 
-    def step(self, t: float, q: Array, q_pred: Array, y: Array) -> tuple[Mask | None, str]:
+    def skip(self) -> None:
+        """A sample without a measurement (non-finite): the extrapolation one sample on."""
+        self._gap = self._gap + 1.0
+        self._gapped = True
+
+    def step(self, t: float, q: Array, y: Array) -> tuple[Mask | None, str]:
         """The joints whose sample ``q`` at ``t`` is bad (None: all good) and why (``freeze``
-        or ``jump``, of the first bad one), given the observer's prediction ``q_pred`` and the
-        reference ``y`` at this sample."""
+        or ``jump``, of the first bad one), given the reference ``y`` at this sample."""
         self.released = self.offset = None
-        last, y_prev = self._last, self._y
-        self._last, self._y = q, y
-        if t < self.start:
-            return None, ""
-        # the common case in four array operations: every value changed, none near a jump
-        repeats = self.freeze_distance is not None and (
-            self._busy or not (q - last).all()
-        )  # fmt: skip
-        e = q - q_pred
-        near = self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
+        y_prev, self._y = self._y, y
+        d = q - self._base  # the change since the last good value
+        if self._gapped:
+            e = d - self._rate * self._gap
+        else:  # the common case: the last sample was good on every joint
+            e = d - self._rate
+        armed = t >= self.start
+        # every value changed (d has no zero) and none is near a jump: four array operations
+        repeats = armed and self.freeze_distance is not None and (self._busy or not d.all())
+        near = armed and self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
         if not (repeats or near):
+            self._take(q, d, None)
             return None, ""
         bad: Mask | None = None
         mode = ""
         if repeats:
-            bad = self._freeze_step(t, q == last, np.abs(y - y_prev))
+            bad = self._freeze_step(t, q == self._last, np.abs(y - y_prev))
             mode = "freeze" if bad is not None else ""
         if near:
             jumping = self._jump_step(np.abs(e))
@@ -114,7 +126,22 @@ class MeasurementCheck:
                     bad, mode, self.onset = jumping, "jump", t
                 else:
                     bad = bad | jumping
+        self._take(q, d, bad)
         return bad, mode
+
+    def _take(self, q: Array, d: Array, bad: Mask | None) -> None:
+        """The good joints' values become the extrapolation's base (a released one keeps its
+        rate from before the fault); the bad ones' gap grows."""
+        self._last = q
+        if bad is None and not self._gapped and self.released is None:
+            self._rate, self._base = d, q
+            return
+        good = ~bad if bad is not None else np.ones(self.n, dtype=bool)
+        measured = good if self.released is None else good & ~self.released
+        self._rate = np.where(measured, d / self._gap, self._rate)
+        self._base = np.where(good, q, self._base)
+        self._gap = np.where(good, 1.0, self._gap + 1.0)
+        self._gapped = bool((self._gap != 1.0).any())
 
     def _freeze_step(self, t: float, same: Mask, moved: Array) -> Mask | None:
         """The repeats, the reference's travel since, the frozen joints (returned, or None)."""
