@@ -10,7 +10,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from smc_pin.control.controller import saturate
 from smc_pin.control.detection import Detection
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
@@ -99,14 +98,13 @@ class LoopContract(Reactions):
         self._dq_hat_prev = observer.x_hat[1]
         self.k += 1
 
-    def _check_measurement(self, t: float, q: Array, k: int) -> Array | None:
+    def _check_measurement(self, t: float, q: Array, y_r: Array) -> Array | None:
         """The measurement with its frozen or jumping joints made NaN (to ride through), or
-        None when it is good; a joint whose fault ended re-anchors the observer (x̂1 = q)."""
+        None when it is good (``y_r``: the reference at this sample); a joint whose fault ended
+        re-anchors the observer (x̂1 = q)."""
         check = self._measurement
         assert check is not None
-        i = k - self._ref_first
-        y = self._ref[0][i] if 0 <= i < self._ref_len else self.reference_at(k)[0]
-        bad, mode = check.step(t, q, y)
+        bad, mode = check.step(t, q, y_r)
         if check.released is not None:
             if check.offset is not None:  # a lasting offset: measured from now on, reacted to
                 d = self._sensor_detection
@@ -129,8 +127,8 @@ class LoopContract(Reactions):
         if mode == "non-finite" and self._measurement is not None:
             self._measurement.skip()  # (the check did not see this sample)
         if self._bad_run == 1:
+            onset = self._onset(t, mode)
             if mode != "non-finite":
-                onset = self._onset(t, mode)
                 self._withdraw_since(onset)
                 self._replay_from(t, onset, ~np.isfinite(q))
             bad = np.flatnonzero(~np.isfinite(q))
@@ -138,7 +136,7 @@ class LoopContract(Reactions):
             self._sensor_detection = self._detected(Detection(
                 t=t, kind="sensor", joint=joint,
                 joint_name=None if joint is None else self.controller.model.joint_names[joint],
-                magnitude=1.0, details={"mode": mode, "onset": self._onset(t, mode)},
+                magnitude=1.0, details={"mode": mode, "onset": onset},
             ))  # fmt: skip
         elif self._sensor_detection is not None:
             self._sensor_detection.magnitude = float(self._bad_run)
@@ -161,22 +159,11 @@ class LoopContract(Reactions):
     def _control_on_prediction(self, q_used: Array) -> None:
         """The controller's step on the observer's prediction of the bad joints (x̂2 as the
         velocity), toward the held posture under ``hold``; the identification waits."""
-        k = self.k
-        if self._hold is not None:
-            y, dy, ddy = self._hold, self._zeros, self._zeros
-        else:
-            y, dy, ddy = self.reference_at(k)
-        p = self.feedback.value
-        u_cmd = self.controller.step(
-            q_used, self.observer.x_hat[1], y, dy, ddy, self.period, p[0], p[1:]
+        # the residual as it was before the fault (restored at its onset)
+        y, dy, ddy = self.reference_at(self.k)
+        self.u_cmd, self.u, self._applied_prev = self._command(
+            q_used, self.observer.x_hat[1], y, dy, ddy, self.feedback.value, self.residual_torque
         )
-        if self.compensate_residual:  # as it was before the fault (restored at its onset)
-            u_cmd = u_cmd - self.residual_torque
-        if self._special:
-            u, acting = self._reacted(q_used, u_cmd, p)
-        else:
-            u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
-        self.u_cmd, self.u, self._applied_prev = u_cmd, u, acting
 
     def _onset(self, t: float, mode: str) -> float:
         """When the bad run's fault began: a freeze before it was seen."""

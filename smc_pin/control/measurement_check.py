@@ -81,7 +81,7 @@ class MeasurementCheck:
     def suspects(self) -> Mask | None:
         """The joints whose value has repeated for two samples or more while the reference
         moved (not yet ``freeze_distance``): frozen, if something else says so too (the fault
-        detector's residual crossing on them); None when there is none."""
+        detector opening a detection meanwhile); None when there is none."""
         if self.freeze_distance is None or not self._repeats.any():
             return None
         suspect = (self._repeats >= 2) & (self._travel > 0.0) & ~self.frozen

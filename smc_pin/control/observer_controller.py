@@ -36,7 +36,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from smc_pin.control.base import Controller, Identifier, Reference
-from smc_pin.control.controller import saturate
 from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
@@ -404,13 +403,19 @@ class ObserverController(LoopContract, IdentificationPaths):
             velocity is not None and not np.isfinite(velocity).all()
         ):
             return self._ride_through(t, q)
+        i = k - self._ref_first
+        if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
+            y, dy, ddy = self._ref
+            y_r, dy_r, ddy_r = y[i], dy[i], ddy[i]
+        else:
+            y_r, dy_r, ddy_r = self.reference_at(k)
         if self._measurement is not None:
-            bad = self._check_measurement(t, q, k)
+            bad = self._check_measurement(t, q, y_r)
             if bad is not None:
                 return self._ride_through(t, bad, self._measurement_mode)
         if self._bad_run:
             self._end_bad_run(t)
-        observer, controller = self.observer, self.controller
+        observer = self.observer
         dq_hat_k = observer.x_hat[1]  # x̂2[k] (the row: the property costs a call); step replaces it
         if self._from_observer:
             v_c = dq_hat_k
@@ -422,22 +427,8 @@ class ObserverController(LoopContract, IdentificationPaths):
                 raise ValueError("velocity_source 'measured': pass velocity= to update")
             v_c = velocity
         r = self._before_control(t, q, v_c) if self._momentum_path else self.residual_torque
-        p_ctrl, p_obs = self.feedback.value, self.observer_feedback.value
-        i = k - self._ref_first
-        if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
-            y, dy, ddy = self._ref
-            y_r, dy_r, ddy_r = y[i], dy[i], ddy[i]
-        else:
-            y_r, dy_r, ddy_r = self.reference_at(k)
-        if self._hold is not None:  # the reaction "hold": the reference frozen
-            y_r, dy_r, ddy_r = self._hold, self._zeros, self._zeros
-        u_cmd = controller.step(q, v_c, y_r, dy_r, ddy_r, T, p_ctrl[0], p_ctrl[1:])
-        if self.compensate_residual:
-            u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
-        if self._special:
-            u, acting = self._reacted(q, u_cmd, p_ctrl)
-        else:
-            u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
+        p_obs = self.observer_feedback.value
+        u_cmd, u, acting = self._command(q, v_c, y_r, dy_r, ddy_r, self.feedback.value, r)
         self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
         applied = acting if applied_torque is None else applied_torque
 

@@ -60,6 +60,24 @@ class Reactions(LoopState):
         if mode == "stop":
             self.stopped = True
 
+    # (the arguments are one sample's whole input: one call per sample)
+    def _command(
+        self, q: Array, v: Array, y_r: Array, dy_r: Array, ddy_r: Array, p_ctrl: Array, r: Array
+    ) -> tuple[Array, Array, Array]:
+        """(u_cmd, the torque returned, the torque the model says acts) of the controller's step
+        toward the reference (the posture held under the reaction ``hold``), the residual ``r``
+        rejected per joint when it is compensated."""
+        if self._hold is not None:  # the reaction "hold": the reference frozen
+            y_r, dy_r, ddy_r = self._hold, self._zeros, self._zeros
+        u_cmd = self.controller.step(q, v, y_r, dy_r, ddy_r, self.period, p_ctrl[0], p_ctrl[1:])
+        if self.compensate_residual:
+            u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
+        if self._special:
+            u, acting = self._reacted(q, u_cmd, p_ctrl)
+        else:
+            u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
+        return u_cmd, u, acting
+
     def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
         """(the torque returned, the torque the model says acts) under the active reaction and
         the actuators' identified gains."""
@@ -85,8 +103,9 @@ class Reactions(LoopState):
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()
             if suspects is not None and np.any(r[suspects] != 0.0):
-                # a residual crossing while a joint's value repeats as its reference moves: that
-                # sensor is frozen (the next sample rides through it), not a collision
+                # a detection opening (a residual crossing, on any joint) while a joint's value
+                # repeats as its reference moves: that sensor is frozen (the next sample rides
+                # through it), not a collision
                 detector.withdraw_since(new.t)
                 self._measurement.freeze(suspects)
                 return
