@@ -82,12 +82,15 @@ def _pool(jobs: list[dict[str, Any]], workers: int) -> list[dict[str, Any]]:
         return pool.map(one_run, jobs, chunksize=1)
 
 
-def collisions(draws: int, workers: int, factor: float = 4.0, clean: int = 20) -> dict[str, Any]:
+def collisions(
+    draws: int, workers: int, factor: float = 4.0, clean: int = 20, first_seed: int = 1000
+) -> dict[str, Any]:
     out = {}
     for robot in ROBOTS:
-        jobs = [{"config": robot, "seed": 1000 + i, "fault": collision_draw(robot, 1000 + i),
+        jobs = [{"config": robot, "seed": first_seed + i,
+                 "fault": collision_draw(robot, first_seed + i),
                  "extra": [f"detection.factor={factor}"]} for i in range(draws)]  # fmt: skip
-        jobs += [{"config": robot, "seed": 5000 + i, "fault": None,
+        jobs += [{"config": robot, "seed": first_seed + 4000 + i, "fault": None,
                   "extra": [f"detection.factor={factor}"]} for i in range(clean)]  # fmt: skip
         runs = _pool(jobs, workers)
         faulty = [r for r in runs if r["fault"] is not None]
@@ -212,6 +215,17 @@ def main() -> None:
     parser.add_argument("--clean", type=int, default=20)
     parser.add_argument("--tradeoff-draws", type=int, default=30)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=1000,
+        help="the collision draws' first seed (fault-free runs: + 4000)",
+    )
+    parser.add_argument(
+        "--collisions-only",
+        action="store_true",
+        help="only the collision draws (printed and written)",
+    )
     parser.add_argument("--out", default=str(REPO / "docs" / "data" / "faults.json"))
     parser.add_argument("--plot", action="store_true", help="only draw the figure from --out")
     args = parser.parse_args()
@@ -219,9 +233,14 @@ def main() -> None:
     if args.plot:
         plot(json.loads(out.read_text()), REPO / "docs" / "figures" / "fault_tradeoff.png")
         return
-    data: dict[str, Any] = {"collisions": collisions(args.draws, args.workers, 4.0, args.clean)}
+    data: dict[str, Any] = {
+        "collisions": collisions(args.draws, args.workers, 4.0, args.clean, args.first_seed)
+    }
     for robot, r in data["collisions"].items():
         print(robot, {k: v for k, v in r.items() if k != "runs"}, flush=True)
+    if args.collisions_only:
+        out.write_text(json.dumps(data, indent=1, default=float) + "\n")
+        return
     data["actuators"] = actuators(args.workers)
     for row in data["actuators"]:
         print("actuator", row, flush=True)

@@ -11,6 +11,7 @@ import pytest
 from smc_pin import ConfigError, load_robot
 from smc_pin.apps.run import run
 from smc_pin.control.detection import FaultDetector
+from smc_pin.control.momentum import DecoupledResidual
 from smc_pin.setup.build import load_setup
 from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, SensorFault
 
@@ -107,6 +108,62 @@ def test_the_detector_isolates_classifies_and_identifies():
     assert p.kind == "payload" and p.joint is None
     # no fault: nothing
     assert detect(floor) == []
+
+
+def test_the_decoupled_residual_is_diag_h_times_h_inverse_r_refreshed_every_few_samples(rng):
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    dec = DecoupledResidual(robot, every=3)
+    qs = rng.uniform(-1.5, 1.5, (4, robot.nv))
+    rs = rng.standard_normal((4, robot.nv))
+    m_p = 0.7
+
+    def expected(q, r):
+        H = robot.mass_matrix(q, m_p)
+        return np.diag(H) * np.linalg.solve(H, r)
+
+    w = [dec.step(q, r, m_p) for q, r in zip(qs, rs, strict=True)]
+    np.testing.assert_allclose(w[0], expected(qs[0], rs[0]), rtol=1e-12)
+    # samples 1 and 2 reuse sample 0's posture; sample 3 refreshes
+    np.testing.assert_allclose(w[2], expected(qs[0], rs[2]), rtol=1e-12)
+    np.testing.assert_allclose(w[3], expected(qs[3], rs[3]), rtol=1e-12)
+    assert not np.allclose(w[2], expected(qs[2], rs[2]))
+    # a diagonal H leaves the residual as it is
+    dec.reset()
+    diag = DecoupledResidual(_Diagonal(np.array([2.0, 0.5])))
+    np.testing.assert_allclose(diag.step(qs[0], rs[0], m_p), rs[0], rtol=1e-12)
+
+
+class _Diagonal:
+    def __init__(self, d):
+        self.d = d
+
+    def mass_matrix(self, q, m_p=0.0):
+        return np.diag(self.d)
+
+
+def test_the_detector_also_detects_on_the_decoupled_residual():
+    T, n = 1e-3, 3
+    names = ["a", "b", "c"]
+    t = np.arange(0, 2.5, T)
+    rng = np.random.default_rng(2)
+    r = 0.05 * rng.standard_normal((len(t), n))  # r's floor: coupled noise, large
+    w = 0.01 * rng.standard_normal((len(t), n))  # w's: small
+    bump = np.where((t >= 2) & (t < 2.1), np.sin(np.pi * (t - 2) / 0.1), 0.0)
+    w[:, 1] += 0.2 * bump  # seen by w only: under r's threshold, over w's
+    u = np.ones(n)
+
+    def detect(**kw):
+        d = FaultDetector(joint_names=names, period=T, **kw)
+        found = [d.step(tk, r[k], u, None, 0.0, w[k]) for k, tk in enumerate(t)]
+        return d, [x for x in found if x is not None]
+
+    d, found = detect()
+    assert d.threshold_decoupled is not None and d.threshold is not None
+    assert np.all(d.threshold_decoupled < d.threshold)
+    assert len(found) == 1 and 2.0 < found[0].t < 2.05 and found[0].kind == "collision"
+    assert detect(decoupled=False)[1] == []
+    given, found = detect(threshold=1.0)  # given thresholds: r only
+    assert given.threshold_decoupled is None and found == []
 
 
 @pytest.mark.slow  # a full 10 s UR5 run

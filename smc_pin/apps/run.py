@@ -134,6 +134,8 @@ def _faults(setup: Setup, result: SimulationResult) -> dict[str, Any] | None:
         None if threshold is None else threshold.tolist(),
     )  # fmt: skip
     report["thresholds"] = None if threshold is None else threshold.tolist()
+    decoupled = detector.threshold_decoupled if detector is not None else None
+    report["thresholds_decoupled"] = None if decoupled is None else decoupled.tolist()
     report["bad_samples"] = oc.bad_samples
     report["missed_samples"] = oc.missed_samples
     gains = oc.actuator_gains

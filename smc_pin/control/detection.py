@@ -7,8 +7,10 @@ per joint, the torque the model misses after the identified payload and disturba
 floor set by the model error, friction and noise; :class:`FaultDetector` learns that floor per
 joint over a warm-up window (or is given thresholds) and then:
 
-- **detects** a joint whose |r_j| crosses its threshold (hysteresis: it clears below
-  ``hysteresis`` times the threshold);
+- **detects** a joint whose |r_j| crosses its threshold, or whose decoupled residual |w_j|
+  (w = diag(H) H⁻¹ r, :class:`~smc_pin.control.momentum.DecoupledResidual`: the noise of r is
+  coupled over the joints by H, that of w is each joint's own) crosses its own, learnt the same
+  way (hysteresis: it clears when both are below ``hysteresis`` times their thresholds);
 - **isolates** a collision to the most distal joint above threshold (a contact on link i acts on
   joints 1..i only);
 - **classifies**: ``payload`` when r lies along the payload column φ_m (a grasp loads every joint
@@ -45,7 +47,7 @@ PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
 #: samples off the payload column, above threshold, that end a payload detection for a new one
 DEPART = 3
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
-ISOLATION = 0.01
+ISOLATION = 0.05
 #: s between refinements of an accommodated actuator's gain, and the largest correction
 REFIT, REFIT_STEP = 0.2, 1.25
 #: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
@@ -103,6 +105,8 @@ class FaultDetector:
         residual_lag: the residual's first-order factor per sample (1 − e^{−K_O T}): the torque
             is lagged the same way before it is compared with r (r of an actuator fault is the
             lagged (g − 1) u).
+        decoupled: also detect on the decoupled residual w passed to :meth:`step` (its
+            thresholds learnt over the warm-up as r's are; not with given thresholds).
     """
 
     def __init__(
@@ -110,6 +114,7 @@ class FaultDetector:
         threshold: float | Sequence[float] | None = None, warmup: tuple[float, float] = (0.5, 1.5),
         factor: float = 4.0, min_threshold: float = 0.05, hysteresis: float = 0.5,
         persist: float = 0.03, alignment: float = 0.9, residual_lag: float = 1.0,
+        decoupled: bool = True,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -132,12 +137,17 @@ class FaultDetector:
         if not 0 < residual_lag <= 1:
             raise ValueError(f"residual_lag must be in (0, 1], got {residual_lag}")
         self.residual_lag = float(residual_lag)
+        self.decoupled = bool(decoupled) and self.given is None
         self.reset()
 
     def reset(self) -> None:
         """Back to learning the floor (or to the given thresholds), nothing detected."""
         self.threshold: Array | None = None if self.given is None else self.given.copy()
+        #: N·m per joint on the decoupled residual w (None: not used)
+        self.threshold_decoupled: Array | None = None
         self._floor = np.zeros(self.n)
+        self._floor_w = np.zeros(self.n)
+        self._isolated = True  # whether the active collision's joint crossed on r
         self.active: Detection | None = None
         self._quiet_until = -math.inf
         self._m_hat = self._m_before = 0.0
@@ -153,6 +163,7 @@ class FaultDetector:
         self._half_peak = np.zeros(self.n)
         self._u_on = np.zeros(self.n)  # the torque lagged as r is, from the detection's onset
         self._hold_until = -math.inf
+        self._actuator: Detection | None = None  # the last actuator fault classified
 
     @property
     def armed(self) -> bool:
@@ -160,12 +171,13 @@ class FaultDetector:
         return self.threshold is not None
 
     def step(
-        self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0
-    ) -> Detection | None:
+        self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0,
+        w: Array | None = None,
+    ) -> Detection | None:  # fmt: skip
         """One sample of the residual ``r``, the torque ``u`` it was measured under, the
-        payload column ``phi_m`` and the identified payload mass ``m_hat``; returns a detection
-        that starts now, if any (the active one is updated in place and closed when the
-        residuals clear).
+        payload column ``phi_m``, the identified payload mass ``m_hat`` and the decoupled
+        residual ``w`` (used when ``decoupled``); returns a detection that starts now, if any
+        (the active one is updated in place and closed when the residuals clear).
 
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
@@ -176,10 +188,20 @@ class FaultDetector:
             start, end = self.warmup
             if t >= start:
                 np.maximum(self._floor, np.abs(r), out=self._floor)
+                if w is not None and self.decoupled:
+                    np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
             if t >= end:
                 self.threshold = np.maximum(self.factor * self._floor, self.min_threshold)
+                if self.decoupled and self._floor_w.any():
+                    self.threshold_decoupled = np.maximum(
+                        self.factor * self._floor_w, self.min_threshold
+                    )
             return None
         ratio = np.abs(r) / threshold
+        th_w = self.threshold_decoupled
+        # the larger of the two shares on each joint: either statistic detects, and a
+        # detection clears when both are below the hysteresis
+        crossed = ratio if th_w is None or w is None else np.maximum(ratio, np.abs(w) / th_w)
         if self._pending and t >= self._pending[0][1]:
             self._confirm_payload(*self._pending.pop(0))
         active = self.active
@@ -191,17 +213,35 @@ class FaultDetector:
                 over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
                 j = int(over[-1]) if over.size else int(np.argmax(ratio))
                 active.kind, active.joint, active.joint_name = "collision", j, self.joint_names[j]
-            self._continue(t, r, u, ratio, active)
+            self._continue(t, r, u, ratio, crossed, active)
             return None
-        above = ratio > 1.0
-        if not above.any() or t < self._hold_until:
+        if not (crossed > 1.0).any() or t < self._hold_until:
             return None
         last = self._last
         if last is not None and t < self._quiet_until and last.kind != "sensor":
             last.end_t = None  # the same fault's tail crossing again: one detection
             self.active = last
             return None
+        if self._residue(ratio, crossed):
+            return None
         return self._open(t, r, u, ratio, phi_m)
+
+    def _residue(self, ratio: Array, crossed: Array) -> bool:
+        """Only w crossed, on the joint of an actuator fault already accommodated: what its
+        identified gain leaves (w weighs a single joint's torque by H_jj (H⁻¹)_jj ≥ 1), not a
+        new fault. The actuator's detection re-opens, its gain refined again."""
+        d = self._actuator
+        if d is None or d.kind != "actuator" or (ratio > 1.0).any():
+            return False
+        if int(np.argmax(crossed)) != d.joint:
+            return False
+        d.end_t = None
+        self.active = self._last = d
+        self._run, self._ru = 0, np.zeros(self.n)
+        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
+        self._peak = np.zeros(self.n)
+        self._u_on = np.zeros(self.n)
+        return True
 
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
@@ -221,9 +261,11 @@ class FaultDetector:
     def _open(
         self, t: float, r: Array, u: Array, ratio: Array, phi_m: Array | None
     ) -> Detection | None:
-        """A new detection at ``t``: isolated to the most distal joint above threshold."""
+        """A new detection at ``t``: isolated to the most distal joint above threshold on r
+        (or, when only w crossed, provisionally to r's largest share until a joint crosses)."""
         above = ratio > 1.0
-        joint = int(np.flatnonzero(above)[-1]) if above.any() else int(np.argmax(ratio))
+        self._isolated = bool(above.any())
+        joint = int(np.flatnonzero(above)[-1]) if self._isolated else int(np.argmax(ratio))
         kind = "payload" if self._along(r, phi_m) else "collision"
         if kind == "payload" and t < self._quiet_until:
             return None  # the identifier re-converging after a fault, not a new payload
@@ -242,7 +284,9 @@ class FaultDetector:
         self._departing = 0
         return self.active
 
-    def _continue(self, t: float, r: Array, u: Array, ratio: Array, d: Detection) -> None:
+    def _continue(
+        self, t: float, r: Array, u: Array, ratio: Array, crossed: Array, d: Detection
+    ) -> None:
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
         # r of a gain fault starting now is (g − 1) u through the residual's lag: so is u_on
@@ -253,10 +297,15 @@ class FaultDetector:
         if d.kind == "collision" and d.joint is not None:
             if self._run <= self.isolation_samples:
                 above = np.flatnonzero(ratio > 1.0)
-                if above.size and above[-1] > d.joint:
+                if above.size and (above[-1] > d.joint or not self._isolated):
                     # a more distal joint crossed as the contact builds up: the link is further
                     # out (later, the loop's own response spreads residual over the arm)
                     d.joint = int(above[-1])
+                    d.joint_name = self.joint_names[d.joint]
+                    self._isolated = True
+                elif not self._isolated:
+                    assert self.threshold is not None
+                    d.joint = int(np.argmax(self._peak / self.threshold))
                     d.joint_name = self.joint_names[d.joint]
             d.magnitude = float(self._peak[d.joint])
             if self._run == self.persist_samples // 2:
@@ -264,7 +313,7 @@ class FaultDetector:
                 self._half_peak = self._peak.copy()
             if self._run == self.persist_samples:  # once: a collision lasts longer than this
                 self._classify_actuator(d, ratio)
-        if np.all(ratio < self.hysteresis):
+        if np.all(crossed < self.hysteresis):
             self._close(t, d)
 
     def _close(self, t: float, d: Detection) -> None:
@@ -350,6 +399,7 @@ class FaultDetector:
         if c1 * c2 <= 0 or abs(c1 - c2) > HALVES_AGREE * max(abs(c1), abs(c2)):
             return
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
+        self._actuator = d
         d.magnitude = float(g)
         d.details["peak"] = float(self._peak[j])
         d.details["c"] = float(g - 1.0)  # r_j / u_j before the accommodation

@@ -13,6 +13,13 @@ from smc_pin.control.base import Identifier
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
 
+#: s before a collision's detection whose fed estimate is restored and held while it lasts (the
+#: detection's delay: the identifier has taken part of the contact since its onset)
+HOLD_LOOKBACK = 0.03
+#: s a collision's hold lasts at most: a contact that lasts is a push the identifier may take,
+#: and a payload change taken for a collision must not stay unidentified
+HOLD_MAX = 0.3
+
 
 class IdentificationPaths(Reactions):
     """The identification of one sample."""
@@ -53,8 +60,31 @@ class IdentificationPaths(Reactions):
         p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
         self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
         if self.detector is not None:
-            self._detect(t, r, u_prev)
+            self._detect(t, q, r, u_prev)
+            if self._fed_before is not None:
+                self._hold_estimate()
         return r
+
+    def _hold_estimate(self) -> None:
+        """While a collision detection lasts (``HOLD_MAX`` s at most), the fed estimate is
+        held; at its opening it is restored to its value ``HOLD_LOOKBACK`` s before (what the
+        identifier has taken of the contact since its onset is not fed)."""
+        assert self.detector is not None and self._fed_before is not None
+        active = self.detector.active
+        held = active is not None and active.kind == "collision"
+        if held and not self._held:
+            if self._held_until >= 0:  # held for HOLD_MAX already: the identifier takes it
+                return
+            self._held_until = self.k + max(1, int(round(HOLD_MAX / self.period)))
+            if self._fed_before:
+                before, before_obs = self._fed_before[0]
+                self.feedback.value = before.copy()
+                self.observer_feedback.value = before_obs.copy()
+        elif held and self.k >= self._held_until:
+            held = False
+        elif not held:
+            self._held_until = -1
+        self._held = held
 
     def _eq32_on_observer(
         self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
@@ -102,5 +132,9 @@ class IdentificationPaths(Reactions):
         """A new estimate: its conditioning, and what the controller and the observer are fed."""
         T = self.period
         self.well_conditioned = identifier.last_well_conditioned
+        if self._held:  # a collision: the estimate fed is held (see _hold_estimate)
+            return
         self.feedback.step(p_hat, T)
         self.observer_feedback.step(p_hat, T)
+        if self._fed_before is not None:
+            self._fed_before.append((self.feedback.value, self.observer_feedback.value))

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # types only: the mixins import nothing of each other
     from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
     from smc_pin.control.identifier import EstimateFilter
     from smc_pin.control.measurement_check import MeasurementCheck
-    from smc_pin.control.momentum import MomentumResidual
+    from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
     from smc_pin.control.observer import SlidingObserver
     from smc_pin.control.velocity import FilteredDifference
 
@@ -40,7 +40,8 @@ class LoopState:
         "on_detection", "detections", "missed_samples", "repeated_samples", "bad_samples",
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
-        "_measurement_mode", "_settle_k", "_history", "_max_blind_samples",
+        "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
+        "_fed_before", "_held", "_held_until",
     )  # fmt: skip
 
     # the parts
@@ -51,6 +52,10 @@ class LoopState:
     residual: MomentumResidual | None
     events: PayloadChangeDetector | None
     detector: FaultDetector | None
+    _decoupler: DecoupledResidual | None
+    _fed_before: deque[tuple[Array, Array]] | None
+    _held: bool
+    _held_until: int
     feedback: EstimateFilter
     observer_feedback: EstimateFilter
     on_detection: Callable[[Detection], None] | None

@@ -297,6 +297,38 @@ class MomentumResidual:
         return self.r
 
 
+class DecoupledResidual:
+    """w = diag(H) H⁻¹ r: the residual decoupled over the joints, in N·m (the detector's second
+    statistic).
+
+    The momentum residual's noise is the observer's velocity noise through the momentum: r
+    carries H δv̇, correlated over the joints by H and largest on the heavy proximal joints,
+    whose thresholds it sets. H⁻¹ r is the acceleration the residual implies, where that noise
+    is the velocity estimate's own, per joint; scaled back by each joint's own inertia H_jj it
+    is a torque again (w = r when H is diagonal), so that the thresholds' floor
+    (``min_threshold``) keeps its unit. The matrix diag(H) H⁻¹ at (q, m̂_p) is refreshed every
+    ``every`` samples (the posture moves little in between).
+    """
+
+    def __init__(self, model: DynamicsModel, every: int = 10) -> None:
+        if every < 1:
+            raise ValueError(f"every must be at least 1, got {every}")
+        self.model, self.every = model, int(every)
+        self.reset()
+
+    def reset(self) -> None:
+        self._count = 0
+        self._matrix: Array | None = None
+
+    def step(self, q: Array, r: Array, m_p: float) -> Array:
+        """w for the residual ``r`` at the posture ``q`` with the payload mass ``m_p``."""
+        if self._matrix is None or self._count % self.every == 0:
+            H = self.model.mass_matrix(q, m_p)
+            self._matrix = np.diag(H)[:, None] * np.linalg.inv(H)
+        self._count += 1
+        return self._matrix.dot(r)
+
+
 def residual_loop_damping(gamma1: float, gamma2: float, gain: float) -> float:
     """The damping ratio of the loop the observer told the residual closes (``1.0`` when its
     poles are real): s³ + Γ1 s² + Γ2 s + K_O Γ2 (stable for K_O < Γ1). A lightly damped loop

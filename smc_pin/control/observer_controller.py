@@ -39,11 +39,11 @@ from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
-from smc_pin.control.identification_paths import IdentificationPaths
+from smc_pin.control.identification_paths import HOLD_LOOKBACK, IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
 from smc_pin.control.measurement_check import MeasurementCheck
-from smc_pin.control.momentum import MomentumResidual
+from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
 from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference
@@ -107,6 +107,10 @@ class ObserverController(LoopContract, IdentificationPaths):
             position) | ``compliant`` (gravity and payload compensation only) | ``stop`` (zero
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
         accommodate: compensate an actuator's identified gain (within the torque limits).
+        hold_on_collision: while a collision detection lasts, the estimate [m̂_p, d̂] the
+            controller, the observer and the residual use is held at its value
+            ``HOLD_LOOKBACK`` s before the detection (the identifier does not take a contact
+            for a payload or a disturbance, and the residual shows the contact whole).
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
         measurement_check: frozen and jumping joint measurements, ridden through as
             non-finite ones (:class:`~smc_pin.control.measurement_check.MeasurementCheck`);
@@ -144,6 +148,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         detector: FaultDetector | None = None,
         reactions: Mapping[str, str] | None = None,
         accommodate: bool = True,
+        hold_on_collision: bool = True,
         on_detection: Callable[[Detection], None] | None = None,
         measurement_check: MeasurementCheck | None = None,
         max_blind: float = 0.25,
@@ -194,6 +199,17 @@ class ObserverController(LoopContract, IdentificationPaths):
             int(max_bad_samples),
         )
         self.detector, self.accommodate, self.on_detection = detector, accommodate, on_detection
+        self._fed_before = (
+            deque(maxlen=max(1, int(round(HOLD_LOOKBACK / self.period))))
+            if detector is not None and hold_on_collision
+            else None
+        )
+        self._held, self._held_until = False, -1
+        self._decoupler = (
+            DecoupledResidual(residual.regression.model)
+            if detector is not None and detector.decoupled and residual is not None
+            else None
+        )
         self._measurement, self._measurement_mode = measurement_check, ""
         if not max_blind > 0:
             raise ValueError(f"max_blind must be positive (s), got {max_blind}")
@@ -339,6 +355,11 @@ class ObserverController(LoopContract, IdentificationPaths):
             self.events.reset()
         if self.detector is not None:
             self.detector.reset()
+        if self._decoupler is not None:
+            self._decoupler.reset()
+        if self._fed_before is not None:
+            self._fed_before.clear()
+        self._held, self._held_until = False, -1
         if self._measurement is not None:
             self._measurement.reset(q0, self.reference_at(0)[0])
         self._refresh_estimates()

@@ -94,12 +94,14 @@ class Reactions(LoopState):
         u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
         return u, gain * u
 
-    def _detect(self, t: float, r: Array, u_prev: Array) -> None:
+    def _detect(self, t: float, q: Array, r: Array, u_prev: Array) -> None:
         """The detector's sample: a new detection is recorded and reacted to; an actuator fault
         is accommodated as soon as it is classified (its gain divides the joint's command)."""
         detector = self.detector
         assert detector is not None and self.residual is not None
-        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, float(self.p_hat[0]))
+        m_hat = float(self.p_hat[0])
+        w = self._decoupler.step(q, r, m_hat) if self._decoupler is not None else None
+        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()
             if suspects is not None and np.any(r[suspects] != 0.0):

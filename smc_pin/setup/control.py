@@ -268,7 +268,7 @@ def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
             joint_names=model.joint_names, period=cfg.sim.control_dt,
             threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
             min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
-            alignment=dc.alignment,
+            alignment=dc.alignment, decoupled=dc.decoupled,
             residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
         ),
     )  # fmt: skip
@@ -338,6 +338,7 @@ def build_observer_controller(
             compensate_residual=cfg.controller.residual_compensation,
             detector=build_detector(cfg, model), reactions=cfg.detection.reaction.model_dump(),
             accommodate=cfg.detection.accommodate,
+            hold_on_collision=cfg.detection.hold_on_collision,
             max_bad_samples=cfg.detection.max_bad_samples,
             max_missed_samples=cfg.detection.max_missed_samples,
             measurement_check=build_measurement_check(cfg, model.nv),

@@ -401,6 +401,10 @@ class DetectionConfig(_Section):
     """The threshold's margin over the warm-up floor."""
     min_threshold: float = Field(0.05, ge=0)
     """N·m, the smallest threshold learnt."""
+    decoupled: bool = True
+    """Also detect on the decoupled residual diag(H) H⁻¹ r, its thresholds learnt over
+    ``warmup`` as r's are (not with a given ``threshold``): r's noise is coupled over the
+    joints by H and sets the proximal joints' thresholds high; w's is each joint's own."""
     hysteresis: float = Field(0.5, gt=0, le=1)
     """A detection clears when every residual is below this share of its threshold."""
     persist: float = Field(0.03, gt=0, le=10)
@@ -408,6 +412,11 @@ class DetectionConfig(_Section):
     alignment: float = Field(0.9, gt=0, le=1)
     """|cos| between the residual and the payload column above which it is a payload change."""
     reaction: ReactionConfig = Field(default_factory=ReactionConfig)
+    hold_on_collision: bool = True
+    """While a collision detection lasts, hold the estimate [m̂_p, d̂] the controller, the
+    observer and the residual use at its value 30 ms before the detection: the identifier does
+    not take the contact for a payload or a disturbance (which spread it over every joint and
+    fooled the isolation), and the residual shows it whole."""
     accommodate: bool = True
     """Compensate an actuator's identified gain, within the torque limits."""
     max_bad_samples: int = Field(10, ge=0, le=100000)
