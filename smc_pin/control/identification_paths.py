@@ -16,6 +16,9 @@ from smc_pin.dynamics.interface import Array
 #: s before a collision's detection whose fed estimate is restored and held while it lasts (the
 #: detection's delay: the identifier has taken part of the contact since its onset)
 HOLD_LOOKBACK = 0.03
+#: s of fed estimates kept: a detection opened as a payload change may become a collision this
+#: late (``PAYLOAD_CONFIRM`` of the detector), and the estimate from before its opening is held
+HOLD_HISTORY = 0.6
 #: s a collision's hold lasts at most: a contact that lasts is a push the identifier may take,
 #: and a payload change taken for a collision must not stay unidentified
 HOLD_MAX = 0.3
@@ -62,24 +65,33 @@ class IdentificationPaths(Reactions):
         if self.detector is not None:
             self._detect(t, q, r, u_prev)
             if self._fed_before is not None:
-                self._hold_estimate()
+                self._hold_estimate(t)
         return r
 
-    def _hold_estimate(self) -> None:
+    def _hold_estimate(self, t: float) -> None:
         """While a collision detection lasts (``HOLD_MAX`` s at most), the fed estimate is
-        held; at its opening it is restored to its value ``HOLD_LOOKBACK`` s before (what the
-        identifier has taken of the contact since its onset is not fed)."""
+        held, at its value ``HOLD_LOOKBACK`` s before the detection opened (what the identifier
+        has taken of the contact since its onset is not fed; a detection opened as a payload
+        change and found a collision later is held from before its opening too)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
         held = active is not None and active.kind == "collision"
         if held and not self._held:
+            assert active is not None
             if self._held_until >= 0:  # held for HOLD_MAX already: the identifier takes it
                 return
             self._held_until = self.k + max(1, int(round(HOLD_MAX / self.period)))
-            if self._fed_before:
-                before, before_obs = self._fed_before[0]
-                self.feedback.value = before.copy()
-                self.observer_feedback.value = before_obs.copy()
+            since = self.k - int(round((t - active.t + HOLD_LOOKBACK) / self.period))
+            before = None
+            for entry in reversed(self._fed_before):  # the newest entry at or before ``since``
+                if entry[0] <= since:
+                    before = entry
+                    break
+            if before is None and self._fed_before:
+                before = self._fed_before[0]
+            if before is not None:
+                self.feedback.value = before[1].copy()
+                self.observer_feedback.value = before[2].copy()
         elif held and self.k >= self._held_until:
             held = False
         elif not held:
@@ -137,4 +149,4 @@ class IdentificationPaths(Reactions):
         self.feedback.step(p_hat, T)
         self.observer_feedback.step(p_hat, T)
         if self._fed_before is not None:
-            self._fed_before.append((self.feedback.value, self.observer_feedback.value))
+            self._fed_before.append((self.k, self.feedback.value, self.observer_feedback.value))

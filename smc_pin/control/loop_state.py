@@ -53,7 +53,7 @@ class LoopState:
     events: PayloadChangeDetector | None
     detector: FaultDetector | None
     _decoupler: DecoupledResidual | None
-    _fed_before: deque[tuple[Array, Array]] | None
+    _fed_before: deque[tuple[int, Array, Array]] | None
     _held: bool
     _held_until: int
     feedback: EstimateFilter

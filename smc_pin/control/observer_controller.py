@@ -39,7 +39,7 @@ from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
-from smc_pin.control.identification_paths import HOLD_LOOKBACK, IdentificationPaths
+from smc_pin.control.identification_paths import HOLD_HISTORY, IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
 from smc_pin.control.measurement_check import MeasurementCheck
@@ -108,9 +108,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
         accommodate: compensate an actuator's identified gain (within the torque limits).
         hold_on_collision: while a collision detection lasts, the estimate [m̂_p, d̂] the
-            controller, the observer and the residual use is held at its value
-            ``HOLD_LOOKBACK`` s before the detection (the identifier does not take a contact
-            for a payload or a disturbance, and the residual shows the contact whole).
+            controller, the observer and the residual use is held at its value 30 ms before
+            the detection (the identifier does not take a contact for a payload or a
+            disturbance, and the residual shows the contact whole).
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
         measurement_check: frozen and jumping joint measurements, ridden through as
             non-finite ones (:class:`~smc_pin.control.measurement_check.MeasurementCheck`);
@@ -200,7 +200,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         )
         self.detector, self.accommodate, self.on_detection = detector, accommodate, on_detection
         self._fed_before = (
-            deque(maxlen=max(1, int(round(HOLD_LOOKBACK / self.period))))
+            deque(maxlen=max(1, int(round(HOLD_HISTORY / self.period))))
             if detector is not None and hold_on_collision
             else None
         )
