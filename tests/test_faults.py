@@ -166,6 +166,28 @@ def test_the_detector_also_detects_on_the_decoupled_residual():
     assert given.threshold_decoupled is None and found == []
 
 
+@pytest.mark.slow  # two 3.5 s UR5 runs
+def test_a_collision_is_not_taken_for_a_payload_while_it_lasts():
+    """A 40 N push down near the tool looks like a payload (it opens as one and becomes a
+    collision 0.1 s later); held through it, the fed m̂_p stays what it was before."""
+    push = "[{kind: collision, t: 3.0, duration: 0.1, frame: wrist_1_link, point: [0.1, 0, 0], force: [0, 0, -40]}]"  # noqa: E501
+
+    def fed_mass(hold):
+        setup = load_setup(UR5_FAULTS, ["sim.duration=3.5", f"plant.faults={push}",
+                                        f"detection.hold_on_collision={hold}"])  # fmt: skip
+        result, s = run(setup)
+        t, m = result.log["t"], result.log["p_fb"][:, 0]
+        (d,) = [x for x in s["faults"]["detections"] if x["kind"] == "collision"]
+        before = m[np.searchsorted(t, 2.97)]
+        return before, m[(t > d["t"] + 0.12) & (t < 3.3)], d
+
+    before, during, d = fed_mass("true")
+    assert 3.0 < d["t"] < 3.03 and d["joint_name"] == "wrist_1_joint"
+    assert np.abs(during - before).max() < 0.05  # kg
+    before, during, _ = fed_mass("false")
+    assert np.abs(during - before).max() > 0.5  # the push taken for a heavier payload
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_the_shipped_fault_config_detects_each_fault():
     setup = load_setup(UR5_FAULTS)

@@ -48,6 +48,10 @@ PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
 DEPART = 3
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
 ISOLATION = 0.05
+#: s after which a collision detection still open is no transient: its residual is tested for an
+#: actuator fault again, over each ``persist`` window (the first test, ``persist`` after the
+#: onset, may have come before the faulty joint's own residual crossed)
+LASTING = 0.3
 #: s between refinements of an accommodated actuator's gain, and the largest correction
 REFIT, REFIT_STEP = 0.2, 1.25
 #: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
@@ -134,6 +138,7 @@ class FaultDetector:
         self.hysteresis, self.alignment = float(hysteresis), float(alignment)
         self.persist_samples = max(1, int(round(persist / period)))
         self.isolation_samples = max(1, int(round(ISOLATION / period)))
+        self.lasting_samples = max(self.persist_samples + 1, int(round(LASTING / period)))
         if not 0 < residual_lag <= 1:
             raise ValueError(f"residual_lag must be in (0, 1], got {residual_lag}")
         self.residual_lag = float(residual_lag)
@@ -161,6 +166,7 @@ class FaultDetector:
         self._rr = np.zeros(self.n)
         self._half = (np.zeros(self.n), np.zeros(self.n))
         self._half_peak = np.zeros(self.n)
+        self._win_peak = np.zeros(self.n)  # |r|'s peak over the actuator test's window
         self._u_on = np.zeros(self.n)  # the torque lagged as r is, from the detection's onset
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
@@ -277,6 +283,7 @@ class FaultDetector:
         self._last = self.active
         self._m_before = self._m_hat
         self._peak = np.abs(r).copy()
+        self._win_peak = self._peak.copy()
         self._run = 1
         self._u_on = self.residual_lag * u
         u_on = self._u_on
@@ -308,13 +315,33 @@ class FaultDetector:
                     d.joint = int(np.argmax(self._peak / self.threshold))
                     d.joint_name = self.joint_names[d.joint]
             d.magnitude = float(self._peak[d.joint])
-            if self._run == self.persist_samples // 2:
-                self._half = (self._ru.copy(), self._uu.copy())
-                self._half_peak = self._peak.copy()
-            if self._run == self.persist_samples:  # once: a collision lasts longer than this
-                self._classify_actuator(d, ratio)
+            self._actuator_window(d, r)
         if np.all(crossed < self.hysteresis):
             self._close(t, d)
+
+    def _actuator_window(self, d: Detection, r: Array) -> None:
+        """The actuator test of a collision detection: ``persist`` after its onset, and again
+        over each ``persist`` window once it has lasted ``LASTING``."""
+        np.maximum(self._win_peak, np.abs(r), out=self._win_peak)
+        run, p = self._run, self.persist_samples
+        if run > p:
+            if run < self.lasting_samples:
+                return
+            w = (run - self.lasting_samples) % p  # samples into the window
+            if w == 0:
+                if run > self.lasting_samples:
+                    self._classify_actuator(d, self._win_peak)
+                    if d.kind != "collision":
+                        return
+                # a new window: the sums restart (the lagged torque runs on)
+                self._ru, self._uu, self._rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+                self._win_peak = np.abs(r).copy()
+            run = w
+        if run == p // 2:
+            self._half = (self._ru.copy(), self._uu.copy())
+            self._half_peak = self._win_peak.copy()
+        if run == p and self._run == p:  # the first test
+            self._classify_actuator(d, np.abs(r))
 
     def _close(self, t: float, d: Detection) -> None:
         d.end_t = t
@@ -372,11 +399,13 @@ class FaultDetector:
         g = 1.0 + ru / uu
         return float(min(max(g, 1.0 / REFIT_STEP), REFIT_STEP))
 
-    def _classify_actuator(self, d: Detection, ratio: Array) -> None:
+    def _classify_actuator(self, d: Detection, size: Array) -> None:
         """A detection that lasted ``persist`` is an actuator fault of joint j when j dominates
-        it (its residual the largest share of its threshold) and r_j is (g − 1) u_j: the
-        least-squares g explains r_j to ``1 − ACTUATOR_FIT`` of its energy."""
+        it (its residual the largest share of its threshold), |r_j| (``size``: now, or the
+        window's peak) is above its threshold, and r_j is (g − 1) u_j: the least-squares g
+        explains r_j to ``1 − ACTUATOR_FIT`` of its energy."""
         assert self.threshold is not None
+        ratio = size / self.threshold
         # who dominates early: later the loop's own response spreads a fault over the arm
         share = self._half_peak / self.threshold
         j = int(np.argmax(share))
