@@ -188,6 +188,20 @@ def test_a_collision_is_not_taken_for_a_payload_while_it_lasts():
     assert np.abs(during - before).max() > 0.5  # the push taken for a heavier payload
 
 
+@pytest.mark.slow  # a 7 s two-link run
+def test_an_accommodation_undone_stays_undone():
+    """On the two-link (its model 10% wrong) a loss of joint 1 looks like an actuator fault,
+    is accommodated, and the residual grows: undone, never redone (the gain once compounded
+    its undoing every sample and reached 89)."""
+    fault = '[{"kind": "actuator", "t": 5.0, "joint": "joint1", "gain": 0.5}]'
+    setup = load_setup(REPO / "configs" / "two_link.yaml",
+                       ["sim.duration=7", f"plant.faults={fault}"])  # fmt: skip
+    _, s = run(setup)
+    gains = setup.controller.actuator_gains
+    assert gains is None or np.all((gains >= 0.1) & (gains <= 1.0))
+    assert not s["diverged"]
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_the_shipped_fault_config_detects_each_fault():
     setup = load_setup(UR5_FAULTS)

@@ -325,7 +325,7 @@ class FaultDetector:
         np.maximum(self._win_peak, np.abs(r), out=self._win_peak)
         run, p = self._run, self.persist_samples
         if run > p:
-            if run < self.lasting_samples:
+            if run < self.lasting_samples or d.details.get("undone"):
                 return
             w = (run - self.lasting_samples) % p  # samples into the window
             if w == 0:

@@ -127,6 +127,9 @@ class Reactions(LoopState):
             if active.details.get("worse"):  # not an actuator after all: undo, a collision
                 if self._gain is not None:
                     self._gain[active.joint] /= active.details.get("applied", 1.0)
+                for key in ("worse", "accommodated", "applied"):
+                    active.details.pop(key, None)
+                active.details["undone"] = True  # not tested for an actuator again
                 active.kind, active.magnitude = "collision", active.details["peak"]
                 return
             if refit is None:
