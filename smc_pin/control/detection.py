@@ -153,6 +153,7 @@ class FaultDetector:
         self._floor = np.zeros(self.n)
         self._floor_w = np.zeros(self.n)
         self._isolated = True  # whether the active collision's joint crossed on r
+        self._first: int | None = None  # see _open
         self.active: Detection | None = None
         self._quiet_until = -math.inf
         self._m_hat = self._m_before = 0.0
@@ -285,6 +286,8 @@ class FaultDetector:
         self._peak = np.abs(r).copy()
         self._win_peak = self._peak.copy()
         self._run = 1
+        # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
+        self._first = self.persist_samples if self._isolated else None
         self._u_on = self.residual_lag * u
         u_on = self._u_on
         self._ru, self._uu, self._rr = r * u_on, u_on * u_on, r * r
@@ -302,14 +305,21 @@ class FaultDetector:
         self._uu = self._uu + u * u
         self._rr = self._rr + r * r
         if d.kind == "collision" and d.joint is not None:
-            if self._run <= self.isolation_samples:
-                above = np.flatnonzero(ratio > 1.0)
-                if above.size and (above[-1] > d.joint or not self._isolated):
+            above = np.flatnonzero(ratio > 1.0)
+            if not self._isolated and above.size:
+                # opened by w, r crosses now: isolated here, tested for an actuator from here
+                d.joint = int(above[-1])
+                d.joint_name = self.joint_names[d.joint]
+                self._isolated = True
+                self._ru, self._uu, self._rr = r * u, u * u, r * r
+                self._win_peak = np.abs(r).copy()
+                self._first = self._run + self.persist_samples - 1
+            elif self._run <= self.isolation_samples:
+                if above.size and above[-1] > d.joint:
                     # a more distal joint crossed as the contact builds up: the link is further
                     # out (later, the loop's own response spreads residual over the arm)
                     d.joint = int(above[-1])
                     d.joint_name = self.joint_names[d.joint]
-                    self._isolated = True
                 elif not self._isolated:
                     assert self.threshold is not None
                     d.joint = int(np.argmax(self._peak / self.threshold))
@@ -319,29 +329,38 @@ class FaultDetector:
         if np.all(crossed < self.hysteresis):
             self._close(t, d)
 
+    @property
+    def isolated(self) -> bool:
+        """Whether the active detection's residual r has crossed on some joint (a detection
+        the decoupled residual opened waits for it)."""
+        return self.active is not None and self._isolated
+
     def _actuator_window(self, d: Detection, r: Array) -> None:
-        """The actuator test of a collision detection: ``persist`` after its onset, and again
+        """The actuator test of a collision detection: ``persist`` after r crossed, and again
         over each ``persist`` window once it has lasted ``LASTING``."""
         np.maximum(self._win_peak, np.abs(r), out=self._win_peak)
-        run, p = self._run, self.persist_samples
-        if run > p:
-            if run < self.lasting_samples or d.details.get("undone"):
-                return
-            w = (run - self.lasting_samples) % p  # samples into the window
-            if w == 0:
-                if run > self.lasting_samples:
-                    self._classify_actuator(d, self._win_peak)
-                    if d.kind != "collision":
-                        return
-                # a new window: the sums restart (the lagged torque runs on)
-                self._ru, self._uu, self._rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
-                self._win_peak = np.abs(r).copy()
-            run = w
-        if run == p // 2:
+        run, p, first = self._run, self.persist_samples, self._first
+        if first is not None and run <= first:
+            if run == first - p + p // 2:
+                self._half = (self._ru.copy(), self._uu.copy())
+                self._half_peak = self._win_peak.copy()
+            if run == first:
+                self._classify_actuator(d, np.abs(r))
+            return
+        if run < self.lasting_samples or d.details.get("undone"):
+            return
+        w = (run - self.lasting_samples) % p  # samples into the window
+        if w == 0:
+            if run > self.lasting_samples:
+                self._classify_actuator(d, self._win_peak)
+                if d.kind != "collision":
+                    return
+            # a new window: the sums restart (the lagged torque runs on)
+            self._ru, self._uu, self._rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+            self._win_peak = np.abs(r).copy()
+        elif w == p // 2:
             self._half = (self._ru.copy(), self._uu.copy())
             self._half_peak = self._win_peak.copy()
-        if run == p and self._run == p:  # the first test
-            self._classify_actuator(d, np.abs(r))
 
     def _close(self, t: float, d: Detection) -> None:
         d.end_t = t

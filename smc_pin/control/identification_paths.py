@@ -19,6 +19,10 @@ HOLD_LOOKBACK = 0.03
 #: s of fed estimates kept: a detection opened as a payload change may become a collision this
 #: late (``PAYLOAD_CONFIRM`` of the detector), and the estimate from before its opening is held
 HOLD_HISTORY = 0.6
+#: s: a hold starting this soon after its detection opened restores the estimate from before the
+#: opening; later (r crossed long after the decoupled residual did), from ``HOLD_LOOKBACK``
+#: before now (an estimate that old has missed how the disturbance moved since)
+RESTORE_SPAN = 0.15
 #: s a collision's hold lasts at most: a contact that lasts is a push the identifier may take,
 #: and a payload change taken for a collision must not stay unidentified
 HOLD_MAX = 0.3
@@ -75,13 +79,16 @@ class IdentificationPaths(Reactions):
         change and found a collision later is held from before its opening too)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
-        held = active is not None and active.kind == "collision"
+        # from r's crossing (the restore reaches back before the opening): an actuator's loss
+        # opened by the decoupled residual is classified when r crosses, and is not held
+        held = active is not None and active.kind == "collision" and self.detector.isolated
         if held and not self._held:
             assert active is not None
             if self._held_until >= 0:  # held for HOLD_MAX already: the identifier takes it
                 return
             self._held_until = self.k + max(1, int(round(HOLD_MAX / self.period)))
-            since = self.k - int(round((t - active.t + HOLD_LOOKBACK) / self.period))
+            back = (t - active.t if t - active.t <= RESTORE_SPAN else 0.0) + HOLD_LOOKBACK
+            since = self.k - int(round(back / self.period))
             before = None
             for entry in reversed(self._fed_before):  # the newest entry at or before ``since``
                 if entry[0] <= since:
