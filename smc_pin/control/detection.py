@@ -244,11 +244,16 @@ class FaultDetector:
             return False
         d.end_t = None
         self.active = self._last = d
+        self._restart_fit()
+        return True
+
+    def _restart_fit(self) -> None:
+        """The actuator fit starts anew (the sums, the peak, the lagged torque): a step of the
+        gain, from the accommodation or the re-opening of its detection."""
         self._run, self._ru = 0, np.zeros(self.n)
         self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
         self._peak = np.zeros(self.n)
         self._u_on = np.zeros(self.n)
-        return True
 
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
@@ -409,10 +414,7 @@ class FaultDetector:
         if uu > 0 and abs(ru / uu) > WORSE * abs(c_before):
             d.details["worse"] = True  # the accommodation made it worse: not an actuator
             return None
-        self._run, self._ru = 0, np.zeros(self.n)
-        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
-        self._peak = np.zeros(self.n)
-        self._u_on = np.zeros(self.n)  # the accommodation changed the gain: a new step
+        self._restart_fit()  # the accommodation changed the gain: a new step
         if uu <= 0 or rr <= 0 or ru * ru / (uu * rr) < ACTUATOR_FIT:
             return None
         g = 1.0 + ru / uu
@@ -451,10 +453,7 @@ class FaultDetector:
         d.magnitude = float(g)
         d.details["peak"] = float(self._peak[j])
         d.details["c"] = float(g - 1.0)  # r_j / u_j before the accommodation
-        self._run, self._ru = 0, np.zeros(self.n)
-        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
-        self._peak = np.zeros(self.n)
-        self._u_on = np.zeros(self.n)  # the accommodation changed the gain: a new step
+        self._restart_fit()  # the accommodation changed the gain: a new step
 
     def _along(self, r: Array, phi_m: Array | None) -> bool:
         if phi_m is None:
