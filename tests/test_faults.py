@@ -166,6 +166,69 @@ def test_the_detector_also_detects_on_the_decoupled_residual():
     assert given.threshold_decoupled is None and found == []
 
 
+def test_a_contact_after_a_payload_change_is_its_own_detection():
+    """A payload change's residual clears; a contact 0.15 s later crosses along the payload
+    column (a vertical force near the tool), then off it: the payload detection keeps its end
+    and the contact is a collision from its own crossing (it was once the payload's, re-dated
+    to its onset, and the contact went unmatched)."""
+    T, n = 1e-3, 4
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 3.0, T)
+    rng = np.random.default_rng(2)
+    r = 0.02 * rng.standard_normal((len(t), n))
+    u = 10.0 + 5.0 * np.sin(np.outer(t, [100.0, 130.0, 170.0, 210.0]))  # no gain fits r
+    phi = np.array([1.0, 0.7, 0.3, 0.1])
+    after = t >= 2.0
+    r += np.outer(np.where(after, np.exp(-(t - 2.0) / 0.05), 0.0), phi)  # the identifier converging
+    bump = np.where((t >= 2.25) & (t < 2.35), np.sin(np.pi * (t - 2.25) / 0.1), 0.0)
+    r += np.outer(bump, phi)
+    r[:, 3] += np.where(t >= 2.27, 3.0, 0.0) * bump  # the contact's own pattern, later
+    m_hat = np.where(after, 0.8 * (1 - np.exp(-(t - 2.0) / 0.05)), 0.0)
+    d = FaultDetector(joint_names=names, period=T)
+    found = [d.step(tk, r[k], u[k], phi, float(m_hat[k])) for k, tk in enumerate(t)]
+    found = [x for x in found if x is not None]
+    assert [x.kind for x in found] == ["payload", "collision"]
+    payload, contact = found
+    assert 2.0 <= payload.t < 2.01 and payload.end_t is not None and payload.end_t < 2.25
+    assert payload.magnitude == pytest.approx(0.8, abs=0.01)
+    assert 2.25 < contact.t < 2.27 and contact.joint_name == "j3"
+
+
+def _accommodated(c_after):
+    """A detector that classified joint 0's residual r_0 = −0.1 u_0 (g = 0.9) as an actuator
+    fault, then saw r_0 = c_after u_0 for 0.25 s (as after the accommodation): what
+    :meth:`FaultDetector.actuator_refit` returned, and the detection."""
+    T, names = 1e-3, ["j0", "j1"]
+    beta = 1 - np.exp(-150 * T)
+    rng = np.random.default_rng(3)
+    d = FaultDetector(joint_names=names, period=T, residual_lag=beta)
+    x, share, refits, fault = np.zeros(2), 0.0, [], None
+    for tk in np.arange(0, 2.5, T):
+        u = np.array([60.0 + 5.0 * np.sin(3.0 * tk), 5.0])
+        active = d.active
+        if tk >= 2.0:
+            share = c_after if active is not None and active.kind == "actuator" else -0.1
+        x = x + beta * (np.array([share, 0.0]) * u - x)
+        d.step(tk, x + 0.02 * rng.standard_normal(2), u)
+        if active is not None and active.kind == "actuator":
+            fault = active
+            refits.append(d.actuator_refit())
+    assert fault is not None and fault.magnitude == pytest.approx(0.9, abs=0.02)
+    return [g for g in refits if g is not None], fault
+
+
+def test_an_actuator_fault_whose_loss_comes_back_is_refuted():
+    """On a joint whose torque hardly varies (gravity on a shoulder), a contact's residual is
+    (g − 1) u over a short window, as a loss of gain's is: classified an actuator fault. Its
+    accommodation then leaves the opposite residual (what was missing came back): refuted, a
+    collision; a loss that stays (a residual smaller, of the same sign) is refined."""
+    refits, d = _accommodated(+0.1)  # the contact over: u/g acts in full, r = (1/g − 1) u
+    assert refits == [] and d.details.get("refuted")
+    refits, d = _accommodated(-0.02)  # the loss a little larger than identified
+    assert not d.details.get("refuted") and refits
+    assert refits[0] == pytest.approx(0.98, abs=0.01)
+
+
 @pytest.mark.slow  # two 3.5 s UR5 runs
 def test_a_collision_is_not_taken_for_a_payload_while_it_lasts():
     """A 40 N push down near the tool looks like a payload (it opens as one and becomes a

@@ -57,8 +57,12 @@ REFIT, REFIT_STEP = 0.2, 1.25
 #: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
 HALVES_AGREE = 0.6
 #: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
-#: undoes it
+#: undoes it (the accommodation made it worse) ...
 WORSE = 1.5
+#: ... and so does one of the opposite sign, at least this share of the one before: the loss
+#: went away as the accommodation came in (a contact on a joint whose torque hardly varies, as
+#: gravity holds a shoulder, is (g − 1) u_j over a short window as a loss of gain is)
+FLIPPED = 0.6
 #: s after a detection clears during which a new crossing is the same fault's tail (or the
 #: identifier settling back after it): the detection re-opens instead of a new one
 REFRACTORY = 0.3
@@ -160,6 +164,8 @@ class FaultDetector:
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
         self._last: Detection | None = None
+        #: (when, and the end it had) a cleared payload detection re-opened in its refractory
+        self._reopened: tuple[float, float | None] | None = None
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
         self._ru = np.zeros(self.n)  # Σ r_j u_j, Σ u_j², Σ r_j² while a detection lasts
@@ -217,6 +223,12 @@ class FaultDetector:
                 if t - active.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
                     self._close(t, active)
                     return self._open(t, r, u, ratio, phi_m)
+                if self._reopened is not None:
+                    # re-opened along the payload column after it had cleared, and off it now:
+                    # the payload change had ended, a collision started at the re-opening
+                    t_re, active.end_t = self._reopened
+                    self.active = None
+                    return self._open(t_re, r, u, ratio, phi_m)
                 over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
                 j = int(over[-1]) if over.size else int(np.argmax(ratio))
                 active.kind, active.joint, active.joint_name = "collision", j, self.joint_names[j]
@@ -225,8 +237,14 @@ class FaultDetector:
         if not (crossed > 1.0).any() or t < self._hold_until:
             return None
         last = self._last
-        if last is not None and t < self._quiet_until and last.kind != "sensor":
-            last.end_t = None  # the same fault's tail crossing again: one detection
+        if (
+            last is not None and t < self._quiet_until and last.kind != "sensor"
+            and (last.kind != "payload" or self._along(r, phi_m))
+        ):  # fmt: skip
+            # the same fault's tail crossing again: one detection (off the payload column
+            # after a payload change, the crossing is something new)
+            self._reopened = (t, last.end_t) if last.kind == "payload" else None
+            last.end_t = None
             self.active = last
             return None
         if self._residue(ratio, crossed):
@@ -287,6 +305,7 @@ class FaultDetector:
             magnitude=float(abs(r[joint])),
         )  # fmt: skip
         self._last = self.active
+        self._reopened = None
         self._m_before = self._m_hat
         self._peak = np.abs(r).copy()
         self._win_peak = self._peak.copy()
@@ -371,7 +390,8 @@ class FaultDetector:
         d.end_t = t
         self.active = None
         self._quiet_until = t + REFRACTORY
-        if d.kind == "payload":  # confirmed once the identified mass has had time to settle
+        if d.kind == "payload" and all(p[0] is not d for p in self._pending):
+            # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
                                   self._peak.copy()))  # fmt: skip
 
@@ -402,7 +422,9 @@ class FaultDetector:
         last call (g' = 1 + Σ r_j u_j / Σ u_j² of the torque the controller now believes acts),
         for the controller to fold into its accommodation; None in between, or when the window
         is not explained by a gain (R² below ``ACTUATOR_FIT``) or asks for more than a
-        ``REFIT_STEP`` correction (the loop's own transient after the accommodation)."""
+        ``REFIT_STEP`` correction (the loop's own transient after the accommodation). When the
+        window refutes the fault (:meth:`_refuted`), ``details["refuted"]`` is set: the
+        controller undoes the accommodation and the detection is a collision."""
         d = self.active
         if d is None or d.kind != "actuator" or d.joint is None:
             return None
@@ -411,14 +433,23 @@ class FaultDetector:
         j = d.joint
         uu, rr, ru = self._uu[j], self._rr[j], self._ru[j]
         c_before = d.details.get("c", 0.0)
-        if uu > 0 and abs(ru / uu) > WORSE * abs(c_before):
-            d.details["worse"] = True  # the accommodation made it worse: not an actuator
+        if uu > 0 and self._refuted(ru / uu, c_before):
+            d.details["refuted"] = True  # not an actuator: a collision
             return None
         self._restart_fit()  # the accommodation changed the gain: a new step
         if uu <= 0 or rr <= 0 or ru * ru / (uu * rr) < ACTUATOR_FIT:
             return None
         g = 1.0 + ru / uu
         return float(min(max(g, 1.0 / REFIT_STEP), REFIT_STEP))
+
+    @staticmethod
+    def _refuted(c_after: float, c_before: float) -> bool:
+        """Whether the residual's share of the torque after an accommodation, ``c_after``,
+        refutes the actuator fault that had ``c_before`` (= g − 1): larger (``WORSE``), or of
+        the opposite sign and comparable (``FLIPPED``: what was missing came back by itself)."""
+        if abs(c_after) > WORSE * abs(c_before):
+            return True
+        return c_after * c_before < 0 and abs(c_after) >= FLIPPED * abs(c_before)
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """A detection that lasted ``persist`` is an actuator fault of joint j when j dominates

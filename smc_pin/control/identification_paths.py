@@ -67,7 +67,7 @@ class IdentificationPaths(Reactions):
         p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
         self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
         if self.detector is not None:
-            self._detect(t, q, r, u_prev)
+            self._detect(t, q, r, u_prev, float(p_res[0]))
             if self._fed_before is not None:
                 self._hold_estimate(t)
         return r

@@ -94,12 +94,13 @@ class Reactions(LoopState):
         u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
         return u, gain * u
 
-    def _detect(self, t: float, q: Array, r: Array, u_prev: Array) -> None:
-        """The detector's sample: a new detection is recorded and reacted to; an actuator fault
-        is accommodated as soon as it is classified (its gain divides the joint's command)."""
+    def _detect(self, t: float, q: Array, r: Array, u_prev: Array, m_hat: float) -> None:
+        """The detector's sample, ``m_hat`` the payload mass the residual ``r`` was measured
+        against (the fed one: held through a collision, a payload change is confirmed on it): a
+        new detection is recorded and reacted to; an actuator fault is accommodated as soon as
+        it is classified (its gain divides the joint's command)."""
         detector = self.detector
         assert detector is not None and self.residual is not None
-        m_hat = float(self.p_hat[0])
         w = self._decoupler.step(q, r, m_hat) if self._decoupler is not None else None
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
         if new is not None and self._measurement is not None:
@@ -124,10 +125,10 @@ class Reactions(LoopState):
             g = active.magnitude
         else:  # refined while the residual says part of the loss is still there
             refit = detector.actuator_refit()
-            if active.details.get("worse"):  # not an actuator after all: undo, a collision
+            if active.details.get("refuted"):  # not an actuator after all: undo, a collision
                 if self._gain is not None:
                     self._gain[active.joint] /= active.details.get("applied", 1.0)
-                for key in ("worse", "accommodated", "applied"):
+                for key in ("refuted", "accommodated", "applied"):
                     active.details.pop(key, None)
                 active.details["undone"] = True  # not tested for an actuator again
                 active.kind, active.magnitude = "collision", active.details["peak"]
