@@ -16,7 +16,8 @@ joint over a warm-up window (or is given thresholds) and then:
 - **classifies**: ``payload`` when r lies along the payload column φ_m (a grasp loads every joint
   as a mass at the payload frame does: it is never a collision), ``actuator`` when the residual
   stays on one joint for ``persist`` seconds and is proportional to that joint's own torque
-  (r_j ≈ (g − 1) u_j for an actuator delivering g times its command), ``collision`` otherwise;
+  (r_j ≈ (g − 1) u_j for an actuator delivering g times its command: the test is
+  :class:`~smc_pin.control.actuator_fit.ActuatorFit`'s), ``collision`` otherwise;
   ``sensor`` detections come from the measurement itself (see
   :class:`~smc_pin.control.ObserverController`);
 - **identifies** the external torque (the residual at its peak, N·m) or the actuator's gain g.
@@ -31,16 +32,11 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
+from smc_pin.control.actuator_fit import ACTUATOR_FIT, REFIT_STEP, ActuatorFit, refuted
 from smc_pin.dynamics.interface import Array
 
 DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
 DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
-#: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
-ACTUATOR_FIT = 0.9
-#: the gains an actuator fault can have: outside, the residual is something else
-ACTUATOR_GAINS = (0.1, 1.5)
-#: an actuator fault's joint carries this many times any other joint's share of its threshold
-DOMINANCE = 3.0
 #: kg the identified mass must have moved for a residual along the payload column to be a payload,
 #: PAYLOAD_CONFIRM s after its onset (at least when it clears)
 PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
@@ -52,17 +48,8 @@ ISOLATION = 0.05
 #: actuator fault again, over each ``persist`` window (the first test, ``persist`` after the
 #: onset, may have come before the faulty joint's own residual crossed)
 LASTING = 0.3
-#: s between refinements of an accommodated actuator's gain, and the largest correction
-REFIT, REFIT_STEP = 0.2, 1.25
-#: (g − 1) fitted on each half of the ``persist`` window agree to this share for an actuator
-HALVES_AGREE = 0.6
-#: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
-#: undoes it (the accommodation made it worse) ...
-WORSE = 1.5
-#: ... and so does one of the opposite sign, at least this share of the one before: the loss
-#: went away as the accommodation came in (a contact on a joint whose torque hardly varies, as
-#: gravity holds a shoulder, is (g − 1) u_j over a short window as a loss of gain is)
-FLIPPED = 0.6
+#: s between refinements of an accommodated actuator's gain
+REFIT = 0.2
 #: s after a detection clears during which a new crossing is the same fault's tail (or the
 #: identifier settling back after it): the detection re-opens instead of a new one
 REFRACTORY = 0.3
@@ -143,9 +130,8 @@ class FaultDetector:
         self.persist_samples = max(1, int(round(persist / period)))
         self.isolation_samples = max(1, int(round(ISOLATION / period)))
         self.lasting_samples = max(self.persist_samples + 1, int(round(LASTING / period)))
-        if not 0 < residual_lag <= 1:
-            raise ValueError(f"residual_lag must be in (0, 1], got {residual_lag}")
         self.residual_lag = float(residual_lag)
+        self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
         self.decoupled = bool(decoupled) and self.given is None
         self.reset()
 
@@ -168,13 +154,7 @@ class FaultDetector:
         self._reopened: tuple[float, float | None] | None = None
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
-        self._ru = np.zeros(self.n)  # Σ r_j u_j, Σ u_j², Σ r_j² while a detection lasts
-        self._uu = np.zeros(self.n)
-        self._rr = np.zeros(self.n)
-        self._half = (np.zeros(self.n), np.zeros(self.n))
-        self._half_peak = np.zeros(self.n)
-        self._win_peak = np.zeros(self.n)  # |r|'s peak over the actuator test's window
-        self._u_on = np.zeros(self.n)  # the torque lagged as r is, from the detection's onset
+        self._fit.reset()  # the actuator test's sums over its window
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
 
@@ -268,10 +248,9 @@ class FaultDetector:
     def _restart_fit(self) -> None:
         """The actuator fit starts anew (the sums, the peak, the lagged torque): a step of the
         gain, from the accommodation or the re-opening of its detection."""
-        self._run, self._ru = 0, np.zeros(self.n)
-        self._uu, self._rr = np.zeros(self.n), np.zeros(self.n)
+        self._run = 0
         self._peak = np.zeros(self.n)
-        self._u_on = np.zeros(self.n)
+        self._fit.restart()
 
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
@@ -308,13 +287,10 @@ class FaultDetector:
         self._reopened = None
         self._m_before = self._m_hat
         self._peak = np.abs(r).copy()
-        self._win_peak = self._peak.copy()
         self._run = 1
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
-        self._u_on = self.residual_lag * u
-        u_on = self._u_on
-        self._ru, self._uu, self._rr = r * u_on, u_on * u_on, r * r
+        self._fit.start(r, u)
         self._departing = 0
         return self.active
 
@@ -323,11 +299,7 @@ class FaultDetector:
     ) -> None:
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
-        # r of a gain fault starting now is (g − 1) u through the residual's lag: so is u_on
-        u = self._u_on = self._u_on + self.residual_lag * (u - self._u_on)
-        self._ru = self._ru + r * u
-        self._uu = self._uu + u * u
-        self._rr = self._rr + r * r
+        self._fit.add(r, u)
         if d.kind == "collision" and d.joint is not None:
             above = np.flatnonzero(ratio > 1.0)
             if not self._isolated and above.size:
@@ -335,8 +307,7 @@ class FaultDetector:
                 d.joint = int(above[-1])
                 d.joint_name = self.joint_names[d.joint]
                 self._isolated = True
-                self._ru, self._uu, self._rr = r * u, u * u, r * r
-                self._win_peak = np.abs(r).copy()
+                self._fit.rebase(r)
                 self._first = self._run + self.persist_samples - 1
             elif self._run <= self.isolation_samples:
                 if above.size and above[-1] > d.joint:
@@ -362,12 +333,12 @@ class FaultDetector:
     def _actuator_window(self, d: Detection, r: Array) -> None:
         """The actuator test of a collision detection: ``persist`` after r crossed, and again
         over each ``persist`` window once it has lasted ``LASTING``."""
-        np.maximum(self._win_peak, np.abs(r), out=self._win_peak)
+        fit = self._fit
+        fit.track_peak(r)
         run, p, first = self._run, self.persist_samples, self._first
         if first is not None and run <= first:
             if run == first - p + p // 2:
-                self._half = (self._ru.copy(), self._uu.copy())
-                self._half_peak = self._win_peak.copy()
+                fit.snapshot_half()
             if run == first:
                 self._classify_actuator(d, np.abs(r))
             return
@@ -376,15 +347,13 @@ class FaultDetector:
         w = (run - self.lasting_samples) % p  # samples into the window
         if w == 0:
             if run > self.lasting_samples:
-                self._classify_actuator(d, self._win_peak)
+                self._classify_actuator(d, fit.win_peak)
                 if d.kind != "collision":
                     return
             # a new window: the sums restart (the lagged torque runs on)
-            self._ru, self._uu, self._rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
-            self._win_peak = np.abs(r).copy()
+            fit.new_window(r)
         elif w == p // 2:
-            self._half = (self._ru.copy(), self._uu.copy())
-            self._half_peak = self._win_peak.copy()
+            fit.snapshot_half()
 
     def _close(self, t: float, d: Detection) -> None:
         d.end_t = t
@@ -431,59 +400,29 @@ class FaultDetector:
         if self._run < max(self.persist_samples, int(round(REFIT / self.period))):
             return None
         j = d.joint
-        uu, rr, ru = self._uu[j], self._rr[j], self._ru[j]
-        c_before = d.details.get("c", 0.0)
-        if uu > 0 and self._refuted(ru / uu, c_before):
+        c, explained = self._fit.share(j), self._fit.explained(j)
+        if c is not None and refuted(c, d.details.get("c", 0.0)):
             d.details["refuted"] = True  # not an actuator: a collision
             return None
         self._restart_fit()  # the accommodation changed the gain: a new step
-        if uu <= 0 or rr <= 0 or ru * ru / (uu * rr) < ACTUATOR_FIT:
+        if c is None or explained < ACTUATOR_FIT:
             return None
-        g = 1.0 + ru / uu
-        return float(min(max(g, 1.0 / REFIT_STEP), REFIT_STEP))
-
-    @staticmethod
-    def _refuted(c_after: float, c_before: float) -> bool:
-        """Whether the residual's share of the torque after an accommodation, ``c_after``,
-        refutes the actuator fault that had ``c_before`` (= g − 1): larger (``WORSE``), or of
-        the opposite sign and comparable (``FLIPPED``: what was missing came back by itself)."""
-        if abs(c_after) > WORSE * abs(c_before):
-            return True
-        return c_after * c_before < 0 and abs(c_after) >= FLIPPED * abs(c_before)
+        return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
-        """A detection that lasted ``persist`` is an actuator fault of joint j when j dominates
-        it (its residual the largest share of its threshold), |r_j| (``size``: now, or the
-        window's peak) is above its threshold, and r_j is (g − 1) u_j: the least-squares g
-        explains r_j to ``1 − ACTUATOR_FIT`` of its energy."""
+        """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
+        window's peak): an actuator fault of joint j delivering g times its command, the
+        detection re-classified and its fit restarted for the accommodation."""
         assert self.threshold is not None
-        ratio = size / self.threshold
-        # who dominates early: later the loop's own response spreads a fault over the arm
-        share = self._half_peak / self.threshold
-        j = int(np.argmax(share))
-        others = np.delete(share, j)
-        if others.size and share[j] < DOMINANCE * others.max():
-            return  # several joints loaded: a force on a link, not one actuator
-        if self._uu[j] <= 0 or self._rr[j] <= 0 or ratio[j] < 1.0:
+        found = self._fit.classify(self.threshold, size)
+        if found is None:
             return
-        explained = self._ru[j] ** 2 / (self._uu[j] * self._rr[j])  # the fit's R² (cos²)
-        g = 1.0 + self._ru[j] / self._uu[j]
-        if explained < ACTUATOR_FIT or not ACTUATOR_GAINS[0] <= g <= ACTUATOR_GAINS[1]:
-            return
-        # (g − 1) the same over both halves of the window: a loss of gain is there from its
-        # start, a contact's force grows from zero whatever the torque
-        ru1, uu1 = self._half[0][j], self._half[1][j]
-        ru2, uu2 = self._ru[j] - ru1, self._uu[j] - uu1
-        if uu1 <= 0 or uu2 <= 0:
-            return
-        c1, c2 = ru1 / uu1, ru2 / uu2
-        if c1 * c2 <= 0 or abs(c1 - c2) > HALVES_AGREE * max(abs(c1), abs(c2)):
-            return
+        j, g = found
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
         self._actuator = d
-        d.magnitude = float(g)
+        d.magnitude = g
         d.details["peak"] = float(self._peak[j])
-        d.details["c"] = float(g - 1.0)  # r_j / u_j before the accommodation
+        d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
         self._restart_fit()  # the accommodation changed the gain: a new step
 
     def _along(self, r: Array, phi_m: Array | None) -> bool:

@@ -73,10 +73,12 @@ class IdentificationPaths(Reactions):
         return r
 
     def _hold_estimate(self, t: float) -> None:
-        """While a collision detection lasts (``HOLD_MAX`` s at most), the fed estimate is
-        held, at its value ``HOLD_LOOKBACK`` s before the detection opened (what the identifier
-        has taken of the contact since its onset is not fed; a detection opened as a payload
-        change and found a collision later is held from before its opening too)."""
+        """While a collision detection lasts (``HOLD_MAX`` s at most, from its joint's residual
+        crossing), the fed estimate is held, at its value ``HOLD_LOOKBACK`` s before the
+        detection opened, or before now when that crossing came more than ``RESTORE_SPAN`` s
+        after the opening (what the identifier has taken of the contact since its onset is not
+        fed; a detection opened as a payload change and found a collision later is held from
+        before its opening too)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
         # from r's crossing (the restore reaches back before the opening): an actuator's loss

@@ -107,10 +107,12 @@ class ObserverController(LoopContract, IdentificationPaths):
             position) | ``compliant`` (gravity and payload compensation only) | ``stop`` (zero
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
         accommodate: compensate an actuator's identified gain (within the torque limits).
-        hold_on_collision: while a collision detection lasts, the estimate [m̂_p, d̂] the
-            controller, the observer and the residual use is held at its value 30 ms before
-            the detection (the identifier does not take a contact for a payload or a
-            disturbance, and the residual shows the contact whole).
+        hold_on_collision: while a collision detection lasts (from its joint's residual
+            crossing, 0.3 s at most), the estimate [m̂_p, d̂] the controller, the observer and
+            the residual use is held at its value 30 ms before the detection opened (before
+            now, when that crossing came more than 0.15 s after the opening): the identifier
+            does not take a contact for a payload or a disturbance, and the residual shows the
+            contact whole.
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
         measurement_check: frozen and jumping joint measurements, ridden through as
             non-finite ones (:class:`~smc_pin.control.measurement_check.MeasurementCheck`);

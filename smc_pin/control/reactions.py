@@ -101,7 +101,9 @@ class Reactions(LoopState):
         it is classified (its gain divides the joint's command)."""
         detector = self.detector
         assert detector is not None and self.residual is not None
-        w = self._decoupler.step(q, r, m_hat) if self._decoupler is not None else None
+        # w while its floor is learnt, and after only when its thresholds came out
+        wanted = not detector.armed or detector.threshold_decoupled is not None
+        w = self._decoupler.step(q, r, m_hat) if self._decoupler is not None and wanted else None
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()

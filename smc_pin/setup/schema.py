@@ -413,10 +413,12 @@ class DetectionConfig(_Section):
     """|cos| between the residual and the payload column above which it is a payload change."""
     reaction: ReactionConfig = Field(default_factory=ReactionConfig)
     hold_on_collision: bool = True
-    """While a collision detection lasts, hold the estimate [m̂_p, d̂] the controller, the
-    observer and the residual use at its value 30 ms before the detection: the identifier does
-    not take the contact for a payload or a disturbance (which spread it over every joint and
-    fooled the isolation), and the residual shows it whole."""
+    """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),
+    hold the estimate [m̂_p, d̂] the controller, the observer and the residual use at its value
+    30 ms before the detection opened (before now, when that crossing came more than 0.15 s
+    after the opening): the identifier does not take the contact for a payload or a
+    disturbance (which spread it over every joint and fooled the isolation), and the residual
+    shows it whole."""
     accommodate: bool = True
     """Compensate an actuator's identified gain, within the torque limits."""
     max_bad_samples: int = Field(10, ge=0, le=100000)
