@@ -14,8 +14,10 @@ from smc_pin.control.controller import (
     TanhSMC,
     saturate,
 )
+from smc_pin.control.actuator_fit import ActuatorFit
+from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
-from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
+from smc_pin.control.momentum import DecoupledResidual, MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.control.slotine_li import SlotineLi
@@ -23,13 +25,18 @@ from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference, Veloc
 
 __all__ = [
     "CONTROLLERS",
+    "DETECTION_KINDS",
     "IDENTIFIERS",
     "VELOCITY_SOURCES",
+    "ActuatorFit",
     "AdaptiveSmoothSMC",
     "ComputedTorque",
     "ConstantGainSMC",
     "Controller",
+    "DecoupledResidual",
+    "Detection",
     "EstimateFilter",
+    "FaultDetector",
     "FilteredDifference",
     "Identifier",
     "MomentumIdentifier",
