@@ -4,6 +4,7 @@ Each family has one abstract base and one registry (:mod:`smc_pin.control.base`)
 package registers every controller and identifier it ships.
 """
 
+from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
 from smc_pin.control.controller import (
     AdaptiveSmoothSMC,
@@ -14,7 +15,6 @@ from smc_pin.control.controller import (
     TanhSMC,
     saturate,
 )
-from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
 from smc_pin.control.momentum import DecoupledResidual, MomentumIdentifier, MomentumResidual
