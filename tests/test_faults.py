@@ -10,6 +10,7 @@ import pytest
 
 from smc_pin import ConfigError, load_robot
 from smc_pin.apps.run import run
+from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.detection import FaultDetector
 from smc_pin.control.momentum import DecoupledResidual
 from smc_pin.setup.build import load_setup
@@ -194,6 +195,26 @@ def test_a_contact_after_a_payload_change_is_its_own_detection():
     assert 2.25 < contact.t < 2.27 and contact.joint_name == "j3"
 
 
+def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():
+    """r_j = (g − 1) u_j over 30 ms is a loss of gain when u_j varies over the window; when it
+    hardly does, a constant force explains r_j as well and the test declines."""
+
+    def classify(u):
+        fit = ActuatorFit(1, 1.0)
+        r = -0.1 * u + 0.01 * np.random.default_rng(4).standard_normal(len(u))
+        fit.start(r[:1], u[:1])
+        for k in range(1, len(u)):
+            fit.add(r[k : k + 1], u[k : k + 1])
+            if k == len(u) // 2 - 1:
+                fit.snapshot_half()
+        return fit.classify(np.array([1.0]), np.abs(r[-1:]))
+
+    t = np.arange(30) * 1e-3
+    found = classify(60.0 + 20.0 * np.sin(100.0 * t))
+    assert found is not None and found[0] == 0 and found[1] == pytest.approx(0.9, abs=0.01)
+    assert classify(60.0 + 0.5 * np.sin(100.0 * t)) is None
+
+
 def _accommodated(c_after):
     """A detector that classified joint 0's residual r_0 = −0.1 u_0 (g = 0.9) as an actuator
     fault, then saw r_0 = c_after u_0 for 0.25 s (as after the accommodation): what
@@ -263,6 +284,27 @@ def test_an_accommodation_undone_stays_undone():
     gains = setup.controller.actuator_gains
     assert gains is None or np.all((gains >= 0.1) & (gains <= 1.0))
     assert not s["diverged"]
+
+
+@pytest.mark.slow  # a 4.5 s UR5 run
+def test_a_contact_on_the_shoulder_is_not_left_an_actuator_fault():
+    """A 15 N, 80 ms contact on the forearm loads the shoulder, whose torque gravity holds
+    nearly constant: over 30 ms its residual fits (g − 1) u as well as a constant. It was
+    classified an actuator fault, accommodated, refined back to a gain of 1.0 and left so (the
+    contact unmatched, a false alarm); the detection is the collision, every gain 1."""
+    contact = {"kind": "collision", "t": 3.9192, "duration": 0.0793, "frame": "forearm_link",
+               "force": [-12.466, 8.334, 3.452], "point": [-0.0337, -0.0264, 0.0289]}  # fmt: skip
+    setup = load_setup(REPO / "configs" / "ur5.yaml", [
+        "sim.duration=4.5", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3062",
+        f"plant.faults=[{json.dumps(contact)}]",
+    ])  # fmt: skip
+    _, s = run(setup)
+    (event,) = s["faults"]["events"]
+    assert event["detected_kind"] == "collision", s["faults"]["detections"]
+    assert event["detected_joint"] == "shoulder_lift_joint" and event["delay"] < 0.03
+    assert s["faults"]["false_alarms"] == 0
+    gains = setup.controller.actuator_gains
+    assert gains is None or np.all(gains == 1.0)
 
 
 @pytest.mark.slow  # a full 10 s UR5 run

@@ -26,6 +26,10 @@ ACTUATOR_GAINS = (0.1, 1.5)
 DOMINANCE = 3.0
 #: (g − 1) fitted on each half of the window agree to this share for an actuator
 HALVES_AGREE = 0.6
+#: the gain leaves at most this share of the residual energy a constant leaves: over a window
+#: this short a contact's force is nearly constant, and on a joint whose torque hardly varies
+#: (gravity holding a shoulder) (g − 1) u_j is nearly constant too; the data must prefer the gain
+EVIDENCE = 3.0
 #: the largest correction of an accommodated gain at one refinement
 REFIT_STEP = 1.25
 #: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
@@ -53,7 +57,8 @@ class ActuatorFit:
         n: the number of joints.
         lag: the residual's first-order factor per sample (1 − e^{−K_O T}): ū follows u so.
 
-    State: ``ru``, ``uu``, ``rr`` (Σ r ū, Σ ū², Σ r² per joint), ``u_on`` (ū), ``win_peak``
+    State: ``ru``, ``uu``, ``rr``, ``r_sum`` (Σ r ū, Σ ū², Σ r², Σ r per joint) over ``count``
+    samples, ``u_on`` (ū), ``win_peak``
     (|r|'s peak over the window), and the first half's ``half`` (Σ r ū, Σ ū²) and
     ``half_peak``, taken by :meth:`snapshot_half`.
     """
@@ -67,6 +72,7 @@ class ActuatorFit:
     def reset(self) -> None:
         zeros = np.zeros(self.n)
         self.ru, self.uu, self.rr = zeros.copy(), zeros.copy(), zeros.copy()
+        self.r_sum, self.count = zeros.copy(), 0
         self.u_on = zeros.copy()
         self.half = (zeros.copy(), zeros.copy())
         self.half_peak = zeros.copy()
@@ -76,6 +82,7 @@ class ActuatorFit:
         """A detection opens on the residual ``r``, under the torque ``u``."""
         u_on = self.u_on = self.lag * u
         self.ru, self.uu, self.rr = r * u_on, u_on * u_on, r * r
+        self.r_sum, self.count = r.copy(), 1
         self.win_peak = np.abs(r)
 
     def add(self, r: Array, u: Array) -> None:
@@ -84,6 +91,8 @@ class ActuatorFit:
         self.ru = self.ru + r * u_on
         self.uu = self.uu + u_on * u_on
         self.rr = self.rr + r * r
+        self.r_sum = self.r_sum + r
+        self.count += 1
 
     def track_peak(self, r: Array) -> None:
         """|r|'s peak over the window, with this sample."""
@@ -93,16 +102,19 @@ class ActuatorFit:
         """The sums from this sample on (r crossed now), ū running on."""
         u_on = self.u_on
         self.ru, self.uu, self.rr = r * u_on, u_on * u_on, r * r
+        self.r_sum, self.count = r.copy(), 1
         self.win_peak = np.abs(r)
 
     def new_window(self, r: Array) -> None:
         """A new window: the sums restart at zero, ū runs on."""
         self.ru, self.uu, self.rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        self.r_sum, self.count = np.zeros(self.n), 0
         self.win_peak = np.abs(r)
 
     def restart(self) -> None:
         """The sums and ū start anew: the gain stepped (an accommodation or its refinement)."""
         self.ru, self.uu, self.rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        self.r_sum, self.count = np.zeros(self.n), 0
         self.u_on = np.zeros(self.n)
 
     def snapshot_half(self) -> None:
@@ -120,12 +132,19 @@ class ActuatorFit:
             return 0.0
         return float(self.ru[j] ** 2 / (self.uu[j] * self.rr[j]))
 
+    def constant_explained(self, j: int) -> float:
+        """The R² of a constant fitted to r_j over the window (a force that does not vary)."""
+        if self.count == 0 or self.rr[j] <= 0:
+            return 0.0
+        return float(self.r_sum[j] ** 2 / (self.count * self.rr[j]))
+
     def classify(self, threshold: Array, size: Array) -> tuple[int, float] | None:
         """(j, g) when the window is joint j's actuator delivering g times its command: j
         dominates (its first half's peak the largest share of its threshold, ``DOMINANCE``
         times any other's), |r_j| (``size``: now, or the window's peak) is above its threshold,
-        the fit explains ``ACTUATOR_FIT`` of r_j's energy with g within ``ACTUATOR_GAINS``, and
-        both halves' (g − 1) agree to ``HALVES_AGREE``; None otherwise."""
+        the fit explains ``ACTUATOR_FIT`` of r_j's energy with g within ``ACTUATOR_GAINS`` and
+        leaves ``EVIDENCE`` times less of it than a constant does, and both halves' (g − 1)
+        agree to ``HALVES_AGREE``; None otherwise."""
         # who dominates early: later the loop's own response spreads a fault over the arm
         share = self.half_peak / threshold
         j = int(np.argmax(share))
@@ -135,8 +154,11 @@ class ActuatorFit:
         if self.uu[j] <= 0 or self.rr[j] <= 0 or size[j] < threshold[j]:
             return None
         g = 1.0 + self.ru[j] / self.uu[j]
-        if self.explained(j) < ACTUATOR_FIT or not ACTUATOR_GAINS[0] <= g <= ACTUATOR_GAINS[1]:
+        explained = self.explained(j)
+        if explained < ACTUATOR_FIT or not ACTUATOR_GAINS[0] <= g <= ACTUATOR_GAINS[1]:
             return None
+        if 1.0 - self.constant_explained(j) < EVIDENCE * (1.0 - explained):
+            return None  # a constant force explains it about as well
         ru1, uu1 = self.half[0][j], self.half[1][j]
         ru2, uu2 = self.ru[j] - ru1, self.uu[j] - uu1
         if uu1 <= 0 or uu2 <= 0:

@@ -130,6 +130,7 @@ class FaultDetector:
         self.persist_samples = max(1, int(round(persist / period)))
         self.isolation_samples = max(1, int(round(ISOLATION / period)))
         self.lasting_samples = max(self.persist_samples + 1, int(round(LASTING / period)))
+        self.refit_samples = max(self.persist_samples, int(round(REFIT / period)))
         self.residual_lag = float(residual_lag)
         self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
         self.decoupled = bool(decoupled) and self.given is None
@@ -397,7 +398,7 @@ class FaultDetector:
         d = self.active
         if d is None or d.kind != "actuator" or d.joint is None:
             return None
-        if self._run < max(self.persist_samples, int(round(REFIT / self.period))):
+        if self._run < self.refit_samples:
             return None
         j = d.joint
         c, explained = self._fit.share(j), self._fit.explained(j)

@@ -128,12 +128,7 @@ class Reactions(LoopState):
         else:  # refined while the residual says part of the loss is still there
             refit = detector.actuator_refit()
             if active.details.get("refuted"):  # not an actuator after all: undo, a collision
-                if self._gain is not None:
-                    self._gain[active.joint] /= active.details.get("applied", 1.0)
-                for key in ("refuted", "accommodated", "applied"):
-                    active.details.pop(key, None)
-                active.details["undone"] = True  # not tested for an actuator again
-                active.kind, active.magnitude = "collision", active.details["peak"]
+                self._undo_accommodation(active)
                 return
             if refit is None:
                 return
@@ -146,3 +141,16 @@ class Reactions(LoopState):
             applied = active.details.get("applied", 1.0) * gain[active.joint] / before
             active.details["applied"] = applied
             active.magnitude = float(gain[active.joint])  # the actuator's gain, identified
+            if gain[active.joint] >= 1.0:  # refined back to its full gain: there was no loss
+                self._undo_accommodation(active)
+
+    def _undo_accommodation(self, active: Detection) -> None:
+        """An actuator fault refuted: its gain restored, the detection a collision (its peak
+        residual), never tested for an actuator again."""
+        assert active.joint is not None
+        if self._gain is not None:
+            self._gain[active.joint] /= active.details.get("applied", 1.0)
+        for key in ("refuted", "accommodated", "applied"):
+            active.details.pop(key, None)
+        active.details["undone"] = True
+        active.kind, active.magnitude = "collision", active.details["peak"]
