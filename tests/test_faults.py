@@ -307,6 +307,26 @@ def test_a_contact_on_the_shoulder_is_not_left_an_actuator_fault():
     assert gains is None or np.all(gains == 1.0)
 
 
+@pytest.mark.slow  # a 7.3 s UR5 run
+def test_a_contact_just_after_a_grasp_leaves_the_grasp_a_payload():
+    """A payload step of 0.8 kg at 6.5 s, then 0.2 s later a 32 N contact on the wrist whose
+    detection clears and re-opens as its force falls. The estimate is held across those
+    re-openings (it was released in between, took the contact in, and the grasp read 0.03 kg:
+    a false collision at 6.51 s); the grasp is a payload change of about 0.7 kg."""
+    contact = {"kind": "collision", "t": 6.7159, "duration": 0.1158, "frame": "wrist_2_link",
+               "force": [-19.315, 0.825, 25.021], "point": [0.0223, -0.0477, 0.008]}  # fmt: skip
+    setup = load_setup(REPO / "configs" / "ur5.yaml", [
+        "sim.duration=7.3", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3040",
+        "plant.payload_mass=2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)",
+        f"plant.faults=[{json.dumps(contact)}]",
+    ])  # fmt: skip
+    _, s = run(setup)
+    found = s["faults"]["detections"]
+    assert [d["kind"] for d in found] == ["payload", "collision"], found
+    assert 6.5 < found[0]["t"] < 6.52 and found[0]["magnitude"] == pytest.approx(0.7, abs=0.15)
+    assert s["faults"]["events"][0]["delay"] < 0.03 and s["faults"]["false_alarms"] == 0
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_the_shipped_fault_config_detects_each_fault():
     setup = load_setup(UR5_FAULTS)

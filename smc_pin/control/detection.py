@@ -147,6 +147,7 @@ class FaultDetector:
         self._first: int | None = None  # see _open
         self.active: Detection | None = None
         self._quiet_until = -math.inf
+        self._now = -math.inf
         self._m_hat = self._m_before = 0.0
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
@@ -176,7 +177,7 @@ class FaultDetector:
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
         downward force near the tool): a collision."""
-        self._m_hat = m_hat
+        self._m_hat, self._now = m_hat, t
         threshold = self.threshold
         if threshold is None:
             start, end = self.warmup
@@ -324,6 +325,16 @@ class FaultDetector:
             self._actuator_window(d, r)
         if np.all(crossed < self.hysteresis):
             self._close(t, d)
+
+    @property
+    def settling(self) -> bool:
+        """Whether a collision detection cleared less than ``REFRACTORY`` s ago (a crossing now
+        would be its tail, re-opening it)."""
+        last = self._last
+        return (
+            self.active is None and last is not None and last.kind == "collision"
+            and self._now < self._quiet_until
+        )  # fmt: skip
 
     @property
     def isolated(self) -> bool:

@@ -78,12 +78,16 @@ class IdentificationPaths(Reactions):
         detection opened, or before now when that crossing came more than ``RESTORE_SPAN`` s
         after the opening (what the identifier has taken of the contact since its onset is not
         fed; a detection opened as a payload change and found a collision later is held from
-        before its opening too)."""
+        before its opening too). The hold spans the detection's refractory: a contact's tail
+        that clears and re-opens it is one hold, not a release in between (the estimate fed
+        meanwhile would take the contact in, and be restored later)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
         # from r's crossing (the restore reaches back before the opening): an actuator's loss
         # opened by the decoupled residual is classified when r crosses, and is not held
         held = active is not None and active.kind == "collision" and self.detector.isolated
+        if self._held and self.detector.settling:
+            held = True  # through the refractory: the contact's tail may re-open the detection
         if held and not self._held:
             assert active is not None
             if self._held_until >= 0:  # held for HOLD_MAX already: the identifier takes it
