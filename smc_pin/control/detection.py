@@ -180,17 +180,7 @@ class FaultDetector:
         self._m_hat, self._now = m_hat, t
         threshold = self.threshold
         if threshold is None:
-            start, end = self.warmup
-            if t >= start:
-                np.maximum(self._floor, np.abs(r), out=self._floor)
-                if w is not None and self.decoupled:
-                    np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
-            if t >= end:
-                self.threshold = np.maximum(self.factor * self._floor, self.min_threshold)
-                if self.decoupled and self._floor_w.any():
-                    self.threshold_decoupled = np.maximum(
-                        self.factor * self._floor_w, self.min_threshold
-                    )
+            self._learn(t, r, w)
             return None
         ratio = np.abs(r) / threshold
         th_w = self.threshold_decoupled
@@ -202,36 +192,66 @@ class FaultDetector:
         active = self.active
         if active is not None:
             if active.kind == "payload" and self._departs(r, phi_m, ratio):
-                if t - active.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
-                    self._close(t, active)
-                    return self._open(t, r, u, ratio, phi_m)
-                if self._reopened is not None:
-                    # re-opened along the payload column after it had cleared, and off it now:
-                    # the payload change had ended, a collision started at the re-opening
-                    t_re, active.end_t = self._reopened
-                    self.active = None
-                    return self._open(t_re, r, u, ratio, phi_m)
-                over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
-                j = int(over[-1]) if over.size else int(np.argmax(ratio))
-                active.kind, active.joint, active.joint_name = "collision", j, self.joint_names[j]
+                return self._departed(t, r, u, (ratio, crossed), phi_m, active)
             self._continue(t, r, u, ratio, crossed, active)
             return None
         if not (crossed > 1.0).any() or t < self._hold_until:
             return None
-        last = self._last
-        if (
-            last is not None and t < self._quiet_until and last.kind != "sensor"
-            and (last.kind != "payload" or self._along(r, phi_m))
-        ):  # fmt: skip
-            # the same fault's tail crossing again: one detection (off the payload column
-            # after a payload change, the crossing is something new)
-            self._reopened = (t, last.end_t) if last.kind == "payload" else None
-            last.end_t = None
-            self.active = last
-            return None
-        if self._residue(ratio, crossed):
+        if self._reopens(t, r, phi_m) or self._residue(ratio, crossed):
             return None
         return self._open(t, r, u, ratio, phi_m)
+
+    def _learn(self, t: float, r: Array, w: Array | None) -> None:
+        """The warm-up: the floors of r (and w) per joint, the thresholds set at its end."""
+        start, end = self.warmup
+        if t >= start:
+            np.maximum(self._floor, np.abs(r), out=self._floor)
+            if w is not None and self.decoupled:
+                np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
+        if t >= end:
+            self.threshold = np.maximum(self.factor * self._floor, self.min_threshold)
+            if self.decoupled and self._floor_w.any():
+                self.threshold_decoupled = np.maximum(
+                    self.factor * self._floor_w, self.min_threshold
+                )
+
+    def _departed(
+        self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
+        d: Detection,
+    ) -> Detection | None:  # fmt: skip
+        """The residual left the payload column while a payload detection lasts: a new
+        detection (returned) on a settled payload change, or after one that re-opened (the
+        collision dates from the re-opening); else the same event, a collision. ``shares``:
+        |r| and the larger of |r| and |w| over their thresholds."""
+        ratio, crossed = shares
+        if t - d.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
+            self._close(t, d)
+            return self._open(t, r, u, ratio, phi_m)
+        if self._reopened is not None:
+            # re-opened along the payload column after it had cleared, and off it now: the
+            # payload change had ended, a collision started at the re-opening
+            t_re, d.end_t = self._reopened
+            self.active = None
+            return self._open(t_re, r, u, ratio, phi_m)
+        over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
+        j = int(over[-1]) if over.size else int(np.argmax(ratio))
+        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        self._continue(t, r, u, ratio, crossed, d)
+        return None
+
+    def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
+        """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
+        the detection re-opens (not a sensor's; off the payload column after a payload
+        change, the crossing is something new)."""
+        last = self._last
+        if last is None or t >= self._quiet_until or last.kind == "sensor":
+            return False
+        if last.kind == "payload" and not self._along(r, phi_m):
+            return False
+        self._reopened = (t, last.end_t) if last.kind == "payload" else None
+        last.end_t = None
+        self.active = last
+        return True
 
     def _residue(self, ratio: Array, crossed: Array) -> bool:
         """Only w crossed, on the joint of an actuator fault already accommodated: what its
