@@ -327,6 +327,28 @@ def test_a_contact_just_after_a_grasp_leaves_the_grasp_a_payload():
     assert s["faults"]["events"][0]["delay"] < 0.03 and s["faults"]["false_alarms"] == 0
 
 
+@pytest.mark.slow  # an 8 s Panda run
+def test_an_accommodation_that_makes_its_joint_ring_is_undone():
+    """A 34 N, 68 ms contact on the flange is taken for joint 6 delivering 31% of its torque.
+    Accommodated, the healthy joint is driven 3.3 times too hard and rings (the residual
+    compensation's loop through it has gain 2.3): its residual grows and no gain explains it.
+    Undone at the first refinement, 0.2 s later (it once rang for 2 s, 0.18 rad off, until the
+    residual's share happened to refute it); the arm tracks again."""
+    contact = {"kind": "collision", "t": 6.1984, "duration": 0.0676, "frame": "panda_link8",
+               "force": [-32.951, -9.325, 4.618], "point": [0.0014, 0.0093, 0.0442]}  # fmt: skip
+    setup = load_setup(REPO / "configs" / "panda.yaml", [
+        "sim.duration=8", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3094",
+        "plant.payload_mass=1 + 0.3*exp(-0.5*t) + 0.8*step(t - 6.5)",
+        f"plant.faults=[{json.dumps(contact)}]",
+    ])  # fmt: skip
+    result, s = run(setup)
+    (d,) = [x for x in s["faults"]["detections"] if x["kind"] != "payload"]
+    assert d["kind"] == "collision" and 6.2 < d["t"] < 6.23 and d["end_t"] < 7.0
+    t, log = result.log["t"], result.log
+    assert np.abs(log["q"] - log["q_ref"])[t > 7.0].max() < 0.01  # rad
+    assert np.all(np.asarray(setup.controller.actuator_gains) == 1.0)
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_the_shipped_fault_config_detects_each_fault():
     setup = load_setup(UR5_FAULTS)

@@ -14,6 +14,8 @@ to test.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from smc_pin.dynamics.interface import Array
@@ -39,6 +41,10 @@ WORSE = 1.5
 #: went away as the accommodation came in (a contact on a joint whose torque hardly varies, as
 #: gravity holds a shoulder, is (g − 1) u_j over a short window as a loss of gain is)
 FLIPPED = 0.6
+#: ... and so does a residual larger than before the accommodation of which a gain explains
+#: less than this share: the joint rings (an accommodation ĝ of a healthy actuator drives it
+#: 1/ĝ times too hard, and the residual compensation's loop through it has gain (1 − ĝ)/ĝ)
+RINGING_FIT = 0.5
 
 
 def refuted(c_after: float, c_before: float) -> bool:
@@ -48,6 +54,13 @@ def refuted(c_after: float, c_before: float) -> bool:
     if abs(c_after) > WORSE * abs(c_before):
         return True
     return c_after * c_before < 0 and abs(c_after) >= FLIPPED * abs(c_before)
+
+
+def rings(rms_after: float, rms_before: float, explained: float) -> bool:
+    """Whether the joint's residual after an accommodation (RMS ``rms_after``, a gain's fit
+    explaining ``explained`` of it) refutes the fault whose residual was ``rms_before``: it
+    grew, and is no gain's (``RINGING_FIT``)."""
+    return rms_after > rms_before and explained < RINGING_FIT
 
 
 class ActuatorFit:
@@ -125,6 +138,10 @@ class ActuatorFit:
     def share(self, j: int) -> float | None:
         """r_j / ū_j by least squares over the window (None without torque)."""
         return float(self.ru[j] / self.uu[j]) if self.uu[j] > 0 else None
+
+    def rms(self, j: int) -> float:
+        """r_j's root mean square over the window (0 before any sample)."""
+        return math.sqrt(self.rr[j] / self.count) if self.count else 0.0
 
     def explained(self, j: int) -> float:
         """The fit's R² (cos² between r_j and ū_j) on joint ``j``; 0 without signal."""

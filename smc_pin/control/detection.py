@@ -32,7 +32,7 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
-from smc_pin.control.actuator_fit import ACTUATOR_FIT, REFIT_STEP, ActuatorFit, refuted
+from smc_pin.control.actuator_fit import ACTUATOR_FIT, REFIT_STEP, ActuatorFit, refuted, rings
 from smc_pin.dynamics.interface import Array
 
 DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
@@ -424,7 +424,8 @@ class FaultDetector:
         for the controller to fold into its accommodation; None in between, or when the window
         is not explained by a gain (R² below ``ACTUATOR_FIT``) or asks for more than a
         ``REFIT_STEP`` correction (the loop's own transient after the accommodation). When the
-        window refutes the fault (:meth:`_refuted`), ``details["refuted"]`` is set: the
+        window refutes the fault (:func:`~smc_pin.control.actuator_fit.refuted`, or the joint
+        rings: :func:`~smc_pin.control.actuator_fit.rings`), ``details["refuted"]`` is set: the
         controller undoes the accommodation and the detection is a collision."""
         d = self.active
         if d is None or d.kind != "actuator" or d.joint is None:
@@ -433,7 +434,9 @@ class FaultDetector:
             return None
         j = d.joint
         c, explained = self._fit.share(j), self._fit.explained(j)
-        if c is not None and refuted(c, d.details.get("c", 0.0)):
+        if (c is not None and refuted(c, d.details.get("c", 0.0))) or rings(
+            self._fit.rms(j), d.details.get("rms", math.inf), explained
+        ):
             d.details["refuted"] = True  # not an actuator: a collision
             return None
         self._restart_fit()  # the accommodation changed the gain: a new step
@@ -455,6 +458,7 @@ class FaultDetector:
         d.magnitude = g
         d.details["peak"] = float(self._peak[j])
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
+        d.details["rms"] = self._fit.rms(j)  # the residual's size before it
         self._restart_fit()  # the accommodation changed the gain: a new step
 
     def _along(self, r: Array, phi_m: Array | None) -> bool:
