@@ -5,11 +5,11 @@ residual's first-order lag (the momentum residual of De Luca 2006 integrates the
 misses). :class:`ActuatorFit` sums Σ r_j ū_j, Σ ū_j², Σ r_j² per joint over a window, ū the torque
 lagged as r is from the detection's onset, and tells from them whether one joint's residual is a
 gain: it dominates the others, the least-squares g explains it to ``ACTUATOR_FIT`` of its energy,
-g is a plausible gain, and (g − 1) is the same over both halves of the window (a loss of gain is
-there from its start; a contact's force grows from zero whatever the torque). After the
-controller has compensated the identified gain, the same sums refine it, or refute the fault
-(:func:`refuted`). :class:`~smc_pin.control.detection.FaultDetector` owns one and decides when
-to test.
+g is a plausible gain, g explains it ``EVIDENCE`` times better than a constant force does, and
+(g − 1) is the same over both halves of the window (a loss of gain is there from its start; a
+contact's force grows from zero whatever the torque). After the controller has compensated the
+identified gain, the same sums refine it, or refute the fault (:func:`refuted`, :func:`rings`).
+:class:`~smc_pin.control.detection.FaultDetector` owns one and decides when to test.
 """
 
 from __future__ import annotations
