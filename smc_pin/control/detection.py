@@ -102,6 +102,10 @@ class FaultDetector:
             lagged (g − 1) u).
         decoupled: also detect on the decoupled residual w passed to :meth:`step` (its
             thresholds learnt over the warm-up as r's are; not with given thresholds).
+        disturbance_input: B_d (n × k), the identifier's disturbance columns: a crossing just
+            after a payload change that lies in the span of the payload column and B_d is the
+            identifier re-converging (one detection), else a new fault. None: the payload
+            column alone.
     """
 
     def __init__(
@@ -109,7 +113,7 @@ class FaultDetector:
         threshold: float | Sequence[float] | None = None, warmup: tuple[float, float] = (0.5, 1.5),
         factor: float = 4.0, min_threshold: float = 0.05, hysteresis: float = 0.5,
         persist: float = 0.03, alignment: float = 0.9, residual_lag: float = 1.0,
-        decoupled: bool = True,
+        decoupled: bool = True, disturbance_input: Array | None = None,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -134,6 +138,10 @@ class FaultDetector:
         self.residual_lag = float(residual_lag)
         self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
         self.decoupled = bool(decoupled) and self.given is None
+        self._b_d = (
+            np.zeros((n, 0)) if disturbance_input is None
+            else np.asarray(disturbance_input, dtype=np.float64).reshape(n, -1)
+        )  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -241,12 +249,12 @@ class FaultDetector:
 
     def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
         """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
-        the detection re-opens (not a sensor's; off the payload column after a payload
-        change, the crossing is something new)."""
+        the detection re-opens (not a sensor's; after a payload change, a crossing the
+        identifier's columns do not explain is something new)."""
         last = self._last
         if last is None or t >= self._quiet_until or last.kind == "sensor":
             return False
-        if last.kind == "payload" and not self._along(r, phi_m):
+        if last.kind == "payload" and not self._explained(r, phi_m):
             return False
         self._reopened = (t, last.end_t) if last.kind == "payload" else None
         last.end_t = None
@@ -460,6 +468,17 @@ class FaultDetector:
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
         d.details["rms"] = self._fit.rms(j)  # the residual's size before it
         self._restart_fit()  # the accommodation changed the gain: a new step
+
+    def _explained(self, r: Array, phi_m: Array | None) -> bool:
+        """Whether r lies in the span of the payload column and B_d (the share of its norm
+        there at least ``alignment``): what m̂_p and d̂ re-converging leave. On an arm with as
+        many joints as columns everything does."""
+        if phi_m is None:
+            return False
+        columns = np.column_stack([phi_m, self._b_d])
+        coef = np.linalg.lstsq(columns, r, rcond=None)[0]
+        norm = float(np.linalg.norm(r))
+        return norm > 0 and float(np.linalg.norm(columns @ coef)) >= self.alignment * norm
 
     def _along(self, r: Array, phi_m: Array | None) -> bool:
         if phi_m is None:

@@ -257,7 +257,9 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
     ]
 
 
-def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
+def build_detector(
+    cfg: Config, model: DynamicsModel, b_d: Array | None = None
+) -> FaultDetector | None:
     """The fault detector on the momentum residual (``detection``), None when off."""
     dc = cfg.detection
     if not dc.enabled:
@@ -268,7 +270,7 @@ def build_detector(cfg: Config, model: DynamicsModel) -> FaultDetector | None:
             joint_names=model.joint_names, period=cfg.sim.control_dt,
             threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
             min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
-            alignment=dc.alignment, decoupled=dc.decoupled,
+            alignment=dc.alignment, decoupled=dc.decoupled, disturbance_input=b_d,
             residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
         ),
     )  # fmt: skip
@@ -336,7 +338,8 @@ def build_observer_controller(
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
             observer_start=start, p0=parts.p0, residual=residual,
             compensate_residual=cfg.controller.residual_compensation,
-            detector=build_detector(cfg, model), reactions=cfg.detection.reaction.model_dump(),
+            detector=build_detector(cfg, model, parts.b_d),
+            reactions=cfg.detection.reaction.model_dump(),
             accommodate=cfg.detection.accommodate,
             hold_on_collision=cfg.detection.hold_on_collision,
             max_bad_samples=cfg.detection.max_bad_samples,
