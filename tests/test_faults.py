@@ -286,6 +286,18 @@ def test_an_accommodation_undone_stays_undone():
     assert not s["diverged"]
 
 
+def _noisy_contact_run(config, seed, duration, contact, payload_mass=None):
+    """A Monte Carlo draw of scripts/fault_monte_carlo.py replayed: ``configs/<config>.yaml``
+    with detection, 1e-5 rad encoder noise (``seed``), the contact and, when given, m_p(t)."""
+    overrides = [f"sim.duration={duration}", "detection.enabled=true", "sensor.noise_std=1e-5",
+                 f"sensor.seed={seed}", f"plant.faults=[{json.dumps(contact)}]"]  # fmt: skip
+    if payload_mass is not None:
+        overrides.append(f"plant.payload_mass={payload_mass}")
+    setup = load_setup(REPO / "configs" / f"{config}.yaml", overrides)
+    result, s = run(setup)
+    return setup, result, s
+
+
 @pytest.mark.slow  # a 4.5 s UR5 run
 def test_a_contact_on_the_shoulder_is_not_left_an_actuator_fault():
     """A 15 N, 80 ms contact on the forearm loads the shoulder, whose torque gravity holds
@@ -294,11 +306,7 @@ def test_a_contact_on_the_shoulder_is_not_left_an_actuator_fault():
     contact unmatched, a false alarm); the detection is the collision, every gain 1."""
     contact = {"kind": "collision", "t": 3.9192, "duration": 0.0793, "frame": "forearm_link",
                "force": [-12.466, 8.334, 3.452], "point": [-0.0337, -0.0264, 0.0289]}  # fmt: skip
-    setup = load_setup(REPO / "configs" / "ur5.yaml", [
-        "sim.duration=4.5", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3062",
-        f"plant.faults=[{json.dumps(contact)}]",
-    ])  # fmt: skip
-    _, s = run(setup)
+    setup, _, s = _noisy_contact_run("ur5", 3062, 4.5, contact)
     (event,) = s["faults"]["events"]
     assert event["detected_kind"] == "collision", s["faults"]["detections"]
     assert event["detected_joint"] == "shoulder_lift_joint" and event["delay"] < 0.03
@@ -315,12 +323,8 @@ def test_a_contact_just_after_a_grasp_leaves_the_grasp_a_payload():
     a false collision at 6.51 s); the grasp is a payload change of about 0.7 kg."""
     contact = {"kind": "collision", "t": 6.7159, "duration": 0.1158, "frame": "wrist_2_link",
                "force": [-19.315, 0.825, 25.021], "point": [0.0223, -0.0477, 0.008]}  # fmt: skip
-    setup = load_setup(REPO / "configs" / "ur5.yaml", [
-        "sim.duration=7.3", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3040",
-        "plant.payload_mass=2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)",
-        f"plant.faults=[{json.dumps(contact)}]",
-    ])  # fmt: skip
-    _, s = run(setup)
+    grasp = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
+    _, _, s = _noisy_contact_run("ur5", 3040, 7.3, contact, grasp)
     found = s["faults"]["detections"]
     assert [d["kind"] for d in found] == ["payload", "collision"], found
     assert 6.5 < found[0]["t"] < 6.52 and found[0]["magnitude"] == pytest.approx(0.7, abs=0.15)
@@ -336,12 +340,8 @@ def test_an_accommodation_that_makes_its_joint_ring_is_undone():
     residual's share happened to refute it); the arm tracks again."""
     contact = {"kind": "collision", "t": 6.1984, "duration": 0.0676, "frame": "panda_link8",
                "force": [-32.951, -9.325, 4.618], "point": [0.0014, 0.0093, 0.0442]}  # fmt: skip
-    setup = load_setup(REPO / "configs" / "panda.yaml", [
-        "sim.duration=8", "detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=3094",
-        "plant.payload_mass=1 + 0.3*exp(-0.5*t) + 0.8*step(t - 6.5)",
-        f"plant.faults=[{json.dumps(contact)}]",
-    ])  # fmt: skip
-    result, s = run(setup)
+    grasp = "1 + 0.3*exp(-0.5*t) + 0.8*step(t - 6.5)"
+    setup, result, s = _noisy_contact_run("panda", 3094, 8, contact, grasp)
     (d,) = [x for x in s["faults"]["detections"] if x["kind"] != "payload"]
     assert d["kind"] == "collision" and 6.2 < d["t"] < 6.23 and d["end_t"] < 7.0
     t, log = result.log["t"], result.log

@@ -83,20 +83,20 @@ class ActuatorFit:
         self.reset()
 
     def reset(self) -> None:
-        zeros = np.zeros(self.n)
-        self.ru, self.uu, self.rr = zeros.copy(), zeros.copy(), zeros.copy()
-        self.r_sum, self.count = zeros.copy(), 0
-        self.u_on = zeros.copy()
-        self.half = (zeros.copy(), zeros.copy())
-        self.half_peak = zeros.copy()
-        self.win_peak = zeros.copy()
+        self._zero_sums()
+        self.u_on = np.zeros(self.n)
+        self.half = (np.zeros(self.n), np.zeros(self.n))
+        self.half_peak = np.zeros(self.n)
+        self.win_peak = np.zeros(self.n)
+
+    def _zero_sums(self) -> None:
+        self.ru, self.uu, self.rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
+        self.r_sum, self.count = np.zeros(self.n), 0
 
     def start(self, r: Array, u: Array) -> None:
         """A detection opens on the residual ``r``, under the torque ``u``."""
-        u_on = self.u_on = self.lag * u
-        self.ru, self.uu, self.rr = r * u_on, u_on * u_on, r * r
-        self.r_sum, self.count = r.copy(), 1
-        self.win_peak = np.abs(r)
+        self.u_on = self.lag * u
+        self.rebase(r)
 
     def add(self, r: Array, u: Array) -> None:
         """One more sample: ū follows ``u`` through the lag, the sums grow."""
@@ -120,14 +120,12 @@ class ActuatorFit:
 
     def new_window(self, r: Array) -> None:
         """A new window: the sums restart at zero, ū runs on."""
-        self.ru, self.uu, self.rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
-        self.r_sum, self.count = np.zeros(self.n), 0
+        self._zero_sums()
         self.win_peak = np.abs(r)
 
     def restart(self) -> None:
         """The sums and ū start anew: the gain stepped (an accommodation or its refinement)."""
-        self.ru, self.uu, self.rr = np.zeros(self.n), np.zeros(self.n), np.zeros(self.n)
-        self.r_sum, self.count = np.zeros(self.n), 0
+        self._zero_sums()
         self.u_on = np.zeros(self.n)
 
     def snapshot_half(self) -> None:
@@ -168,9 +166,10 @@ class ActuatorFit:
         others = np.delete(share, j)
         if others.size and share[j] < DOMINANCE * others.max():
             return None  # several joints loaded: a force on a link, not one actuator
-        if self.uu[j] <= 0 or self.rr[j] <= 0 or size[j] < threshold[j]:
+        c = self.share(j)
+        if c is None or self.rr[j] <= 0 or size[j] < threshold[j]:
             return None
-        g = 1.0 + self.ru[j] / self.uu[j]
+        g = 1.0 + c
         explained = self.explained(j)
         if explained < ACTUATOR_FIT or not ACTUATOR_GAINS[0] <= g <= ACTUATOR_GAINS[1]:
             return None
