@@ -18,6 +18,9 @@ class DoubleIntegrator:
     def mass_matrix(self, q, m_p=0.0):
         return (1.0 + m_p) * np.eye(2)
 
+    def mass_matrix_inverse(self, q, m_p=0.0):
+        return np.eye(2) / (1.0 + m_p)
+
     def inverse_dynamics(self, q, v, a, m_p=0.0):
         return (1.0 + m_p) * np.asarray(a)
 

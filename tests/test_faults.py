@@ -141,6 +141,9 @@ class _Diagonal:
     def mass_matrix(self, q, m_p=0.0):
         return np.diag(self.d)
 
+    def mass_matrix_inverse(self, q, m_p=0.0):
+        return np.diag(1.0 / self.d)
+
 
 def test_the_detector_also_detects_on_the_decoupled_residual():
     T, n = 1e-3, 3

@@ -9,6 +9,8 @@ import pytest
 
 from smc_pin.apps.run import run
 from smc_pin.control.events import PayloadChangeDetector
+from smc_pin.control.identifier import TorqueBalance
+from smc_pin.control.momentum import MomentumResidual
 from smc_pin.dynamics import TwoLinkClosedForm, load_robot
 from smc_pin.errors import ConfigError
 from smc_pin.setup.build import load_setup
@@ -162,6 +164,30 @@ def test_a_payload_step_does_not_ring_the_residual():
         late = log["t"] >= 3.3
         settled[name] = np.abs(log["residual"][late]).max()
     assert settled["shipped"] < 0.5 * settled["ringing"], settled
+
+
+def test_on_eq_32_the_residual_is_the_momentum_residual_one_sample_earlier():
+    """The two-link's eq. (32) residual reads the identifier's own regression (no model call of
+    its own): r of sample k is the momentum form's of sample k + 1, recomputed from the log
+    (q[k + 1], x̂2[k + 1], u[k], the estimate fed after sample k), before and through a
+    contact, to the two discretisations' difference."""
+    hit = "plant.faults=[{kind: collision, t: 2.0, duration: 0.1, frame: tip, force: [40, 0, 40]}]"
+    _, log, setup = _summary("two_link", "sim.duration=2.6", hit)
+    residual = setup.controller.residual
+    assert isinstance(residual.regression, TorqueBalance)
+    own = MomentumResidual(
+        residual.regression.model, disturbance_input=residual.disturbance_input,
+        period=setup.config.sim.control_dt, gain=residual.gain,
+    )  # fmt: skip
+    q, v, u, p, r = log["q"], log["dq_hat"], log["u"], log["p_fb"], log["residual"]
+    momentum = np.array([own.step(q[k], v[k - 1], u[k - 1], p[k - 1]) for k in range(1, len(q))])
+    t = log["t"][:-1]
+    gap = np.abs(r[:-1] - momentum)
+    before, contact = (t >= 1.0) & (t < 2.0), (t >= 2.0) & (t < 2.3)
+    assert gap[before].max() < 0.1, gap[before].max()  # (the thresholds: 13 and 52 N·m)
+    peak = np.abs(r[:-1][contact]).max(axis=0)
+    assert peak.min() > 30.0, peak  # the contact is there, on both joints
+    assert np.all(gap[contact].max(axis=0) < 0.06 * peak), (gap[contact].max(axis=0), peak)
 
 
 def test_step_is_for_payloads_not_references():

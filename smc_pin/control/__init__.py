@@ -16,7 +16,7 @@ from smc_pin.control.controller import (
     saturate,
 )
 from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
-from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier
+from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier, TorqueBalance
 from smc_pin.control.momentum import DecoupledResidual, MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
@@ -50,6 +50,7 @@ __all__ = [
     "SlidingObserver",
     "SlotineLi",
     "TanhSMC",
+    "TorqueBalance",
     "VelocitySource",
     "saturate",
 ]

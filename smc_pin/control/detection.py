@@ -149,6 +149,8 @@ class FaultDetector:
         self.threshold: Array | None = None if self.given is None else self.given.copy()
         #: N·m per joint on the decoupled residual w (None: not used)
         self.threshold_decoupled: Array | None = None
+        #: (threshold, threshold_decoupled, both stacked), for :meth:`_over`
+        self._stacked: tuple[Array | None, Array | None, Array] = (None, None, np.empty(0))
         self._floor = np.zeros(self.n)
         self._floor_w = np.zeros(self.n)
         self._isolated = True  # whether the active collision's joint crossed on r
@@ -190,8 +192,10 @@ class FaultDetector:
         if threshold is None:
             self._learn(t, r, w)
             return None
-        ratio = np.abs(r) / threshold
         th_w = self.threshold_decoupled
+        if self.active is None and not self._pending and not self._over(r, w, threshold, th_w):
+            return None  # the common sample: nothing open, nothing crossed
+        ratio = np.abs(r) / threshold
         # the larger of the two shares on each joint: either statistic detects, and a
         # detection clears when both are below the hysteresis
         crossed = ratio if th_w is None or w is None else np.maximum(ratio, np.abs(w) / th_w)
@@ -208,6 +212,16 @@ class FaultDetector:
         if self._reopens(t, r, phi_m) or self._residue(ratio, crossed):
             return None
         return self._open(t, r, u, ratio, phi_m)
+
+    def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
+        """Whether r, or w, exceeds its threshold on some joint: one comparison of both
+        stacked (the thresholds stacked once)."""
+        if th_w is None or w is None:
+            return bool((np.abs(r) > threshold).any())
+        stacked = self._stacked
+        if stacked[0] is not threshold or stacked[1] is not th_w:  # set anew (learnt, given)
+            self._stacked = stacked = (threshold, th_w, np.concatenate((threshold, th_w)))
+        return bool((np.abs(np.concatenate((r, w))) > stacked[2]).any())
 
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up: the floors of r (and w) per joint, the thresholds set at its end."""

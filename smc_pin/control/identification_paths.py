@@ -42,8 +42,13 @@ class IdentificationPaths(Reactions):
             return self._feed_own_estimate
         if self._momentum:
             return self._after_momentum
-        if self._from_observer:
+        if self._from_observer and (self.consistent or not self._residual_after):
             return self._eq32_on_observer
+        if self._residual_after:
+            raise ValueError(
+                "a residual on eq. (32)'s regression (TorqueBalance) needs the observer's "
+                "velocity and the consistent pairing"
+            )
         return self._eq32_on_previous
 
     def _before_control(self, t: float, q: Array, v_c: Array) -> Array:
@@ -61,13 +66,22 @@ class IdentificationPaths(Reactions):
             self._accept(identifier.step(q, v_c, None, u_prev), identifier)
         if self.residual is None:
             return self.residual_torque
+        return self._residual_sample(t, q, v_c, u_prev)
+
+    def _residual_sample(self, t: float, q: Array, v: Array, u: Array) -> Array:
+        """The residual r of the sample (``u`` the torque its regression pairs), the detector's
+        step on it and the hold of the estimate; returns r."""
+        assert self.residual is not None
         # what the identifier's estimate leaves unexplained (beside a self-adapting controller
         # too: measured against its own estimate, the residual and the adaptation integrate the
         # same error and drift apart)
-        p_res = self.feedback.value if identifier is not None or not self._adaptive else self.p_hat
-        self.residual_torque = r = self.residual.step(q, v_c, u_prev, p_res)
+        p_res = (
+            self.feedback.value if self.identifier is not None or not self._adaptive
+            else self.p_hat
+        )  # fmt: skip
+        self.residual_torque = r = self.residual.step(q, v, u, p_res)
         if self.detector is not None:
-            self._detect(t, q, r, u_prev, float(p_res[0]))
+            self._detect(t, q, r, u, float(p_res[0]))
             if self._fed_before is not None:
                 self._hold_estimate(t)
         return r
@@ -125,6 +139,8 @@ class IdentificationPaths(Reactions):
         else:
             a = (dq_hat_k - self._dq_hat_prev) / T
         self._accept(identifier.step(q, dq_hat_k, a, applied), identifier)
+        if self._residual_after and k >= self._settle_k:  # r of eq. (32)'s own regression
+            self._residual_sample(self.t0 + k * T, q, dq_hat_k, applied)
 
     def _eq32_on_previous(
         self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int

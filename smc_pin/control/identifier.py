@@ -142,6 +142,48 @@ class ProjectedIdentifier(ProjectedEstimate):
         return self.accept(self._augmented.T.dot(self._augmented).tolist())
 
 
+class TorqueBalance:
+    """Eq. (32)'s regression at the sample it was solved for, as the momentum residual reads a
+    regression (:class:`~smc_pin.control.momentum.MomentumRegression`'s sign:
+    y = φ_m m_p + B_d d + τ_ext): y = −ω = Ĥ1 a + Ĉ1 x̂2 + Ĝ1 + F̂ x̂2 − u, φ_m = −(Ĥ2 a + Ĉ2 x̂2 + Ĝ2).
+
+    With the consistent pairing, a = (x̂2[k+1] − x̂2[k]) / T and u[k] is the momentum balance
+    over [t_k, t_{k+1}] in its acceleration form (the momentum's difference quotient with the
+    same velocities, to first order in T): the residual costs no model call beyond the
+    identifier's own. Shared with the identifier (``shared``): its step computes it; read
+    after that step, before the next (new arrays at each read)."""
+
+    shared = True
+
+    def __init__(self, identifier: ProjectedIdentifier) -> None:
+        self.identifier = identifier
+        self.model = identifier.model
+        self.valid = True  # read only after the identifier's step
+        self._coefficients = np.empty(identifier.n_p + 1)
+        self._coefficients[-1] = -1.0
+
+    def error(self, p: Array, disturbance_input: Array) -> Array:
+        """y − φ_m m_p − B_d d (``disturbance_input`` is the identifier's B_d): one product
+        with eq. (32)'s [Φ | ω], Φ [m_p, d] − ω."""
+        c = self._coefficients
+        c[:-1] = p
+        return self.identifier._augmented.dot(c)
+
+    @property
+    def y(self) -> Array:
+        return -self.identifier._omega
+
+    @property
+    def phi_m(self) -> Array:
+        return -self.identifier._phi[:, 0]
+
+    def reset(self) -> None:
+        """Nothing to reset: the identifier's step writes the regression."""
+
+    def skip(self) -> None:
+        """Nothing to restart: each sample's regression stands alone."""
+
+
 def estimate_layout(
     model: DynamicsModel,
     disturbance_input: Array,

@@ -35,7 +35,7 @@ class LoopState:
         "_from_observer", "_adaptive", "t0", "k", "u", "u_cmd", "velocity", "well_conditioned",
         "_velocity_filter", "_previous", "_dq_hat_prev", "_ref_first", "_ref_len", "_ref",
         "_t_tol", "p_hat", "p_fed", "residual", "compensate_residual", "events",
-        "residual_torque", "_momentum", "_momentum_path", "_after_observer",
+        "residual_torque", "_momentum", "_momentum_path", "_residual_after", "_after_observer",
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
         "on_detection", "detections", "missed_samples", "repeated_samples", "bad_samples",
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
@@ -84,6 +84,7 @@ class LoopState:
     compensate_residual: bool
     _momentum: bool
     _momentum_path: bool
+    _residual_after: bool
     _after_observer: Callable[[Array, Array, Array, Array, int], None]
     max_missed_samples: int
     max_bad_samples: int

@@ -112,7 +112,10 @@ class MeasurementCheck:
         repeats = armed and self.freeze_distance is not None and (self._busy or not d.all())
         near = armed and self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
         if not (repeats or near):
-            self._take(q, d, None)
+            if self._gapped:
+                self._take(q, d, None)
+            else:  # _take's common case, inline (the hot path)
+                self._last, self._rate, self._base = q, d, q
             return None, ""
         bad: Mask | None = None
         mode = ""

@@ -34,7 +34,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.base import IDENTIFIERS
-from smc_pin.control.identifier import ProjectedEstimate, estimate_layout, solve_normal
+from smc_pin.control.identifier import (
+    ProjectedEstimate,
+    TorqueBalance,
+    estimate_layout,
+    solve_normal,
+)
 from smc_pin.dynamics.interface import (
     Array,
     DynamicsModel,
@@ -90,6 +95,10 @@ class MomentumRegression:
         self._prev = None
         self._prev4 = None
         self.valid = False
+
+    def error(self, p: Array, disturbance_input: Array) -> Array:
+        """y − φ_m m_p − B_d d: what the estimate p = [m_p, d] leaves of the last sample's y."""
+        return self.y - self.phi_m * p[0] - disturbance_input.dot(p[1:])
 
     def step(self, q: Array, v: Array, u_prev: Array) -> bool:
         """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
@@ -252,7 +261,14 @@ class MomentumIdentifier(ProjectedEstimate):
 
 class MomentumResidual:
     """The momentum observer's residual r (per joint, N·m): what the model misses after the
-    estimate [m̂_p, d̂], through a first-order lag of bandwidth ``gain`` (K_O, 1/s)."""
+    estimate [m̂_p, d̂], through a first-order lag of bandwidth ``gain`` (K_O, 1/s).
+
+    Its regression is its own (:class:`MomentumRegression`, unfiltered), the momentum
+    identifier's (shared: the identifier's step advances it), or eq. (32)'s at the same
+    sample (a :class:`~smc_pin.control.identifier.TorqueBalance`, ``after_identifier``: the
+    residual of sample k is then stepped after the observer's and the identifier's steps, from
+    the observer's x̂2[k + 1], and used at sample k + 1, as the momentum form would compute it
+    there)."""
 
     def __init__(
         self,
@@ -261,38 +277,41 @@ class MomentumResidual:
         disturbance_input: Array,
         period: float,
         gain: float,
-        regression: MomentumRegression | None = None,
+        regression: MomentumRegression | TorqueBalance | None = None,
     ) -> None:
         if not gain > 0:
             raise ValueError(f"residual_gain must be positive, got {gain}")
         self.gain = float(gain)
         self.beta = 1.0 - math.exp(-self.gain * period)
         self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
-        # shared with a MomentumIdentifier when there is one (its step advances it)
+        # shared with the identifier when given (its step advances it)
         self.shared = regression is not None
-        self.regression = regression or MomentumRegression(
-            model, period=period, tau=1.0, filtered=False
-        )
+        self.after_identifier = isinstance(regression, TorqueBalance)
+        self._own = (
+            MomentumRegression(model, period=period, tau=1.0, filtered=False)
+            if regression is None else None
+        )  # fmt: skip
+        self.regression: MomentumRegression | TorqueBalance = regression or self._own  # type: ignore[assignment]
         self.r = np.zeros(model.nv)
 
     def reset(self) -> None:
-        if not self.shared:
-            self.regression.reset()
+        if self._own is not None:
+            self._own.reset()
         self.r = np.zeros_like(self.r)
 
     def skip(self) -> None:
         """A sample missed: r is held, its regression restarts (a shared one is the
         identifier's to restart)."""
-        if not self.shared:
-            self.regression.skip()
+        if self._own is not None:
+            self._own.skip()
 
     def step(self, q: Array, v: Array, u_prev: Array, p_hat: Array) -> Array:
         """Advance one sample; ``p_hat`` is the estimate the controller compensates."""
         reg = self.regression
-        if not self.shared:
-            reg.step(q, v, u_prev)
+        if self._own is not None:
+            self._own.step(q, v, u_prev)
         if reg.valid:
-            e = reg.y - reg.phi_m * p_hat[0] - self.disturbance_input.dot(p_hat[1:])
+            e = reg.error(p_hat, self.disturbance_input)
             self.r = self.r + self.beta * (e - self.r)  # a new array: a returned r keeps its value
         return self.r
 
@@ -323,8 +342,8 @@ class DecoupledResidual:
     def step(self, q: Array, r: Array, m_p: float) -> Array:
         """w for the residual ``r`` at the posture ``q`` with the payload mass ``m_p``."""
         if self._matrix is None or self._count % self.every == 0:
-            H = self.model.mass_matrix(q, m_p)
-            self._matrix = np.diag(H)[:, None] * np.linalg.inv(H)
+            inverse = self.model.mass_matrix_inverse(q, m_p)
+            self._matrix = self.model.mass_matrix(q, m_p).diagonal()[:, None] * inverse
         self._count += 1
         return self._matrix.dot(r)
 

@@ -224,7 +224,15 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._shape = (n,)
         self._zeros = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration
-        self._momentum_path = self._momentum or residual is not None
+        # a residual on eq. (32)'s regression steps after the identifier (the path's own)
+        self._residual_after = residual is not None and residual.after_identifier
+        if (
+            residual is not None
+            and self._residual_after
+            and getattr(residual.regression, "identifier", None) is not identifier
+        ):
+            raise ValueError("a residual on eq. (32)'s regression needs that identifier")
+        self._momentum_path = self._momentum or (residual is not None and not self._residual_after)
         self._after_observer = self._choose_path()
         self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self.t0 = math.nan  # the time of sample 0: none before reset

@@ -96,6 +96,9 @@ class TwoLinkClosedForm:
             ]
         )
 
+    def mass_matrix_inverse(self, q: Array, m_p: float = 0.0) -> Array:
+        return cast(Array, np.linalg.inv(self.mass_matrix(q, m_p)))
+
     def bias(self, q: Array, v: Array, m_p: float = 0.0) -> Array:
         return self.coriolis(q, v, m_p) @ v + self.gravity(q, m_p)
 

@@ -137,6 +137,7 @@ class RobotModel:
         self._affine: tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]] | None = None
         self._prepared: dict[float, Array] = {}
         self._zero = np.zeros(model.nv)
+        self._lower = np.tril_indices(model.nv, -1)  # the triangle CRBA leaves stale
 
     # -- payload -----------------------------------------------------------------------------
     def _attach_payload(self, frame: str) -> None:
@@ -211,8 +212,19 @@ class RobotModel:
     def mass_matrix(self, q: Array, m_p: float = 0.0) -> Array:
         """H(q, m_p), full and symmetric (CRBA fills the upper triangle only)."""
         self._set_payload(m_p)
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        return self._symmetric(pin.crba(self.model, self.data, q))
+
+    def mass_matrix_inverse(self, q: Array, m_p: float = 0.0) -> Array:
+        """H(q, m_p)⁻¹, full and symmetric (Pinocchio's ABA-based inverse: no factorisation)."""
+        self._set_payload(m_p)
+        return self._symmetric(pin.computeMinverse(self.model, self.data, q))
+
+    def _symmetric(self, upper: Array) -> Array:
+        """A new symmetric matrix from the upper triangle Pinocchio fills (its lower one is
+        stale): an index copy, where ``np.triu`` twice costs several times the algorithm."""
+        M = np.array(upper)
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def coriolis(self, q: Array, v: Array, m_p: float = 0.0) -> Array:
         """C(q, v, m_p) with C v the Coriolis/centrifugal torques and dH/dt − 2C skew."""

@@ -28,9 +28,11 @@ from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifie
 from smc_pin.control.detection import FaultDetector
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
+from smc_pin.control.identifier import TorqueBalance
 from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import (
     MomentumIdentifier,
+    MomentumRegression,
     MomentumResidual,
     residual_gain_for_damping,
     residual_loop_damping,
@@ -214,8 +216,19 @@ def build_residual(
     """The momentum residual: fed back with ``controller.residual_compensation``, and logged
     whenever the momentum identifier computes its regression anyway."""
     cfg = parts.cfg
-    shared = identifier.regression if isinstance(identifier, MomentumIdentifier) else None
-    if not (cfg.controller.residual_compensation or cfg.detection.enabled) and shared is None:
+    shared: MomentumRegression | TorqueBalance | None = None
+    if isinstance(identifier, MomentumIdentifier):
+        shared = identifier.regression
+    elif (
+        isinstance(identifier, ProjectedIdentifier)
+        and cfg.velocity.source == "observer"
+        and cfg.identifier.pairing == "consistent"
+    ):
+        shared = TorqueBalance(identifier)  # eq. (32)'s regression: no model call of its own
+    # logged whenever the momentum identifier computes its regression anyway; eq. (32)'s costs
+    # the residual a few operations a sample: built when it is used
+    wanted = cfg.controller.residual_compensation or cfg.detection.enabled
+    if not wanted and not isinstance(shared, MomentumRegression):
         return None, []
     gain, T = cfg.identifier.residual_gain, cfg.sim.control_dt
     if cfg.controller.residual_compensation and gain * T > 1.0:
