@@ -334,6 +334,25 @@ def test_a_contact_just_after_a_grasp_leaves_the_grasp_a_payload():
     assert s["faults"]["events"][0]["delay"] < 0.03 and s["faults"]["false_alarms"] == 0
 
 
+@pytest.mark.slow  # a 7 s UR5 run
+def test_a_contact_while_the_grasps_detection_is_young_is_its_own_collision():
+    """A payload step of 0.8 kg at 6.5 s, a 26 N contact on the tool 59 ms later, while the
+    grasp's detection is open: the residual along the payload column had risen as a step's
+    and fallen back (the identifier taking the grasp) when it left the column. That departure
+    was taken for a push that had looked like a payload: the grasp a false collision, the
+    contact missed. Now the grasp stays a payload change and the contact is detected."""
+    contact = {"kind": "collision", "t": 6.5591, "duration": 0.0735, "frame": "tool0",
+               "force": [-7.519, 19.238, 15.548], "point": [0.0015, -0.0009, 0.0486]}  # fmt: skip
+    grasp = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
+    _, _, s = _noisy_contact_run("ur5", 9003, 7.0, contact, grasp)
+    found = s["faults"]["detections"]
+    assert [d["kind"] for d in found] == ["payload", "collision"], found
+    assert 6.5 < found[0]["t"] < 6.52 and found[0]["magnitude"] > 0.3
+    (event,) = s["faults"]["events"]
+    assert event["delay"] is not None and event["delay"] < 0.03, event
+    assert event["detected_joint"] == "wrist_2_joint" and s["faults"]["false_alarms"] == 0
+
+
 @pytest.mark.slow  # an 8 s Panda run
 def test_an_accommodation_that_makes_its_joint_ring_is_undone():
     """A 34 N, 68 ms contact on the flange is taken for joint 6 delivering 31% of its torque.

@@ -42,6 +42,12 @@ DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
 PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
 #: samples off the payload column, above threshold, that end a payload detection for a new one
 DEPART = 3
+#: a young payload detection whose residual along the payload column peaked within this many of
+#: the residual's time constants (1/K_O) of its onset and has since fallen to ``STEP_DECAY`` of
+#: that peak saw a step (a grasp: the residual's lag rising, the identifier taking it): its
+#: residual leaving the column then is a new fault, not a push that looked like a payload (whose
+#: residual follows the push's rise)
+STEP_PEAK, STEP_DECAY = 3.0, 0.8
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
 ISOLATION = 0.05
 #: s after which a collision detection still open is no transient: its residual is tested for an
@@ -161,6 +167,8 @@ class FaultDetector:
         self._m_hat = self._m_before = 0.0
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
+        self._along_peak = (0.0, 0.0)  # a payload detection's residual along φ_m: (peak, when)
+        self._along_now = 0.0
         self._last: Detection | None = None
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
         self._reopened: tuple[float, float | None] | None = None
@@ -255,6 +263,9 @@ class FaultDetector:
             t_re, d.end_t = self._reopened
             self.active = None
             return self._open(t_re, r, u, ratio, phi_m)
+        if self._stepped(d):  # young, but a step's: a payload change, then a new fault
+            self._close(t, d)
+            return self._open(t, r, u, ratio, phi_m)
         over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
         j = int(over[-1]) if over.size else int(np.argmax(ratio))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
@@ -336,6 +347,7 @@ class FaultDetector:
         self._first = self.persist_samples if self._isolated else None
         self._fit.start(r, u)
         self._departing = 0
+        self._along_peak = (0.0, t)
         return self.active
 
     def _continue(
@@ -434,11 +446,28 @@ class FaultDetector:
     def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
         """While a payload detection lasts: the residual above threshold and off the payload
         column for ``DEPART`` samples in a row (something else happens)."""
+        if phi_m is not None:
+            along = abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)
+            if along > self._along_peak[0]:
+                self._along_peak = (along, self._now)
+            self._along_now = along
         if ratio.max() > 1.0 and not self._along(r, phi_m):
             self._departing += 1
         else:
             self._departing = 0
         return self._departing >= DEPART
+
+    def _stepped(self, d: Detection) -> bool:
+        """Whether a payload detection's residual along φ_m rose as a step's does (its peak
+        within ``STEP_PEAK`` time constants of the onset) and has fallen since (to
+        ``STEP_DECAY`` of the peak): a payload change, whatever follows it."""
+        peak, when = self._along_peak
+        lag = self.residual_lag
+        constant = self.period / -math.log(1.0 - lag) if lag < 1.0 else self.period
+        return (
+            peak > 0.0 and when - d.t <= STEP_PEAK * constant
+            and self._along_now <= STEP_DECAY * peak
+        )  # fmt: skip
 
     def actuator_refit(self) -> float | None:
         """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
