@@ -194,7 +194,10 @@ class FaultDetector:
 
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
-        downward force near the tool): a collision."""
+        downward force near the tool): a collision. One that leaves the column while young is
+        that push, unless its part along the column rose and fell as a step's
+        (``STEP_PEAK``, ``STEP_DECAY``): then a payload change, and the departure a new
+        detection."""
         self._m_hat, self._now = m_hat, t
         threshold = self.threshold
         if threshold is None:
