@@ -19,6 +19,8 @@ from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, Sen
 from .conftest import REPO
 
 UR5_FAULTS = REPO / "configs" / "ur5_faults.yaml"
+#: configs/ur5.yaml's m_p(t) with the Monte Carlo's 0.8 kg grasp at 6.5 s
+UR5_GRASP = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
 
 
 def test_a_collision_acts_as_the_transposed_jacobian_of_its_point(rng):
@@ -326,8 +328,7 @@ def test_a_contact_just_after_a_grasp_leaves_the_grasp_a_payload():
     a false collision at 6.51 s); the grasp is a payload change of about 0.7 kg."""
     contact = {"kind": "collision", "t": 6.7159, "duration": 0.1158, "frame": "wrist_2_link",
                "force": [-19.315, 0.825, 25.021], "point": [0.0223, -0.0477, 0.008]}  # fmt: skip
-    grasp = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
-    _, _, s = _noisy_contact_run("ur5", 3040, 7.3, contact, grasp)
+    _, _, s = _noisy_contact_run("ur5", 3040, 7.3, contact, UR5_GRASP)
     found = s["faults"]["detections"]
     assert [d["kind"] for d in found] == ["payload", "collision"], found
     assert 6.5 < found[0]["t"] < 6.52 and found[0]["magnitude"] == pytest.approx(0.7, abs=0.15)
@@ -343,8 +344,7 @@ def test_a_contact_while_the_grasps_detection_is_young_is_its_own_collision():
     contact missed. Now the grasp stays a payload change and the contact is detected."""
     contact = {"kind": "collision", "t": 6.5591, "duration": 0.0735, "frame": "tool0",
                "force": [-7.519, 19.238, 15.548], "point": [0.0015, -0.0009, 0.0486]}  # fmt: skip
-    grasp = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
-    _, _, s = _noisy_contact_run("ur5", 9003, 7.0, contact, grasp)
+    _, _, s = _noisy_contact_run("ur5", 9003, 7.0, contact, UR5_GRASP)
     found = s["faults"]["detections"]
     assert [d["kind"] for d in found] == ["payload", "collision"], found
     assert 6.5 < found[0]["t"] < 6.52 and found[0]["magnitude"] > 0.3

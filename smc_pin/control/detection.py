@@ -168,7 +168,6 @@ class FaultDetector:
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
         self._along_peak = (0.0, 0.0)  # a payload detection's residual along φ_m: (peak, when)
-        self._along_now = 0.0
         self._last: Detection | None = None
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
         self._reopened: tuple[float, float | None] | None = None
@@ -266,7 +265,7 @@ class FaultDetector:
             t_re, d.end_t = self._reopened
             self.active = None
             return self._open(t_re, r, u, ratio, phi_m)
-        if self._stepped(d):  # young, but a step's: a payload change, then a new fault
+        if self._stepped(d, r, phi_m):  # young, but a step's: a payload change, then a new fault
             self._close(t, d)
             return self._open(t, r, u, ratio, phi_m)
         over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
@@ -450,27 +449,25 @@ class FaultDetector:
         """While a payload detection lasts: the residual above threshold and off the payload
         column for ``DEPART`` samples in a row (something else happens)."""
         if phi_m is not None:
-            along = abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)
+            along = _column_part(r, phi_m)
             if along > self._along_peak[0]:
                 self._along_peak = (along, self._now)
-            self._along_now = along
         if ratio.max() > 1.0 and not self._along(r, phi_m):
             self._departing += 1
         else:
             self._departing = 0
         return self._departing >= DEPART
 
-    def _stepped(self, d: Detection) -> bool:
+    def _stepped(self, d: Detection, r: Array, phi_m: Array | None) -> bool:
         """Whether a payload detection's residual along φ_m rose as a step's does (its peak
-        within ``STEP_PEAK`` time constants of the onset) and has fallen since (to
-        ``STEP_DECAY`` of the peak): a payload change, whatever follows it."""
+        within ``STEP_PEAK`` time constants of the onset) and has fallen since (``r`` now at
+        most ``STEP_DECAY`` of the peak): a payload change, whatever follows it."""
         peak, when = self._along_peak
+        if phi_m is None or not peak > 0.0:
+            return False
         lag = self.residual_lag
         constant = self.period / -math.log(1.0 - lag) if lag < 1.0 else self.period
-        return (
-            peak > 0.0 and when - d.t <= STEP_PEAK * constant
-            and self._along_now <= STEP_DECAY * peak
-        )  # fmt: skip
+        return when - d.t <= STEP_PEAK * constant and _column_part(r, phi_m) <= STEP_DECAY * peak
 
     def actuator_refit(self) -> float | None:
         """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
@@ -531,3 +528,8 @@ class FaultDetector:
             return False
         denom = math.sqrt(float(r.dot(r)) * float(phi_m.dot(phi_m)))
         return denom > 0 and abs(float(r.dot(phi_m))) / denom >= self.alignment
+
+
+def _column_part(r: Array, phi_m: Array) -> float:
+    """|r · φ_m| / |φ_m|: the size of r's part along the payload column (N·m)."""
+    return abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)

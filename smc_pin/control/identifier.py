@@ -150,10 +150,8 @@ class TorqueBalance:
     With the consistent pairing, a = (x̂2[k+1] − x̂2[k]) / T and u[k] is the momentum balance
     over [t_k, t_{k+1}] in its acceleration form (the momentum's difference quotient with the
     same velocities, to first order in T): the residual costs no model call beyond the
-    identifier's own. Shared with the identifier (``shared``): its step computes it; read
-    after that step, before the next (new arrays at each read)."""
-
-    shared = True
+    identifier's own. The identifier's step computes it; read after that step, before the
+    next."""
 
     def __init__(self, identifier: ProjectedIdentifier) -> None:
         self.identifier = identifier
@@ -170,18 +168,9 @@ class TorqueBalance:
         return self.identifier._augmented.dot(c)
 
     @property
-    def y(self) -> Array:
-        return -self.identifier._omega
-
-    @property
     def phi_m(self) -> Array:
+        """The payload column (a new array at each read)."""
         return -self.identifier._phi[:, 0]
-
-    def reset(self) -> None:
-        """Nothing to reset: the identifier's step writes the regression."""
-
-    def skip(self) -> None:
-        """Nothing to restart: each sample's regression stands alone."""
 
 
 def estimate_layout(

@@ -284,14 +284,14 @@ class MomentumResidual:
         self.gain = float(gain)
         self.beta = 1.0 - math.exp(-self.gain * period)
         self.disturbance_input = np.asarray(disturbance_input, dtype=np.float64)
-        # shared with the identifier when given (its step advances it)
-        self.shared = regression is not None
+        # the identifier's when given (its step advances it), else its own
         self.after_identifier = isinstance(regression, TorqueBalance)
-        self._own = (
-            MomentumRegression(model, period=period, tau=1.0, filtered=False)
-            if regression is None else None
-        )  # fmt: skip
-        self.regression: MomentumRegression | TorqueBalance = regression or self._own  # type: ignore[assignment]
+        self._own: MomentumRegression | None = None
+        if regression is None:
+            self._own = regression = MomentumRegression(
+                model, period=period, tau=1.0, filtered=False
+            )
+        self.regression: MomentumRegression | TorqueBalance = regression
         self.r = np.zeros(model.nv)
 
     def reset(self) -> None:
