@@ -223,15 +223,35 @@ class FaultDetector:
             return None
         return self._open(t, r, u, ratio, phi_m)
 
-    def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
-        """Whether r, or w, exceeds its threshold on some joint: one comparison of both
-        stacked (the thresholds stacked once)."""
-        if th_w is None or w is None:
-            return bool((np.abs(r) > threshold).any())
+    def quiet(self, t: float, stacked: Array, m_hat: float = 0.0) -> bool:
+        """Whether the sample at ``t`` needs no :meth:`step` (it would return None and change
+        nothing): thresholds set, nothing open or pending, and ``stacked`` under them — r, or
+        [r; w] when thresholds on w are set (what
+        :meth:`~smc_pin.control.momentum.DecoupledResidual.stacked` gives). Records ``t`` and
+        ``m_hat`` as :meth:`step` does; False (also on a NaN): call :meth:`step`."""
+        self._m_hat, self._now = m_hat, t
+        threshold, th_w = self.threshold, self.threshold_decoupled
+        if self.active is not None or self._pending or threshold is None:
+            return False
+        limits = threshold if th_w is None else self._limits(threshold, th_w)
+        return len(limits) == len(stacked) and _under(stacked, limits)
+
+    def _limits(self, threshold: Array, th_w: Array | None) -> Array:
+        """The thresholds of r, and of w when set, stacked (once for each pair set: learnt or
+        given, a user may replace them)."""
+        if th_w is None:
+            return threshold
         stacked = self._stacked
-        if stacked[0] is not threshold or stacked[1] is not th_w:  # set anew (learnt, given)
+        if stacked[0] is not threshold or stacked[1] is not th_w:
             self._stacked = stacked = (threshold, th_w, np.concatenate((threshold, th_w)))
-        return bool((np.abs(np.concatenate((r, w))) > stacked[2]).any())
+        return stacked[2]
+
+    def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
+        """Whether r, or w, may exceed its threshold on some joint (True on a NaN: the caller
+        tests each joint)."""
+        if th_w is None or w is None:
+            return not _under(r, threshold)
+        return not _under(np.concatenate((r, w)), self._limits(threshold, th_w))
 
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up: the floors of r (and w) per joint, the thresholds set at its end."""
@@ -533,3 +553,11 @@ class FaultDetector:
 def _column_part(r: Array, phi_m: Array) -> float:
     """|r · φ_m| / |φ_m|: the size of r's part along the payload column (N·m)."""
     return abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)
+
+
+def _under(x: Array, limits: Array) -> bool:
+    """Whether |x| ≤ ``limits`` on every element, as a Python max over the list (numpy's
+    reductions cost several elementwise operations on an arm's few joints). A NaN is not above
+    its limit, as in ``np.abs(x) > limits``; first in x, it makes the answer False (a caller
+    then tests each element)."""
+    return max((np.abs(x) - limits).tolist()) <= 0.0

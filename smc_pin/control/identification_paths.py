@@ -97,6 +97,9 @@ class IdentificationPaths(Reactions):
         meanwhile would take the contact in, and be restored later)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
+        if active is None and not self._held:  # the common sample: nothing held or to hold
+            self._held_until = -1
+            return
         # from r's crossing (the restore reaches back before the opening): an actuator's loss
         # opened by the decoupled residual is classified when r crosses, and is not held
         held = active is not None and active.kind == "collision" and self.detector.isolated

@@ -86,8 +86,8 @@ class LoopContract(Reactions):
         u_obs = self._applied_prev + self.residual_torque if self.compensate_residual else (
             self._applied_prev)  # fmt: skip
         if self._history is not None:
-            self._history.append((observer.x_hat, observer.theta, q_used, u_obs, p_obs,
-                                  self.residual_torque))  # fmt: skip
+            self._remember((observer.x_hat, observer.theta, q_used, u_obs, p_obs,
+                            self.residual_torque))  # fmt: skip
         observer.step(q_used, u_obs, T, p_obs[0], p_obs[1:])
         if self.identifier is not None:
             self.identifier.skip()
@@ -97,6 +97,21 @@ class LoopContract(Reactions):
         self._dt_velocity += T
         self._dq_hat_prev = observer.x_hat[1]
         self.k += 1
+
+    def _remember(self, entry: tuple[Array, Array, Array, Array, Array, Array]) -> None:
+        """Keep a sample's observer step for a replay (:meth:`_replay_from`): a freeze is found
+        late, and its replay starts at the sample before its first repeated value; while no
+        value repeats, only the last sample is kept (a hundred samples of arrays held alive
+        cost more than their appends)."""
+        history = self._history
+        assert history is not None and self._measurement is not None
+        if self._measurement.repeating:
+            if not history and self._history_last is not None:
+                history.append(self._history_last)  # the sample before the first repeat
+            history.append(entry)
+        elif history:
+            history.clear()
+        self._history_last = entry
 
     def _check_measurement(self, t: float, q: Array, y_r: Array) -> Array | None:
         """The measurement with its frozen or jumping joints made NaN (to ride through), or

@@ -39,8 +39,9 @@ class MeasurementCheck:
     State: the last value and the reference's travel since it changed, per joint, and when it
     last changed; which joints are frozen; for how many samples each has jumped. After
     :meth:`step`: ``released``, the joints whose fault ended at this sample (or None),
-    ``offset``, those of them taken with a lasting offset (or None), and ``onset``, when the
-    bad joints' fault began (a freeze: its first repeated sample).
+    ``offset``, those of them taken with a lasting offset (or None), ``onset``, when the
+    bad joints' fault began (a freeze: its first repeated sample), and ``repeating``, whether
+    some joint's value repeats (a freeze found later reaches back to its first repeat).
     """
 
     def __init__(
@@ -76,7 +77,10 @@ class MeasurementCheck:
         self.released: Mask | None = None
         self.offset: Mask | None = None
         self.onset = 0.0
-        self._busy = self._jumping = False  # some value repeating, some joint jumping
+        #: some joint's value repeating (bit for bit, the reference moving or not): a freeze may
+        #: be found later, reaching back to its first repeat
+        self.repeating = False
+        self._jumping = False  # some joint jumping
 
     def suspects(self) -> Mask | None:
         """The joints whose value has repeated for two samples or more while the reference
@@ -90,7 +94,7 @@ class MeasurementCheck:
     def freeze(self, joints: Mask) -> None:
         """Take ``joints`` as frozen from now on (released when their value changes)."""
         self.frozen = self.frozen | joints
-        self._busy = True
+        self.repeating = True
 
     def skip(self) -> None:
         """A sample without a measurement (non-finite): the extrapolation one sample on."""
@@ -108,8 +112,11 @@ class MeasurementCheck:
         else:  # the common case: the last sample was good on every joint
             e = d - self._rate
         armed = t >= self.start
-        # every value changed (d has no zero) and none is near a jump: four array operations
-        repeats = armed and self.freeze_distance is not None and (self._busy or not d.all())
+        # every value changed (d has no zero: a list's test, cheaper than numpy's reduction on a
+        # few joints) and none is near a jump
+        repeats = (
+            armed and self.freeze_distance is not None and (self.repeating or 0.0 in d.tolist())
+        )
         near = armed and self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
         if not (repeats or near):
             if self._gapped:
@@ -159,7 +166,7 @@ class MeasurementCheck:
         ended = was & ~same
         if ended.any():
             self.released = ended
-        self._busy = bool(self._repeats.any())
+        self.repeating = bool(self._repeats.any())
         if not self.frozen.any():
             return None
         self.onset = float(np.min(self._since[self.frozen]))

@@ -311,8 +311,13 @@ class MomentumResidual:
         if self._own is not None:
             self._own.step(q, v, u_prev)
         if reg.valid:
+            # r + β (e − r) in place on e (a new array: a returned r keeps its value), the same
+            # operations in the same order
             e = reg.error(p_hat, self.disturbance_input)
-            self.r = self.r + self.beta * (e - self.r)  # a new array: a returned r keeps its value
+            e -= self.r
+            e *= self.beta
+            e += self.r
+            self.r = e
         return self.r
 
 
@@ -337,15 +342,26 @@ class DecoupledResidual:
 
     def reset(self) -> None:
         self._count = 0
-        self._matrix: Array | None = None
+        self._stacked: Array | None = None  # [I; diag(H) H⁻¹] (2n × n)
 
     def step(self, q: Array, r: Array, m_p: float) -> Array:
         """w for the residual ``r`` at the posture ``q`` with the payload mass ``m_p``."""
-        if self._matrix is None or self._count % self.every == 0:
+        return self.stacked(q, r, m_p)[len(r) :]
+
+    def stacked(self, q: Array, r: Array, m_p: float) -> Array:
+        """[r; w] (2n) in one product with [I; diag(H) H⁻¹]: what a detector testing both
+        statistics compares with their thresholds stacked."""
+        matrix = self._stacked
+        if matrix is None or self._count % self.every == 0:
+            n = len(r)
+            if matrix is None or matrix.shape != (2 * n, n):
+                matrix = np.zeros((2 * n, n))
+                matrix[:n] = np.eye(n)
             inverse = self.model.mass_matrix_inverse(q, m_p)
-            self._matrix = self.model.mass_matrix(q, m_p).diagonal()[:, None] * inverse
+            np.multiply(self.model.mass_matrix(q, m_p).diagonal()[:, None], inverse, out=matrix[n:])
+            self._stacked = matrix
         self._count += 1
-        return self._matrix.dot(r)
+        return matrix.dot(r)
 
 
 def residual_loop_damping(gamma1: float, gamma2: float, gain: float) -> float:

@@ -258,6 +258,9 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._applied_prev = np.zeros(n)
         self.event = None
         self.detections = []
+        if self._history is not None:  # a replay never reaches back before the reset
+            self._history.clear()
+        self._history_last = None
         self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
         self._sensor_detection: Detection | None = None
         self._settle_k = 0
@@ -468,7 +471,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
         u_obs = applied + r if self.compensate_residual else applied
         if self._history is not None:
-            self._history.append((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
+            self._remember((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
         observer.step(q, u_obs, T, p_obs[0], p_obs[1:])
         self._after_observer(q, v_c, dq_hat_k, applied, k)
         self._dq_hat_prev = dq_hat_k

@@ -99,11 +99,18 @@ class Reactions(LoopState):
         against (the fed one: held through a collision, a payload change is confirmed on it): a
         new detection is recorded and reacted to; an actuator fault is accommodated as soon as
         it is classified (its gain divides the joint's command)."""
-        detector = self.detector
+        detector, decoupler = self.detector, self._decoupler
         assert detector is not None and self.residual is not None
         # w while its floor is learnt, and after only when its thresholds came out
-        wanted = not detector.armed or detector.threshold_decoupled is not None
-        w = self._decoupler.step(q, r, m_hat) if self._decoupler is not None and wanted else None
+        if decoupler is not None and (
+            detector.threshold is None or detector.threshold_decoupled is not None
+        ):
+            stacked = decoupler.stacked(q, r, m_hat)  # [r; w]
+            w: Array | None = stacked[self.n :]
+        else:
+            stacked, w = r, None
+        if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
+            return
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()

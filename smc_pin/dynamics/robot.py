@@ -137,7 +137,10 @@ class RobotModel:
         self._affine: tuple[tuple[pin.Model, pin.Data], tuple[pin.Model, pin.Data]] | None = None
         self._prepared: dict[float, Array] = {}
         self._zero = np.zeros(model.nv)
-        self._lower = np.tril_indices(model.nv, -1)  # the triangle CRBA leaves stale
+        # the triangle CRBA leaves stale, and its mirror, as flat indices of an n × n matrix
+        lower = np.tril_indices(model.nv, -1)
+        self._lower = np.ravel_multi_index(lower, (model.nv, model.nv))
+        self._upper = np.ravel_multi_index((lower[1], lower[0]), (model.nv, model.nv))
 
     # -- payload -----------------------------------------------------------------------------
     def _attach_payload(self, frame: str) -> None:
@@ -221,9 +224,11 @@ class RobotModel:
 
     def _symmetric(self, upper: Array) -> Array:
         """A new symmetric matrix from the upper triangle Pinocchio fills (its lower one is
-        stale): an index copy, where ``np.triu`` twice costs several times the algorithm."""
-        M = np.array(upper)
-        M[self._lower] = M.T[self._lower]
+        stale): a flat index copy, where ``np.triu`` twice, or a 2-D index, costs several
+        times the algorithm."""
+        M = np.array(upper, order="C")
+        flat = M.reshape(-1)  # a view (C order)
+        flat[self._lower] = flat[self._upper]
         return M
 
     def coriolis(self, q: Array, v: Array, m_p: float = 0.0) -> Array:
