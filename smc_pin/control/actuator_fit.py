@@ -9,7 +9,8 @@ g is a plausible gain, g explains it ``EVIDENCE`` times better than a constant f
 (g − 1) is the same over both halves of the window (a loss of gain is there from its start; a
 contact's force grows from zero whatever the torque). After the controller has compensated the
 identified gain, the same sums refine it, or refute the fault (:func:`refuted`, :func:`rings`).
-:class:`~smc_pin.control.detection.FaultDetector` owns one and decides when to test.
+:class:`~smc_pin.control.detection.FaultDetector` owns one; :class:`ActuatorRules`, a mixin of the
+detector over its state, decides when to test, classifies and refines.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import math
 
 import numpy as np
 
+from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
 
 #: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
@@ -183,3 +185,111 @@ class ActuatorFit:
         if c1 * c2 <= 0 or abs(c1 - c2) > HALVES_AGREE * max(abs(c1), abs(c2)):
             return None
         return j, float(g)
+
+
+class ActuatorRules:
+    """When the detector tests a detection for an actuator fault, and what it does with the
+    answer (see the module); the state is the detector's."""
+
+    n: int
+    joint_names: list[str]
+    threshold: Array | None
+    persist_samples: int
+    lasting_samples: int
+    refit_samples: int
+    active: Detection | None
+    _last: Detection | None
+    _actuator: Detection | None
+    _fit: ActuatorFit
+    _run: int
+    _first: int | None
+    _peak: Array
+
+    def _residue(self, ratio: Array, crossed: Array) -> bool:
+        """Only w crossed, on the joint of an actuator fault already accommodated: what its
+        identified gain leaves (w weighs a single joint's torque by H_jj (H⁻¹)_jj ≥ 1), not a
+        new fault. The actuator's detection re-opens, its gain refined again."""
+        d = self._actuator
+        if d is None or d.kind != "actuator" or (ratio > 1.0).any():
+            return False
+        if int(np.argmax(crossed)) != d.joint:
+            return False
+        d.end_t = None
+        self.active = self._last = d
+        self._restart_fit()
+        return True
+
+    def _restart_fit(self) -> None:
+        """The actuator fit starts anew (the sums, the peak, the lagged torque): a step of the
+        gain, from the accommodation or the re-opening of its detection."""
+        self._run = 0
+        self._peak = np.zeros(self.n)
+        self._fit.restart()
+
+    def _actuator_window(self, d: Detection, r: Array) -> None:
+        """The actuator test of a collision detection: ``persist`` after r crossed, and again
+        over each ``persist`` window once it has lasted ``LASTING``."""
+        fit = self._fit
+        fit.track_peak(r)
+        run, p, first = self._run, self.persist_samples, self._first
+        if first is not None and run <= first:
+            if run == first - p + p // 2:
+                fit.snapshot_half()
+            if run == first:
+                self._classify_actuator(d, np.abs(r))
+            return
+        if run < self.lasting_samples or d.details.get("undone"):
+            return
+        w = (run - self.lasting_samples) % p  # samples into the window
+        if w == 0:
+            if run > self.lasting_samples:
+                self._classify_actuator(d, fit.win_peak)
+                if d.kind != "collision":
+                    return
+            # a new window: the sums restart (the lagged torque runs on)
+            fit.new_window(r)
+        elif w == p // 2:
+            fit.snapshot_half()
+
+    def actuator_refit(self) -> float | None:
+        """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
+        last call (g' = 1 + Σ r_j u_j / Σ u_j² of the torque the controller now believes acts),
+        for the controller to fold into its accommodation; None in between, or when the window
+        is not explained by a gain (R² below ``ACTUATOR_FIT``) or asks for more than a
+        ``REFIT_STEP`` correction (the loop's own transient after the accommodation). When the
+        window refutes the fault (:func:`~smc_pin.control.actuator_fit.refuted`, or the joint
+        rings: :func:`~smc_pin.control.actuator_fit.rings`), ``details["refuted"]`` is set: the
+        controller undoes the accommodation and the detection is a collision."""
+        d = self.active
+        if d is None or d.kind != "actuator" or d.joint is None:
+            return None
+        if self._run < self.refit_samples:
+            return None
+        j = d.joint
+        c, explained = self._fit.share(j), self._fit.explained(j)
+        if (c is not None and refuted(c, d.details.get("c", 0.0))) or rings(
+            self._fit.rms(j), d.details.get("rms", math.inf), explained
+        ):
+            d.details["refuted"] = True  # not an actuator: a collision
+            return None
+        self._restart_fit()  # the accommodation changed the gain: a new step
+        if c is None or explained < ACTUATOR_FIT:
+            return None
+        return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
+
+    def _classify_actuator(self, d: Detection, size: Array) -> None:
+        """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
+        window's peak): an actuator fault of joint j delivering g times its command, the
+        detection re-classified and its fit restarted for the accommodation."""
+        assert self.threshold is not None
+        found = self._fit.classify(self.threshold, size)
+        if found is None:
+            return
+        j, g = found
+        d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
+        self._actuator = d
+        d.magnitude = g
+        d.details["peak"] = float(self._peak[j])
+        d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
+        d.details["rms"] = self._fit.rms(j)  # the residual's size before it
+        self._restart_fit()  # the accommodation changed the gain: a new step

@@ -21,33 +21,26 @@ joint over a warm-up window (or is given thresholds) and then:
   ``sensor`` detections come from the measurement itself (see
   :class:`~smc_pin.control.ObserverController`);
 - **identifies** the external torque (the residual at its peak, N·m) or the actuator's gain g.
+
+The rules about the payload column are :mod:`~smc_pin.control.payload_rules`'s, when and how an
+actuator fault is tested :mod:`~smc_pin.control.actuator_fit`'s (mixins of the detector); a
+:class:`Detection` is defined in :mod:`~smc_pin.control.events`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal, get_args
 
 import numpy as np
 
-from smc_pin.control.actuator_fit import ACTUATOR_FIT, REFIT_STEP, ActuatorFit, refuted, rings
+from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
+from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
+from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules
 from smc_pin.dynamics.interface import Array
 
-DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
-DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
-#: kg the identified mass must have moved for a residual along the payload column to be a payload,
-#: PAYLOAD_CONFIRM s after its onset (at least when it clears)
-PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
-#: samples off the payload column, above threshold, that end a payload detection for a new one
-DEPART = 3
-#: a young payload detection whose residual along the payload column peaked within this many of
-#: the residual's time constants (1/K_O) of its onset and has since fallen to ``STEP_DECAY`` of
-#: that peak saw a step (a grasp: the residual's lag rising, the identifier taking it): its
-#: residual leaving the column then is a new fault, not a push that looked like a payload (whose
-#: residual follows the push's rise)
-STEP_PEAK, STEP_DECAY = 3.0, 0.8
+__all__ = ["DETECTION_KINDS", "Detection", "DetectionKind", "FaultDetector"]
+
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
 ISOLATION = 0.05
 #: s after which a collision detection still open is no transient: its residual is tested for an
@@ -61,34 +54,7 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-@dataclass
-class Detection:
-    """One detected fault.
-
-    ``t``: when it was detected (s); ``kind``: one of :data:`DETECTION_KINDS`; ``joint``: the
-    isolated joint (0-based, in the controller's joint order; None for a payload change, which
-    loads them all) and ``joint_name``; ``magnitude``: the identified size, N·m for a collision
-    (the peak external joint torque on ``joint``), the gain g for an actuator, kg for a payload
-    (the change of m̂_p the residual implies, when the detector knows it), and for a sensor the
-    number of bad samples; ``end_t``: when it cleared (None while it lasts).
-    """
-
-    t: float
-    kind: str
-    joint: int | None
-    joint_name: str | None
-    magnitude: float
-    end_t: float | None = None
-    details: dict[str, Any] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "t": self.t, "kind": self.kind, "joint": self.joint, "joint_name": self.joint_name,
-            "magnitude": self.magnitude, "end_t": self.end_t,
-        }  # fmt: skip
-
-
-class FaultDetector:
+class FaultDetector(PayloadRules, ActuatorRules):
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -294,41 +260,6 @@ class FaultDetector:
         self._continue(t, r, u, ratio, crossed, d)
         return None
 
-    def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
-        """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
-        the detection re-opens (not a sensor's; after a payload change, a crossing the
-        identifier's columns do not explain is something new)."""
-        last = self._last
-        if last is None or t >= self._quiet_until or last.kind == "sensor":
-            return False
-        if last.kind == "payload" and not self._explained(r, phi_m):
-            return False
-        self._reopened = (t, last.end_t) if last.kind == "payload" else None
-        last.end_t = None
-        self.active = last
-        return True
-
-    def _residue(self, ratio: Array, crossed: Array) -> bool:
-        """Only w crossed, on the joint of an actuator fault already accommodated: what its
-        identified gain leaves (w weighs a single joint's torque by H_jj (H⁻¹)_jj ≥ 1), not a
-        new fault. The actuator's detection re-opens, its gain refined again."""
-        d = self._actuator
-        if d is None or d.kind != "actuator" or (ratio > 1.0).any():
-            return False
-        if int(np.argmax(crossed)) != d.joint:
-            return False
-        d.end_t = None
-        self.active = self._last = d
-        self._restart_fit()
-        return True
-
-    def _restart_fit(self) -> None:
-        """The actuator fit starts anew (the sums, the peak, the lagged torque): a step of the
-        gain, from the accommodation or the re-opening of its detection."""
-        self._run = 0
-        self._peak = np.zeros(self.n)
-        self._fit.restart()
-
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
         found since caused it) and returned; None otherwise."""
@@ -418,31 +349,6 @@ class FaultDetector:
         the decoupled residual opened waits for it)."""
         return self.active is not None and self._isolated
 
-    def _actuator_window(self, d: Detection, r: Array) -> None:
-        """The actuator test of a collision detection: ``persist`` after r crossed, and again
-        over each ``persist`` window once it has lasted ``LASTING``."""
-        fit = self._fit
-        fit.track_peak(r)
-        run, p, first = self._run, self.persist_samples, self._first
-        if first is not None and run <= first:
-            if run == first - p + p // 2:
-                fit.snapshot_half()
-            if run == first:
-                self._classify_actuator(d, np.abs(r))
-            return
-        if run < self.lasting_samples or d.details.get("undone"):
-            return
-        w = (run - self.lasting_samples) % p  # samples into the window
-        if w == 0:
-            if run > self.lasting_samples:
-                self._classify_actuator(d, fit.win_peak)
-                if d.kind != "collision":
-                    return
-            # a new window: the sums restart (the lagged torque runs on)
-            fit.new_window(r)
-        elif w == p // 2:
-            fit.snapshot_half()
-
     def _close(self, t: float, d: Detection) -> None:
         d.end_t = t
         self.active = None
@@ -451,108 +357,6 @@ class FaultDetector:
             # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
                                   self._peak.copy()))  # fmt: skip
-
-    def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
-        """A payload detection whose identified mass came back is a push along the payload's
-        pattern (a downward force near the tool): a collision, isolated from its peaks."""
-        change = self._m_hat - m_before
-        if abs(change) >= PAYLOAD_MIN:
-            d.magnitude = float(change)
-            return
-        assert self.threshold is not None
-        above = np.flatnonzero(peak > self.threshold)
-        j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
-        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-        d.magnitude = float(peak[j])
-
-    def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
-        """While a payload detection lasts: the residual above threshold and off the payload
-        column for ``DEPART`` samples in a row (something else happens)."""
-        if phi_m is not None:
-            along = _column_part(r, phi_m)
-            if along > self._along_peak[0]:
-                self._along_peak = (along, self._now)
-        if ratio.max() > 1.0 and not self._along(r, phi_m):
-            self._departing += 1
-        else:
-            self._departing = 0
-        return self._departing >= DEPART
-
-    def _stepped(self, d: Detection, r: Array, phi_m: Array | None) -> bool:
-        """Whether a payload detection's residual along φ_m rose as a step's does (its peak
-        within ``STEP_PEAK`` time constants of the onset) and has fallen since (``r`` now at
-        most ``STEP_DECAY`` of the peak): a payload change, whatever follows it."""
-        peak, when = self._along_peak
-        if phi_m is None or not peak > 0.0:
-            return False
-        lag = self.residual_lag
-        constant = self.period / -math.log(1.0 - lag) if lag < 1.0 else self.period
-        return when - d.t <= STEP_PEAK * constant and _column_part(r, phi_m) <= STEP_DECAY * peak
-
-    def actuator_refit(self) -> float | None:
-        """While an actuator fault is active: every ``REFIT`` s, the gain still missing since the
-        last call (g' = 1 + Σ r_j u_j / Σ u_j² of the torque the controller now believes acts),
-        for the controller to fold into its accommodation; None in between, or when the window
-        is not explained by a gain (R² below ``ACTUATOR_FIT``) or asks for more than a
-        ``REFIT_STEP`` correction (the loop's own transient after the accommodation). When the
-        window refutes the fault (:func:`~smc_pin.control.actuator_fit.refuted`, or the joint
-        rings: :func:`~smc_pin.control.actuator_fit.rings`), ``details["refuted"]`` is set: the
-        controller undoes the accommodation and the detection is a collision."""
-        d = self.active
-        if d is None or d.kind != "actuator" or d.joint is None:
-            return None
-        if self._run < self.refit_samples:
-            return None
-        j = d.joint
-        c, explained = self._fit.share(j), self._fit.explained(j)
-        if (c is not None and refuted(c, d.details.get("c", 0.0))) or rings(
-            self._fit.rms(j), d.details.get("rms", math.inf), explained
-        ):
-            d.details["refuted"] = True  # not an actuator: a collision
-            return None
-        self._restart_fit()  # the accommodation changed the gain: a new step
-        if c is None or explained < ACTUATOR_FIT:
-            return None
-        return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
-
-    def _classify_actuator(self, d: Detection, size: Array) -> None:
-        """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
-        window's peak): an actuator fault of joint j delivering g times its command, the
-        detection re-classified and its fit restarted for the accommodation."""
-        assert self.threshold is not None
-        found = self._fit.classify(self.threshold, size)
-        if found is None:
-            return
-        j, g = found
-        d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
-        self._actuator = d
-        d.magnitude = g
-        d.details["peak"] = float(self._peak[j])
-        d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
-        d.details["rms"] = self._fit.rms(j)  # the residual's size before it
-        self._restart_fit()  # the accommodation changed the gain: a new step
-
-    def _explained(self, r: Array, phi_m: Array | None) -> bool:
-        """Whether r lies in the span of the payload column and B_d (the share of its norm
-        there at least ``alignment``): what m̂_p and d̂ re-converging leave. On an arm with as
-        many joints as columns everything does."""
-        if phi_m is None:
-            return False
-        columns = np.column_stack([phi_m, self._b_d])
-        coef = np.linalg.lstsq(columns, r, rcond=None)[0]
-        norm = float(np.linalg.norm(r))
-        return norm > 0 and float(np.linalg.norm(columns @ coef)) >= self.alignment * norm
-
-    def _along(self, r: Array, phi_m: Array | None) -> bool:
-        if phi_m is None:
-            return False
-        denom = math.sqrt(float(r.dot(r)) * float(phi_m.dot(phi_m)))
-        return denom > 0 and abs(float(r.dot(phi_m))) / denom >= self.alignment
-
-
-def _column_part(r: Array, phi_m: Array) -> float:
-    """|r · φ_m| / |φ_m|: the size of r's part along the payload column (N·m)."""
-    return abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)
 
 
 def _under(x: Array, limits: Array) -> bool:

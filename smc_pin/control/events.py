@@ -1,4 +1,6 @@
-"""On-line detection of payload changes (a grasp, a release) from the estimate m̂_p alone.
+"""What the controller side detects: a fault (:class:`Detection`, from
+:class:`~smc_pin.control.detection.FaultDetector` and the measurement checks), and on-line
+payload changes (a grasp, a release) from the estimate m̂_p alone (:class:`PayloadChangeDetector`).
 
 The detector compares the estimate, smoothed over ``smoothing`` seconds, with its value
 ``window`` seconds earlier. A change of at least ``threshold`` kg within the window, and at
@@ -17,9 +19,40 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Literal, get_args
 
 from smc_pin.dynamics.interface import Array
+
+DetectionKind = Literal["collision", "payload", "actuator", "sensor"]
+DETECTION_KINDS: tuple[str, ...] = get_args(DetectionKind)
+
+
+@dataclass
+class Detection:
+    """One detected fault.
+
+    ``t``: when it was detected (s); ``kind``: one of :data:`DETECTION_KINDS`; ``joint``: the
+    isolated joint (0-based, in the controller's joint order; None for a payload change, which
+    loads them all) and ``joint_name``; ``magnitude``: the identified size, N·m for a collision
+    (the peak external joint torque on ``joint``), the gain g for an actuator, kg for a payload
+    (the change of m̂_p the residual implies, when the detector knows it), and for a sensor the
+    number of bad samples; ``end_t``: when it cleared (None while it lasts).
+    """
+
+    t: float
+    kind: str
+    joint: int | None
+    joint_name: str | None
+    magnitude: float
+    end_t: float | None = None
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "t": self.t, "kind": self.kind, "joint": self.joint, "joint_name": self.joint_name,
+            "magnitude": self.magnitude, "end_t": self.end_t,
+        }  # fmt: skip
 
 
 @dataclass

@@ -1,0 +1,124 @@
+"""When a residual along the payload column is a payload change: the rules of
+:class:`~smc_pin.control.detection.FaultDetector` about the payload column φ_m (a grasp loads every
+joint as a mass at the payload frame does), a mixin of the detector over its state.
+
+A detection whose residual lies along φ_m is a payload change once the identified mass has
+moved (``PAYLOAD_MIN`` kg, ``PAYLOAD_CONFIRM`` s after its onset), else a push along the same
+pattern. A residual leaving the column while the detection lasts (``DEPART`` samples off it)
+is something else; while the detection is young, a step's shape along the column (``STEP_PEAK``,
+``STEP_DECAY``) says the payload change stands. A crossing just after a detection cleared
+re-opens it, unless after a payload change the identifier's columns do not explain it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from smc_pin.control.events import Detection
+from smc_pin.dynamics.interface import Array
+
+#: kg the identified mass must have moved for a residual along the payload column to be a payload,
+#: PAYLOAD_CONFIRM s after its onset (at least when it clears)
+PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
+#: samples off the payload column, above threshold, that end a payload detection for a new one
+DEPART = 3
+#: a young payload detection whose residual along the payload column peaked within this many of
+#: the residual's time constants (1/K_O) of its onset and has since fallen to ``STEP_DECAY`` of
+#: that peak saw a step (a grasp: the residual's lag rising, the identifier taking it): its
+#: residual leaving the column then is a new fault, not a push that looked like a payload (whose
+#: residual follows the push's rise)
+STEP_PEAK, STEP_DECAY = 3.0, 0.8
+
+
+class PayloadRules:
+    """The payload column's rules (see the module); the state is the detector's."""
+
+    joint_names: list[str]
+    period: float
+    alignment: float
+    residual_lag: float
+    threshold: Array | None
+    active: Detection | None
+    _last: Detection | None
+    _reopened: tuple[float, float | None] | None
+    _quiet_until: float
+    _now: float
+    _m_hat: float
+    _departing: int
+    _along_peak: tuple[float, float]
+    _b_d: Array
+
+    def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
+        """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
+        the detection re-opens (not a sensor's; after a payload change, a crossing the
+        identifier's columns do not explain is something new)."""
+        last = self._last
+        if last is None or t >= self._quiet_until or last.kind == "sensor":
+            return False
+        if last.kind == "payload" and not self._explained(r, phi_m):
+            return False
+        self._reopened = (t, last.end_t) if last.kind == "payload" else None
+        last.end_t = None
+        self.active = last
+        return True
+
+    def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
+        """A payload detection whose identified mass came back is a push along the payload's
+        pattern (a downward force near the tool): a collision, isolated from its peaks."""
+        change = self._m_hat - m_before
+        if abs(change) >= PAYLOAD_MIN:
+            d.magnitude = float(change)
+            return
+        assert self.threshold is not None
+        above = np.flatnonzero(peak > self.threshold)
+        j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
+        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        d.magnitude = float(peak[j])
+
+    def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
+        """While a payload detection lasts: the residual above threshold and off the payload
+        column for ``DEPART`` samples in a row (something else happens)."""
+        if phi_m is not None:
+            along = _column_part(r, phi_m)
+            if along > self._along_peak[0]:
+                self._along_peak = (along, self._now)
+        if ratio.max() > 1.0 and not self._along(r, phi_m):
+            self._departing += 1
+        else:
+            self._departing = 0
+        return self._departing >= DEPART
+
+    def _stepped(self, d: Detection, r: Array, phi_m: Array | None) -> bool:
+        """Whether a payload detection's residual along φ_m rose as a step's does (its peak
+        within ``STEP_PEAK`` time constants of the onset) and has fallen since (``r`` now at
+        most ``STEP_DECAY`` of the peak): a payload change, whatever follows it."""
+        peak, when = self._along_peak
+        if phi_m is None or not peak > 0.0:
+            return False
+        lag = self.residual_lag
+        constant = self.period / -math.log(1.0 - lag) if lag < 1.0 else self.period
+        return when - d.t <= STEP_PEAK * constant and _column_part(r, phi_m) <= STEP_DECAY * peak
+
+    def _explained(self, r: Array, phi_m: Array | None) -> bool:
+        """Whether r lies in the span of the payload column and B_d (the share of its norm
+        there at least ``alignment``): what m̂_p and d̂ re-converging leave. On an arm with as
+        many joints as columns everything does."""
+        if phi_m is None:
+            return False
+        columns = np.column_stack([phi_m, self._b_d])
+        coef = np.linalg.lstsq(columns, r, rcond=None)[0]
+        norm = float(np.linalg.norm(r))
+        return norm > 0 and float(np.linalg.norm(columns @ coef)) >= self.alignment * norm
+
+    def _along(self, r: Array, phi_m: Array | None) -> bool:
+        if phi_m is None:
+            return False
+        denom = math.sqrt(float(r.dot(r)) * float(phi_m.dot(phi_m)))
+        return denom > 0 and abs(float(r.dot(phi_m))) / denom >= self.alignment
+
+
+def _column_part(r: Array, phi_m: Array) -> float:
+    """|r · φ_m| / |φ_m|: the size of r's part along the payload column (N·m)."""
+    return abs(float(r.dot(phi_m))) / max(math.sqrt(float(phi_m.dot(phi_m))), 1e-300)
