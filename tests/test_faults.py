@@ -130,6 +130,11 @@ def test_the_decoupled_residual_is_diag_h_times_h_inverse_r_refreshed_every_few_
     np.testing.assert_allclose(w[2], expected(qs[0], rs[2]), rtol=1e-12)
     np.testing.assert_allclose(w[3], expected(qs[3], rs[3]), rtol=1e-12)
     assert not np.allclose(w[2], expected(qs[2], rs[2]))
+    # [r; w] in one product, w the same as step's, bit for bit
+    fresh = DecoupledResidual(robot, every=3)
+    for q, r, w_k in zip(qs, rs, w, strict=True):
+        stacked = fresh.stacked(q, r, m_p)
+        assert np.array_equal(stacked[: robot.nv], r) and np.array_equal(stacked[robot.nv :], w_k)
     # a diagonal H leaves the residual as it is
     dec.reset()
     diag = DecoupledResidual(_Diagonal(np.array([2.0, 0.5])))
@@ -170,6 +175,45 @@ def test_the_detector_also_detects_on_the_decoupled_residual():
     assert detect(decoupled=False)[1] == []
     given, found = detect(threshold=1.0)  # given thresholds: r only
     assert given.threshold_decoupled is None and found == []
+
+
+def test_a_quiet_sample_is_one_step_would_pass_over():
+    """``quiet`` says True exactly when ``step`` would return None without opening, learning or
+    confirming anything: learning, any joint of r or w over its threshold, an open detection,
+    a NaN first; and it keeps the detector's clock (the refractory after a collision)."""
+    T, names = 1e-3, ["a", "b"]
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 3.0, T)
+    r = 0.01 * rng.standard_normal((len(t), 2))
+    w = 0.02 * rng.standard_normal((len(t), 2))
+    bump = np.where((t >= 2) & (t < 2.05), np.sin(np.pi * (t - 2) / 0.05), 0.0)
+    r[:, 1] += 1.0 * bump
+    w[:, 0] += 0.6 * np.where((t >= 2.5) & (t < 2.55), 1.0, 0.0)  # w alone crosses
+    u = np.ones(2)
+    stepped, quick = (FaultDetector(joint_names=names, period=T) for _ in range(2))
+    found_step, found_quick, quiet_samples = [], [], 0
+    for k, tk in enumerate(t):
+        new = stepped.step(tk, r[k], u, None, 0.0, w[k])
+        found_step += [new] if new is not None else []
+        armed = quick.threshold is not None
+        limits_w = quick.threshold_decoupled is not None
+        z = np.concatenate((r[k], w[k])) if (not armed or limits_w) else r[k]
+        if quick.quiet(tk, z, 0.0):
+            assert new is None and stepped.active is None
+            quiet_samples += 1
+            continue
+        new = quick.step(tk, r[k], u, None, 0.0, w[k])
+        found_quick += [new] if new is not None else []
+    assert quiet_samples > 0.9 * len(t) - 1500  # all but the warm-up and the detections
+    assert [(d.t, d.kind, d.joint, d.end_t) for d in found_quick] == [
+        (d.t, d.kind, d.joint, d.end_t) for d in found_step
+    ]
+    assert [d.joint for d in found_step] == [1, 0]  # r's bump on b, w's on a
+    d = FaultDetector(joint_names=names, period=T, threshold=[1.0, 1.0])
+    assert d.quiet(0.0, np.array([0.5, -0.9]))
+    assert not d.quiet(0.0, np.array([0.5, -1.1]))
+    assert not d.quiet(0.0, np.array([np.nan, 0.0]))
+    assert not d.quiet(0.0, np.array([0.5, 0.5, 0.5]))  # not the thresholds' length
 
 
 def test_a_contact_after_a_payload_change_is_its_own_detection():

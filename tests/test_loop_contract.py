@@ -132,6 +132,7 @@ def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     # at rest, a value that repeats is an encoder at rest: healthy
     for k in range(50):
         assert check.step(k * 1e-3, q, np.zeros(2)) == (None, "")
+    assert check.repeating
 
     # a coarse encoder (1e-3 rad counts) moving at 0.1 rad/s repeats for 10 samples, and a
     # joint swinging at 10 rad/s and 200 rad/s²: healthy
@@ -155,6 +156,7 @@ def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     # it changes again: released (the caller re-anchors), not a jump
     bad, _ = check.step(0.160, np.array([0.02, curve(160)]), np.zeros(2))
     assert bad is None and check.released.tolist() == [True, False]
+    assert not check.repeating
     # joint 1 jumps 0.05 rad off its course: bad at once; lasting, it is an offset taken as
     # measured after max_jump_samples
     flags = []
@@ -209,3 +211,19 @@ def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, faul
     assert deviation[t >= 5.0 + within + 0.011].max() < 0.3
     if "duration" in fault and not stops:
         assert deviation[t >= 5.0 + fault["duration"] + 0.5].max() < 0.05
+
+
+def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_across_a_reset():
+    oc = _oc()
+    T = oc.period
+    t = np.arange(0, 1.7, T)
+    q = np.column_stack([0.3 * np.sin(t), 0.2 * np.sin(2 * t)])
+    oc.reset(q[0])
+    for k in range(len(t) - 5):
+        oc.update(t[k], q[k])
+    assert len(oc._history) == 0  # nothing repeats: none kept (the last sample's aside)
+    for k in range(len(t) - 5, len(t)):
+        oc.update(t[k], [q[-6, 0], q[k, 1]])  # the first joint frozen 5 samples (not found yet)
+    assert len(oc._history) == 6  # the sample before the first repeat, and the 5 repeats
+    oc.reset(q[0])
+    assert len(oc._history) == 0
