@@ -100,9 +100,8 @@ class LoopContract(Reactions):
 
     def _remember(self, entry: tuple[Array, Array, Array, Array, Array, Array]) -> None:
         """Keep a sample's observer step for a replay (:meth:`_replay_from`): a freeze is found
-        late, and its replay starts at the sample before its first repeated value; while no
-        value repeats, only the last sample is kept (a hundred samples of arrays held alive
-        cost more than their appends)."""
+        late, and its replay starts at the sample before its first repeated value, so while no
+        value repeats no replay can need more than the last sample (the only one kept)."""
         history = self._history
         assert history is not None and self._measurement is not None
         if self._measurement.repeating:
