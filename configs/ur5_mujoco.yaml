@@ -67,7 +67,8 @@ metrics:
 calibration:
   armature: true   # the plant has rotor inertia: identify it
 detection:
-  # off: even calibrated, MuJoCo's dry friction sticking at each velocity reversal leaves a
-  # residual the model's F_c sign(q̇) does not, and it crosses thresholds learnt in the first
-  # second (5 false alarms in 10 s, measured)
-  enabled: false
+  enabled: true
+  # MuJoCo's dry friction sticks at each velocity reversal, where the model's F_c tanh(v/v_s)
+  # changes sign smoothly: the residual's part within the model's F_c is no fault while a joint
+  # is slower than this (7 false alarms in 10 s without it, 0 with it; measured, docs: Faults)
+  stiction_band: 0.1   # rad/s (the default)

@@ -472,3 +472,38 @@ BAD_FAULTS = [
 def test_bad_faults_name_their_key(fault, words):
     with pytest.raises(ConfigError, match=words):
         load_setup(UR5_FAULTS, [f"plant.faults=[{fault}]"])
+
+
+def test_a_reversals_dry_friction_is_no_fault_but_a_contact_beyond_it_is():
+    from smc_pin.control.stiction import StictionAllowance
+
+    beta = 1.0 - np.exp(-150 * 1e-3)
+    s = StictionAllowance(np.array([3.0, 1.0]), band=0.1, residual_lag=beta)
+    r = np.array([2.0, -0.5])
+    assert s.step(np.array([0.5, -0.4]), r) is r  # both joints fast: r as it is
+    np.testing.assert_array_equal(s.step(np.array([0.05, -0.4]), r), [0.0, -0.5])
+    np.testing.assert_array_equal(s.step(np.array([0.05, 0.0]), np.array([4.0, -1.5])), [1.0, -0.5])
+    # out of the band, the allowance decays as the residual's lag does
+    out = s.step(np.array([0.5, 0.5]), np.array([3.0, 1.0]))
+    np.testing.assert_allclose(s.allowance, (1.0 - beta) * np.array([3.0, 1.0]))
+    np.testing.assert_allclose(out, np.array([3.0, 1.0]) * beta)
+    for _ in range(200):
+        s.step(np.array([0.5, 0.5]), r)
+    assert s.step(np.array([0.5, 0.5]), r) is r  # decayed: gone
+    with pytest.raises(ValueError, match="band"):
+        StictionAllowance(np.ones(2), band=0.0, residual_lag=beta)
+
+
+def test_the_mujoco_arms_reversals_are_no_collisions():
+    """The calibrated ur5_mujoco: MuJoCo's dry friction sticks at each reversal, which the
+    model's smooth F_c tanh(v / v_s) does not; with the stiction band the fault-free run has no
+    false alarm, without it one at several reversals."""
+
+    def false_alarms(*overrides):
+        _, summary = run(
+            load_setup(REPO / "configs" / "ur5_mujoco.yaml", ["viz.html=false", *overrides])
+        )
+        return summary["faults"]["false_alarms"]
+
+    assert false_alarms() == 0
+    assert false_alarms("detection.stiction_band=null") >= 3

@@ -81,7 +81,14 @@ class IdentificationPaths(Reactions):
         )  # fmt: skip
         self.residual_torque = r = self.residual.step(q, v, u, p_res)
         if self.detector is not None:
-            self._detect(t, q, r, u, float(p_res[0]))
+            seen = r
+            if self._stiction is not None:
+                # what a reversal's dry friction may leave is no fault, once the thresholds are
+                # set (they are learnt on the residual itself, its floor at reversals included)
+                allowed = self._stiction.step(v, r)
+                if self.detector.armed:
+                    seen = allowed
+            self._detect(t, q, seen, u, float(p_res[0]))
             if self._fed_before is not None:
                 self._hold_estimate(t)
         return r

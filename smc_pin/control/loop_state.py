@@ -22,6 +22,7 @@ if TYPE_CHECKING:  # types only: the mixins import nothing of each other
     from smc_pin.control.measurement_check import MeasurementCheck
     from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
     from smc_pin.control.observer import SlidingObserver
+    from smc_pin.control.stiction import StictionAllowance
     from smc_pin.control.velocity import FilteredDifference
 
 
@@ -41,7 +42,7 @@ class LoopState:
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
-        "_fed_before", "_held", "_held_until", "_history_last",
+        "_fed_before", "_held", "_held_until", "_history_last", "_stiction",
     )  # fmt: skip
 
     # the parts
@@ -53,6 +54,7 @@ class LoopState:
     events: PayloadChangeDetector | None
     detector: FaultDetector | None
     _decoupler: DecoupledResidual | None
+    _stiction: StictionAllowance | None
     _fed_before: deque[tuple[int, Array, Array]] | None
     _held: bool
     _held_until: int

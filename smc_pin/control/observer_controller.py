@@ -46,6 +46,7 @@ from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
+from smc_pin.control.stiction import StictionAllowance
 from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference
 from smc_pin.dynamics.interface import Array
 
@@ -119,6 +120,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             None for none.
         max_blind: s of bad measurements in a row after which the controller stops (zero
             torque, ``stopped``): a prediction does not hold a joint for long.
+        stiction: the residual's part a joint's dry friction may leave near a velocity
+            reversal, removed before the detector sees it
+            (:class:`~smc_pin.control.stiction.StictionAllowance`); None for none.
     """
 
     __slots__ = ()  # the state's slots: smc_pin.control.loop_state
@@ -154,6 +158,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         on_detection: Callable[[Detection], None] | None = None,
         measurement_check: MeasurementCheck | None = None,
         max_blind: float = 0.25,
+        stiction: StictionAllowance | None = None,
     ) -> None:
         _check_settings(velocity_source, pairing, period, velocity_cutoff_hz)
         n = observer.n
@@ -213,6 +218,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             else None
         )
         self._measurement, self._measurement_mode = measurement_check, ""
+        if stiction is not None and detector is None:
+            raise ValueError("stiction needs a detector (it only changes what the detector sees)")
+        self._stiction = stiction
         if not max_blind > 0:
             raise ValueError(f"max_blind must be positive (s), got {max_blind}")
         self._max_blind_samples = max(1, int(round(max_blind / self.period)))
@@ -370,6 +378,8 @@ class ObserverController(LoopContract, IdentificationPaths):
             self.detector.reset()
         if self._decoupler is not None:
             self._decoupler.reset()
+        if self._stiction is not None:
+            self._stiction.reset()
         if self._fed_before is not None:
             self._fed_before.clear()
         self._held, self._held_until = False, -1

@@ -38,7 +38,8 @@ from smc_pin.control.momentum import (
     residual_loop_damping,
 )
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
-from smc_pin.dynamics.interface import Array, DynamicsModel
+from smc_pin.control.stiction import StictionAllowance
+from smc_pin.dynamics.interface import Array, DynamicsModel, dry_friction_of
 from smc_pin.errors import ConfigError
 from smc_pin.setup.common import Parts, _guard, _vector
 from smc_pin.setup.schema import Config
@@ -289,6 +290,19 @@ def build_detector(
     )  # fmt: skip
 
 
+def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | None:
+    """The dry friction a reversal may leave in the residual (``detection.stiction_band``),
+    None when detection is off, the band null or the model has no dry friction."""
+    dc = cfg.detection
+    dry = dry_friction_of(model)
+    if not dc.enabled or dc.stiction_band is None or dry is None:
+        return None
+    return StictionAllowance(
+        dry, band=dc.stiction_band,
+        residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
+    )  # fmt: skip
+
+
 def build_measurement_check(cfg: Config, n: int) -> MeasurementCheck | None:
     """Frozen and jumping measurements (``detection.freeze_distance``, ``detection.jump``),
     armed after the warm-up; None when detection is off or both are null."""
@@ -358,7 +372,7 @@ def build_observer_controller(
             max_bad_samples=cfg.detection.max_bad_samples,
             max_missed_samples=cfg.detection.max_missed_samples,
             measurement_check=build_measurement_check(cfg, model.nv),
-            max_blind=cfg.detection.max_blind,
+            max_blind=cfg.detection.max_blind, stiction=build_stiction(cfg, model),
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings

@@ -436,6 +436,10 @@ class DetectionConfig(_Section):
     checked."""
     max_missed_samples: int = Field(5, ge=0, le=100000)
     """Missed samples (a late call) bridged by the observer; a longer gap is an error."""
+    stiction_band: float | None = Field(0.1, gt=0)
+    """rad/s: with a model that has dry friction (F_c), a joint this slow may stick, and the
+    residual's part within F_c is not taken for a fault there (and for a few of the residual's
+    time constants after); null: not allowed. No effect on a model without dry friction."""
 
 
 class Config(_Section):
