@@ -21,6 +21,7 @@ from smc_pin.control.momentum import DecoupledResidual, MomentumIdentifier, Mome
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.control.slotine_li import SlotineLi
+from smc_pin.control.stiction import StictionAllowance
 from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference, VelocitySource
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "SlidingModeController",
     "SlidingObserver",
     "SlotineLi",
+    "StictionAllowance",
     "TanhSMC",
     "TorqueBalance",
     "VelocitySource",
