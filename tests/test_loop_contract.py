@@ -221,7 +221,7 @@ def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_acros
     oc.reset(q[0])
     for k in range(len(t) - 5):
         oc.update(t[k], q[k])
-    assert len(oc._history) == 0  # nothing repeats: none kept (the last sample's aside)
+    assert len(oc._history) == 1  # nothing repeats: the last sample alone is kept
     for k in range(len(t) - 5, len(t)):
         oc.update(t[k], [q[-6, 0], q[k, 1]])  # the first joint frozen 5 samples (not found yet)
     assert len(oc._history) == 6  # the sample before the first repeat, and the 5 repeats

@@ -101,16 +101,12 @@ class LoopContract(Reactions):
     def _remember(self, entry: tuple[Array, Array, Array, Array, Array, Array]) -> None:
         """Keep a sample's observer step for a replay (:meth:`_replay_from`): a freeze is found
         late, and its replay starts at the sample before its first repeated value, so while no
-        value repeats no replay can need more than the last sample (the only one kept)."""
+        value repeats no replay can need more than this sample (the only one kept)."""
         history = self._history
         assert history is not None and self._measurement is not None
-        if self._measurement.repeating:
-            if not history and self._history_last is not None:
-                history.append(self._history_last)  # the sample before the first repeat
-            history.append(entry)
-        elif history:
+        if history and not self._measurement.repeating:
             history.clear()
-        self._history_last = entry
+        history.append(entry)
 
     def _check_measurement(self, t: float, q: Array, y_r: Array) -> Array | None:
         """The measurement with its frozen or jumping joints made NaN (to ride through), or

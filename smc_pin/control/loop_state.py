@@ -42,7 +42,7 @@ class LoopState:
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
-        "_fed_before", "_held", "_held_until", "_history_last", "_stiction",
+        "_fed_before", "_held", "_held_until", "_stiction",
     )  # fmt: skip
 
     # the parts
@@ -67,9 +67,8 @@ class LoopState:
     _max_blind_samples: int
     #: per sample, what the observer's step took: (x̂, Θ before it, q, u, p̂ fed, r), while
     #: some joint's value repeats (a freeze's replay reaches back to the sample before its
-    #: first repeat), and the last sample's
+    #: first repeat), else the last sample's alone
     _history: deque[tuple[Array, Array, Array, Array, Array, Array]] | None
-    _history_last: tuple[Array, Array, Array, Array, Array, Array] | None
     # settings
     period: float
     n: int

@@ -268,7 +268,6 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.detections = []
         if self._history is not None:  # a replay never reaches back before the reset
             self._history.clear()
-        self._history_last = None
         self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
         self._sensor_detection: Detection | None = None
         self._settle_k = 0

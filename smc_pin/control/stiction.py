@@ -37,11 +37,11 @@ class StictionAllowance:
         if np.any(~(self.dry_friction >= 0)):
             raise ValueError("dry_friction: every value must be >= 0 (N·m)")
         self.band, self.keep = float(band), 1.0 - float(residual_lag)
+        self._dry = self.dry_friction.tolist()
         self.reset()
 
     def reset(self) -> None:
         self._allowance = [0.0] * len(self.dry_friction)
-        self._dry = self.dry_friction.tolist()
         self._any = False  # some allowance left
 
     @property

@@ -271,6 +271,12 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
     ]
 
 
+def _residual_lag(cfg: Config) -> float:
+    """The momentum residual's first-order factor per sample, 1 − e^{−K_O T}: what the detector
+    and the stiction allowance follow r's lag with."""
+    return 1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt)
+
+
 def build_detector(
     cfg: Config, model: DynamicsModel, b_d: Array | None = None
 ) -> FaultDetector | None:
@@ -285,7 +291,7 @@ def build_detector(
             threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
             min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
             alignment=dc.alignment, decoupled=dc.decoupled, disturbance_input=b_d,
-            residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
+            residual_lag=_residual_lag(cfg),
         ),
     )  # fmt: skip
 
@@ -299,7 +305,7 @@ def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | Non
         return None
     return StictionAllowance(
         dry, band=dc.stiction_band,
-        residual_lag=1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt),
+        residual_lag=_residual_lag(cfg),
     )  # fmt: skip
 
 
