@@ -15,9 +15,10 @@ from smc_pin.control.controller import (
     TanhSMC,
     saturate,
 )
+from smc_pin.control.decoupled import DecoupledResidual
 from smc_pin.control.detection import DETECTION_KINDS, Detection, FaultDetector
 from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier, TorqueBalance
-from smc_pin.control.momentum import DecoupledResidual, MomentumIdentifier, MomentumResidual
+from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
 from smc_pin.control.slotine_li import SlotineLi

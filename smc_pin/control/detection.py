@@ -8,7 +8,7 @@ floor set by the model error, friction and noise; :class:`FaultDetector` learns 
 joint over a warm-up window (or is given thresholds) and then:
 
 - **detects** a joint whose |r_j| crosses its threshold, or whose decoupled residual |w_j|
-  (w = diag(H) H⁻¹ r, :class:`~smc_pin.control.momentum.DecoupledResidual`: the noise of r is
+  (w = diag(H) H⁻¹ r, :class:`~smc_pin.control.decoupled.DecoupledResidual`: the noise of r is
   coupled over the joints by H, that of w is each joint's own) crosses its own, learnt the same
   way (hysteresis: it clears when both are below ``hysteresis`` times their thresholds);
 - **isolates** a collision to the most distal joint above threshold (a contact on link i acts on
@@ -193,14 +193,23 @@ class FaultDetector(PayloadRules, ActuatorRules):
         """Whether the sample at ``t`` needs no :meth:`step` (it would return None and change
         nothing): thresholds set, nothing open or pending, and ``stacked`` under them — r, or
         [r; w] when thresholds on w are set (what
-        :meth:`~smc_pin.control.momentum.DecoupledResidual.stacked` gives). Records ``t`` and
+        :meth:`~smc_pin.control.decoupled.DecoupledResidual.stacked` gives). Records ``t`` and
         ``m_hat`` as :meth:`step` does; False (also on a NaN): call :meth:`step`."""
-        self._m_hat, self._now = m_hat, t
-        threshold, th_w = self.threshold, self.threshold_decoupled
-        if self.active is not None or self._pending or threshold is None:
+        if not self.waiting(t, m_hat):
             return False
+        threshold, th_w = self.threshold, self.threshold_decoupled
+        assert threshold is not None
         limits = threshold if th_w is None else self._limits(threshold, th_w)
         return len(limits) == len(stacked) and _under(stacked, limits)
+
+    def waiting(self, t: float, m_hat: float = 0.0) -> bool:
+        """Whether the sample at ``t`` is one :meth:`quiet` may pass over: thresholds set,
+        nothing open or pending (then a residual under the thresholds needs no :meth:`step`:
+        a caller with a cheaper sufficient test, as
+        :meth:`~smc_pin.control.decoupled.DecoupledResidual.under`, may skip both). Records
+        ``t`` and ``m_hat`` as :meth:`step` does."""
+        self._m_hat, self._now = m_hat, t
+        return self.active is None and not self._pending and self.threshold is not None
 
     def _limits(self, threshold: Array, th_w: Array | None) -> Array:
         """The thresholds of r, and of w when set, stacked (once for each pair set: learnt or

@@ -16,11 +16,12 @@ from smc_pin.dynamics.interface import Array
 
 if TYPE_CHECKING:  # types only: the mixins import nothing of each other
     from smc_pin.control.base import Controller, Identifier, Reference
+    from smc_pin.control.decoupled import DecoupledResidual
     from smc_pin.control.detection import Detection, FaultDetector
     from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
     from smc_pin.control.identifier import EstimateFilter
     from smc_pin.control.measurement_check import MeasurementCheck
-    from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
+    from smc_pin.control.momentum import MomentumResidual
     from smc_pin.control.observer import SlidingObserver
     from smc_pin.control.stiction import StictionAllowance
     from smc_pin.control.velocity import FilteredDifference

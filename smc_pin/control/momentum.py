@@ -100,6 +100,15 @@ class MomentumRegression:
         """y − φ_m m_p − B_d d: what the estimate p = [m_p, d] leaves of the last sample's y."""
         return self.y - self.phi_m * p[0] - disturbance_input.dot(p[1:])
 
+    def lagged(self, p: Array, disturbance_input: Array, r: Array, beta: float) -> Array:
+        """r + β (e − r), e = :meth:`error`: the residual's first-order lag toward this
+        sample's error (a new array; ``r`` keeps its value)."""
+        e = self.error(p, disturbance_input)
+        e -= r  # in place on e, a new array
+        e *= beta
+        e += r
+        return e
+
     def step(self, q: Array, v: Array, u_prev: Array) -> bool:
         """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
         p1, p2, f1, f2 = self.model.momentum_affine(q, v)
@@ -311,57 +320,8 @@ class MomentumResidual:
         if self._own is not None:
             self._own.step(q, v, u_prev)
         if reg.valid:
-            # r + β (e − r) in place on e (a new array: a returned r keeps its value), the same
-            # operations in the same order
-            e = reg.error(p_hat, self.disturbance_input)
-            e -= self.r
-            e *= self.beta
-            e += self.r
-            self.r = e
+            self.r = reg.lagged(p_hat, self.disturbance_input, self.r, self.beta)
         return self.r
-
-
-class DecoupledResidual:
-    """w = diag(H) H⁻¹ r: the residual decoupled over the joints, in N·m (the detector's second
-    statistic).
-
-    The momentum residual's noise is the observer's velocity noise through the momentum: r
-    carries H δv̇, correlated over the joints by H and largest on the heavy proximal joints,
-    whose thresholds it sets. H⁻¹ r is the acceleration the residual implies, where that noise
-    is the velocity estimate's own, per joint; scaled back by each joint's own inertia H_jj it
-    is a torque again (w = r when H is diagonal), so that the thresholds' floor
-    (``min_threshold``) keeps its unit. The matrix diag(H) H⁻¹ at (q, m̂_p) is refreshed every
-    ``every`` samples (the posture moves little in between).
-    """
-
-    def __init__(self, model: DynamicsModel, every: int = 10) -> None:
-        if every < 1:
-            raise ValueError(f"every must be at least 1, got {every}")
-        self.model, self.every = model, int(every)
-        self.reset()
-
-    def reset(self) -> None:
-        self._count = 0
-        self._stacked: Array | None = None  # [I; diag(H) H⁻¹] (2n × n)
-
-    def step(self, q: Array, r: Array, m_p: float) -> Array:
-        """w for the residual ``r`` at the posture ``q`` with the payload mass ``m_p``."""
-        return self.stacked(q, r, m_p)[len(r) :]
-
-    def stacked(self, q: Array, r: Array, m_p: float) -> Array:
-        """[r; w] (2n) in one product with [I; diag(H) H⁻¹]: what a detector testing both
-        statistics compares with their thresholds stacked."""
-        matrix = self._stacked
-        if matrix is None or self._count % self.every == 0:
-            n = len(r)
-            if matrix is None or matrix.shape != (2 * n, n):
-                matrix = np.zeros((2 * n, n))
-                matrix[:n] = np.eye(n)
-            inverse = self.model.mass_matrix_inverse(q, m_p)
-            np.multiply(self.model.mass_matrix(q, m_p).diagonal()[:, None], inverse, out=matrix[n:])
-            self._stacked = matrix
-        self._count += 1
-        return matrix.dot(r)
 
 
 def residual_loop_damping(gamma1: float, gamma2: float, gain: float) -> float:

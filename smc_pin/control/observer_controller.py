@@ -36,6 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from smc_pin.control.base import Controller, Identifier, Reference
+from smc_pin.control.decoupled import DecoupledResidual
 from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
 from smc_pin.control.gains import GainLike, diag_gain
@@ -43,7 +44,7 @@ from smc_pin.control.identification_paths import HOLD_HISTORY, IdentificationPat
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
 from smc_pin.control.measurement_check import MeasurementCheck
-from smc_pin.control.momentum import DecoupledResidual, MomentumResidual
+from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
 from smc_pin.control.stiction import StictionAllowance
