@@ -61,6 +61,7 @@ def _type_name(annotation: Any) -> str:
     validator = r", (AfterValidator|BeforeValidator|FieldInfo)\([^()]*(\([^()]*\)[^()]*)*\)"
     text = re.sub(validator, "", text)
     text = re.sub(r"<class '(\w+)'>", r"\1", text)
+    text = re.sub(r"smc_pin(\.\w+)+\.(\w+Config)\b", r"\2", text)  # a section by its name
     text = re.sub(r"Annotated\[(.*)\]$", r"\1", text)
     m = re.fullmatch(r"Optional\[(.*)\]", text)
     if m:

@@ -55,3 +55,18 @@ def test_the_documentation_site_builds_strict(tmp_path):
     reference = (tmp_path / "site" / "reference" / "config" / "index.html").read_text()
     for key in ("gamma1", "payload_frame", "residual_compensation", "outlier_threshold"):
         assert key in reference, key
+
+
+def test_every_config_key_says_what_it_means():
+    """The configuration reference (generated from the schema's docstrings and comments) has a
+    meaning on every row: a docstring one line off leaves a key blank there."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_hooks", REPO / "docs" / "hooks.py")
+    assert spec is not None and spec.loader is not None
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    rows = [line for line in hooks.config_reference().splitlines() if line.startswith("| `")]
+    assert len(rows) > 100
+    blank = [row for row in rows if not row.rstrip("| ").split("|")[-1].strip()]
+    assert blank == [], blank

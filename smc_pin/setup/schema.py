@@ -2,8 +2,10 @@
 (pydantic). Allowed names of the extension points come from their registries; reading a file and
 its overrides is :mod:`smc_pin.setup.loading`.
 
-(Longer than ~400 lines: one class per config section and a docstring per key, the
-configuration reference's source; split, a reader would look for a key in several files.)
+One class per config section and a docstring per key (the configuration reference's source).
+The reference's sections, the faults and their detection and the calibration have modules of
+their own (:mod:`~smc_pin.setup.schema_motion`, :mod:`~smc_pin.setup.schema_faults`,
+:mod:`~smc_pin.setup.schema_calibration`); every name is importable from here.
 """
 
 from __future__ import annotations
@@ -17,12 +19,19 @@ from pydantic import (
 )
 
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS
-from smc_pin.control.reactions import Reaction
 from smc_pin.control.velocity import VelocitySource
 from smc_pin.setup.schema_calibration import (  # noqa: F401  (the schema's names, in one place)
     CalibrationConfig,
     CouplingConfig,
     TransmissionConfig,
+)
+from smc_pin.setup.schema_faults import (  # noqa: F401
+    ActuatorFaultConfig,
+    CollisionFaultConfig,
+    DetectionConfig,
+    FaultConfig,
+    ReactionConfig,
+    SensorFaultConfig,
 )
 from smc_pin.setup.schema_motion import (  # noqa: F401
     CartesianConfig,
@@ -105,64 +114,6 @@ class MuJoCoConfig(_Section):
     """Whether the URDF's position limits act as joint stops."""
 
 
-class CollisionFaultConfig(_Section):
-    """A collision: a force at a frame, a half-sine over ``duration``."""
-
-    kind: Literal["collision"]
-    """Which fault this is."""
-    t: float = Field(ge=0)
-    """s, the contact's start."""
-    duration: float = Field(gt=0, le=60)
-    """s, the length of the half-sine."""
-    frame: str
-    """The frame the force acts at (its origin, or ``point`` in it)."""
-    force: list[float] = Field(min_length=3, max_length=3)
-    """N, the peak force in the world frame."""
-    point: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
-    """m, where the force acts, in the frame's coordinates."""
-
-
-class ActuatorFaultConfig(_Section):
-    """An actuator delivering ``gain`` times its command plus ``bias``, or locked."""
-
-    kind: Literal["actuator"]
-    """Which fault this is."""
-    t: float = Field(ge=0)
-    """s, the fault's start."""
-    joint: str
-    """The joint, by name."""
-    gain: float = Field(1.0, ge=0, le=10)
-    """The share of the command the actuator delivers (0.5: half its torque)."""
-    bias: float = 0.0
-    """N·m, a constant torque added."""
-    locked: bool = False
-    """The joint's brake holds it where it is (the command has no effect)."""
-    duration: float | None = Field(None, gt=0)
-    """s, how long it lasts (null: to the end)."""
-
-
-class SensorFaultConfig(_Section):
-    """A joint's measurement gone wrong."""
-
-    kind: Literal["sensor"]
-    """Which fault this is."""
-    t: float = Field(ge=0)
-    """s, the fault's start."""
-    joint: str
-    """The joint, by name."""
-    mode: Literal["nan", "freeze", "offset"] = "nan"
-    """``nan`` (no value), ``freeze`` (held at its value at t) or ``offset`` (plus ``value``)."""
-    value: float = 0.0
-    """rad, the offset of ``mode: offset``."""
-    duration: float | None = Field(None, gt=0)
-    """s, how long it lasts (null: to the end)."""
-
-
-FaultConfig = Annotated[
-    CollisionFaultConfig | ActuatorFaultConfig | SensorFaultConfig, Field(discriminator="kind")
-]
-
-
 class PlantConfig(_Section):
     engine: _registered(PLANTS) = "pinocchio"  # type: ignore[valid-type]
     """The simulated robot: `pinocchio` (RK4 on the rigid-body model) or `mujoco` (the URDF compiled
@@ -178,10 +129,10 @@ class PlantConfig(_Section):
     )  # fmt: skip
     mujoco: MuJoCoConfig = Field(default_factory=MuJoCoConfig)
     payload_mass: SignalText = 0.0
+    """kg, the true payload mass m_p(t): a number or an expression of t."""
     payload_com: list[float] | None = Field(None, min_length=3, max_length=3)
     """m, the true payload's COM in the payload frame, when it is not ``robot.payload_com``
     (what the controller assumes): for ``identifier.payload: mass_com`` to find."""
-    """kg, the true payload mass m_p(t): a number or an expression of t."""
     disturbance: list[SignalText] = Field(default_factory=lambda: [0.0], min_length=1)  # type: ignore[arg-type]
     """N·m, the true disturbance channels d(t), each a number or an expression of t."""
     disturbance_input: list[list[float]] | None = None
@@ -370,76 +321,6 @@ class VizConfig(_Section):
 class MetricsConfig(_Section):
     after: float = Field(2.0, ge=0)
     """s, metrics are measured over t ≥ after (past the transient)."""
-
-
-class ReactionConfig(_Section):
-    """What the controller does on a detection, per kind."""
-
-    collision: Reaction = "none"
-    """On a collision: ``none``, ``hold`` (the reference frozen where the arm is), ``compliant``
-    (gravity and payload compensation only) or ``stop`` (zero torque; the run ends, results
-    written)."""
-    payload: Reaction = "none"
-    """On a payload change (the identifier follows it in any case)."""
-    actuator: Reaction = "none"
-    """On an actuator fault (its gain is accommodated in any case, see ``accommodate``)."""
-    sensor: Reaction = "hold"
-    """After ``max_bad_samples`` non-finite measurements in a row."""
-
-
-class DetectionConfig(_Section):
-    """Fault detection on the momentum residual, and the loop's tolerance of a real robot."""
-
-    enabled: bool = False
-    """Detect collisions, payload changes and actuator faults (builds the momentum residual)."""
-    threshold: PositiveGain | None = None
-    """N·m, one per joint or one for all; null: ``factor`` times the residual's floor over
-    ``warmup``."""
-    warmup: list[float] = Field(default_factory=lambda: [0.5, 1.5], min_length=2, max_length=2)
-    """s, [start, end] of the fault-free window the thresholds are learnt over."""
-    factor: float = Field(4.0, gt=1, le=1000)
-    """The threshold's margin over the warm-up floor."""
-    min_threshold: float = Field(0.05, ge=0)
-    """N·m, the smallest threshold learnt."""
-    decoupled: bool = True
-    """Also detect on the decoupled residual diag(H) H⁻¹ r, its thresholds learnt over
-    ``warmup`` as r's are (not with a given ``threshold``): r's noise is coupled over the
-    joints by H and sets the proximal joints' thresholds high; w's is each joint's own."""
-    hysteresis: float = Field(0.5, gt=0, le=1)
-    """A detection clears when every residual is below this share of its threshold."""
-    persist: float = Field(0.03, gt=0, le=10)
-    """s a single-joint residual proportional to its torque must last to be an actuator fault."""
-    alignment: float = Field(0.9, gt=0, le=1)
-    """|cos| between the residual and the payload column above which it is a payload change."""
-    reaction: ReactionConfig = Field(default_factory=ReactionConfig)
-    hold_on_collision: bool = True
-    """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),
-    hold the estimate [m̂_p, d̂] the controller, the observer and the residual use at its value
-    30 ms before the detection opened (before now, when that crossing came more than 0.15 s
-    after the opening): the identifier does not take the contact for a payload or a
-    disturbance (which spread it over every joint and fooled the isolation), and the residual
-    shows it whole."""
-    accommodate: bool = True
-    """Compensate an actuator's identified gain, within the torque limits."""
-    max_bad_samples: int = Field(10, ge=0, le=100000)
-    """Bad measurements (non-finite, frozen, jumping) in a row ridden through before the sensor
-    reaction; a jump that lasts longer is an offset, taken as measured."""
-    max_blind: float = Field(0.25, gt=0, le=3600)
-    """s of bad measurements in a row (a joint predicted, not measured) after which the
-    controller stops: zero torque, the run ends with its results."""
-    freeze_distance: float | None = Field(2e-3, gt=0)
-    """rad: a joint whose value repeats bit for bit while its reference travels this far is a
-    frozen sensor (keep it above a few encoder counts: five of a 14-bit encoder); null: not
-    checked."""
-    jump: float | None = Field(0.01, gt=0)
-    """rad: a joint this far from the observer's prediction is a jumping sensor; null: not
-    checked."""
-    max_missed_samples: int = Field(5, ge=0, le=100000)
-    """Missed samples (a late call) bridged by the observer; a longer gap is an error."""
-    stiction_band: float | None = Field(0.1, gt=0)
-    """rad/s: with a model that has dry friction (F_c), a joint this slow may stick, and the
-    residual's part within F_c is not taken for a fault there (and for a few of the residual's
-    time constants after); null: not allowed. No effect on a model without dry friction."""
 
 
 class Config(_Section):
