@@ -1,0 +1,130 @@
+"""What a finished run's summary says beyond its metrics: the injected faults matched with the
+detections (the ``faults`` block and its scalars), the warnings a reader must see (an
+identification that could not be read, metrics that could not be measured, faults missed or
+false alarms), and the joints that left their limits. :func:`smc_pin.apps.run.run` gathers them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from smc_pin.dynamics.interface import Array
+from smc_pin.setup.build import Setup
+from smc_pin.sim.faults import fault_report
+from smc_pin.sim.simulation import SimulationResult
+
+
+def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None:
+    """The ``faults`` block: injected faults matched with the controller's detections, the false
+    alarms, the thresholds and the loop's counts; None when nothing is injected or detected."""
+    oc = setup.controller
+    if setup.faults is None and oc.detector is None and not oc.detections:
+        return None
+    detector = oc.detector
+    threshold = detector.threshold if detector is not None else None
+    report = fault_report(
+        setup.faults, oc.detections, result.log, setup.robot.joint_names,
+        None if threshold is None else threshold.tolist(),
+    )  # fmt: skip
+    report["thresholds"] = None if threshold is None else threshold.tolist()
+    decoupled = detector.threshold_decoupled if detector is not None else None
+    report["thresholds_decoupled"] = None if decoupled is None else decoupled.tolist()
+    report["bad_samples"] = oc.bad_samples
+    report["missed_samples"] = oc.missed_samples
+    gains = oc.actuator_gains
+    report["actuator_gains"] = None if gains is None else gains.tolist()
+    return report
+
+
+def fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:
+    """Scalars of the ``faults`` block, for sweeps: detected, missed, isolated, delay."""
+    events = faults["events"]
+    found = [e for e in events if e["detected_t"] is not None]
+    return {
+        "faults_injected": len(events),
+        "faults_detected": len(found),
+        "faults_isolated": sum(
+            e["detected_joint"] == e.get("loaded_joint", e["joint"]) for e in found
+        ),
+        "fault_delay_max": max((e["delay"] for e in found), default=None),
+        "false_alarms": faults["false_alarms"],
+    }
+
+
+def fault_warnings(faults: dict[str, Any]) -> list[str]:
+    out = [
+        f"detection: the {e['kind']} fault at t = {e['t']:.3f} s was not detected"
+        for e in faults["events"] if e["detected_t"] is None
+    ]  # fmt: skip
+    if faults["false_alarms"]:
+        first = faults["false_alarm_detections"][0]
+        out.append(
+            f"detection: {faults['false_alarms']} false alarm(s), the first a {first['kind']} on "
+            f"{first['joint_name']} at t = {first['t']:.3f} s (raise detection.factor or give "
+            "detection.threshold)"
+        )
+    return out
+
+
+def missing_metrics(setup: Setup, result: SimulationResult) -> list[str]:
+    """Why a run that stopped before ``metrics.after`` has no metrics (printed as ``-``, null in
+    summary.json), when the settings alone do not already say it."""
+    after, dt = setup.config.metrics.after, setup.settings.control_dt
+    stopped = result.steps * dt
+    if stopped > after or after >= setup.settings.duration:  # measured, or said by the build
+        return []
+    why = "was interrupted" if result.interrupted else "diverged" if result.diverged else "stopped"
+    return [
+        f"metrics: none measured: the run {why} at t = {stopped:.3f} s, before metrics.after = "
+        f"{after:g} s (every metric is null)"
+    ]
+
+
+#: more ill-conditioned identification samples than this share is said
+ILL_CONDITIONED_WARN = 0.2
+
+
+def estimate_warnings(setup: Setup, log: dict[str, Array], summary: dict[str, Any]) -> list[str]:
+    """Say when the identification could not be read: mostly ill-conditioned, or an estimate
+    that never left p̂(0) (its error is then not a measurement: it is set to null)."""
+    oc, out = setup.controller, []
+    steps = max(len(log["t"]), 1)
+    if oc.identifier is not None and oc.ill_conditioned_steps > ILL_CONDITIONED_WARN * steps:
+        out.append(
+            f"identifier: {oc.ill_conditioned_steps} of {steps} samples "
+            f"({100 * oc.ill_conditioned_steps / steps:.0f}%) were ill-conditioned (the estimate "
+            "was held); the disturbance channels and the payload are not separable on this "
+            "motion (excite more joints, or use fewer channels)"
+        )
+    if not len(log["t"]):
+        return out
+    still = np.all(log["p_hat"] == log["p_hat"][0], axis=0)
+    names = ["payload"] + [f"disturbance d{j + 1}" for j in range(len(still) - 1)]
+    if setup.config.identifier.enabled and np.any(still):
+        out.append(
+            "identifier: the estimate of "
+            + ", ".join(n for n, s in zip(names, still, strict=True) if s)
+            + " never left p̂(0): its error is not reported (null)"
+        )
+        if still[0]:
+            summary["payload_error_rms"] = float("nan")
+            summary["payload_error_mean"] = float("nan")
+        for j in np.flatnonzero(still[1:]):
+            summary["disturbance_error_rms"][j] = float("nan")
+    return out
+
+
+def limit_excursions(log: dict[str, Array], setup: Setup) -> list[dict[str, Any]]:
+    """Each joint that left its position limits: the first time and the largest excess."""
+    robot, out = setup.robot, []
+    q, t = log["q"], log["t"]
+    low, high = robot.position_lower, robot.position_upper
+    limited = high > low
+    excess = np.maximum(low - q, q - high) * limited
+    for j in np.flatnonzero(np.any(excess > 1e-6, axis=0)):
+        k = int(np.argmax(excess[:, j] > 1e-6))
+        out.append({"joint": robot.joint_names[j], "t": float(t[k]),
+                    "by": float(excess[:, j].max())})  # fmt: skip
+    return out
