@@ -141,39 +141,6 @@ def test_the_decoupled_residual_is_diag_h_times_h_inverse_r_refreshed_every_few_
     np.testing.assert_allclose(diag.step(qs[0], rs[0], m_p), rs[0], rtol=1e-12)
 
 
-def test_the_decoupled_bound_says_quiet_only_when_r_and_w_are_both_under(rng):
-    """``under`` is a sufficient test: True only when [r; w] is under the thresholds on every
-    joint (w computed exactly), True on a small residual, False on one over r's or w's."""
-    robot = load_robot("ur5", payload_frame="tool0")
-    n, m_p = robot.nv, 0.8
-    dec = DecoupledResidual(robot, every=1)
-    said = {True: 0, False: 0}
-    w_only = 0
-    for _ in range(300):
-        q = rng.uniform(-2.0, 2.0, n)
-        th = rng.uniform(0.2, 4.0, n)
-        th_w = rng.uniform(0.2, 4.0, n)
-        r = th * rng.uniform(-1.0, 1.0, n) * rng.choice([0.05, 0.3, 1.0])
-        matrix = dec.at(q, m_p)
-        exact = matrix.dot(r)
-        inside = bool(np.all(np.abs(exact[:n]) <= th) and np.all(np.abs(exact[n:]) <= th_w))
-        certain = dec.under(r, th, th_w)
-        said[certain] += 1
-        assert not certain or inside
-        if np.all(np.abs(r) <= th) and not inside:
-            w_only += 1  # r under its thresholds, w over: the bound must see w's part
-        assert dec.under(np.zeros(n), th, th_w)
-        assert not dec.under(np.where(np.arange(n) == 2, 1.01 * th, 0.0), th, th_w)
-    assert said[True] > 30 and said[False] > 30 and w_only > 10
-    assert not dec.under(np.full(n, np.nan), th, th_w)
-    assert not dec.under(np.zeros(n), np.where(np.arange(n) == 0, 0.0, th), th_w)  # never sure
-    # at() is the matrix stacked() multiplies by, refreshed on the same calls
-    one, other = DecoupledResidual(robot, every=2), DecoupledResidual(robot, every=2)
-    for q in rng.uniform(-2.0, 2.0, (3, n)):
-        r = rng.standard_normal(n)
-        assert np.array_equal(one.at(q, m_p).dot(r), other.stacked(q, r, m_p))
-
-
 class _Diagonal:
     def __init__(self, d):
         self.d = d

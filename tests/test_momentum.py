@@ -188,11 +188,6 @@ def test_on_eq_32_the_residual_is_the_momentum_residual_one_sample_earlier():
     peak = np.abs(r[:-1][contact]).max(axis=0)
     assert peak.min() > 30.0, peak  # the contact is there, on both joints
     assert np.all(gap[contact].max(axis=0) < 0.06 * peak), (gap[contact].max(axis=0), peak)
-    # the lag in one product with [Φ | ω | I]: r + β (e − r) of the regression's error
-    reg, beta, b_d = residual.regression, residual.beta, residual.disturbance_input
-    for p_k, r_k in ((p[-1], r[-1]), (np.array([3.0, 0.4]), np.array([-2.0, 5.0]))):
-        expected = r_k + beta * (reg.error(p_k, b_d) - r_k)
-        np.testing.assert_allclose(reg.lagged(p_k, b_d, r_k, beta), expected, rtol=1e-12)
 
 
 def test_step_is_for_payloads_not_references():

@@ -195,21 +195,12 @@ class FaultDetector(PayloadRules, ActuatorRules):
         [r; w] when thresholds on w are set (what
         :meth:`~smc_pin.control.decoupled.DecoupledResidual.stacked` gives). Records ``t`` and
         ``m_hat`` as :meth:`step` does; False (also on a NaN): call :meth:`step`."""
-        if not self.waiting(t, m_hat):
-            return False
+        self._m_hat, self._now = m_hat, t
         threshold, th_w = self.threshold, self.threshold_decoupled
-        assert threshold is not None
+        if self.active is not None or self._pending or threshold is None:
+            return False
         limits = threshold if th_w is None else self._limits(threshold, th_w)
         return len(limits) == len(stacked) and _under(stacked, limits)
-
-    def waiting(self, t: float, m_hat: float = 0.0) -> bool:
-        """Whether the sample at ``t`` is one :meth:`quiet` may pass over: thresholds set,
-        nothing open or pending (then a residual under the thresholds needs no :meth:`step`:
-        a caller with a cheaper sufficient test, as
-        :meth:`~smc_pin.control.decoupled.DecoupledResidual.under`, may skip both). Records
-        ``t`` and ``m_hat`` as :meth:`step` does."""
-        self._m_hat, self._now = m_hat, t
-        return self.active is None and not self._pending and self.threshold is not None
 
     def _limits(self, threshold: Array, th_w: Array | None) -> Array:
         """The thresholds of r, and of w when set, stacked (once for each pair set: learnt or

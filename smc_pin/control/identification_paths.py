@@ -90,10 +90,7 @@ class IdentificationPaths(Reactions):
                     seen = allowed
             self._detect(t, q, seen, u, float(p_res[0]))
             if self._fed_before is not None:
-                if self._held or self.detector.active is not None:
-                    self._hold_estimate(t)
-                else:  # the common sample: nothing held or to hold, the hold's budget renewed
-                    self._held_until = -1
+                self._hold_estimate(t)
         return r
 
     def _hold_estimate(self, t: float) -> None:
@@ -104,10 +101,12 @@ class IdentificationPaths(Reactions):
         fed; a detection opened as a payload change and found a collision later is held from
         before its opening too). The hold spans the detection's refractory: a contact's tail
         that clears and re-opens it is one hold, not a release in between (the estimate fed
-        meanwhile would take the contact in, and be restored later). Called while something is
-        held or a detection is open (the caller renews the budget otherwise)."""
+        meanwhile would take the contact in, and be restored later)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
+        if active is None and not self._held:  # the common sample: nothing held or to hold
+            self._held_until = -1
+            return
         # from r's crossing (the restore reaches back before the opening): an actuator's loss
         # opened by the decoupled residual is classified when r crosses, and is not held
         held = active is not None and active.kind == "collision" and self.detector.isolated

@@ -107,12 +107,8 @@ class ProjectedIdentifier(ProjectedEstimate):
         self.ill_conditioned_steps = 0
         self.last_well_conditioned = True
         # [Φ | ω] in one column-major buffer: the columns written each sample are contiguous, the
-        # disturbance columns never change, and one product gives both ΦᵀΦ and Φᵀω; the buffer
-        # goes on with an identity, [Φ | ω | I], for a residual on this regression
-        # (TorqueBalance: its lag in the same product)
-        self._extended = np.zeros((n, self.n_p + 1 + n), order="F")
-        self._extended[:, self.n_p + 1 :] = np.eye(n)
-        self._augmented = self._extended[:, : self.n_p + 1]
+        # disturbance columns never change, and one product gives both ΦᵀΦ and Φᵀω
+        self._augmented = np.empty((n, self.n_p + 1), order="F")
         self._augmented[:, 1 : self.n_p] = -self.disturbance_input
         self._phi = self._augmented[:, : self.n_p]
         self._omega = self._augmented[:, self.n_p]
@@ -163,7 +159,6 @@ class TorqueBalance:
         self.valid = True  # read only after the identifier's step
         self._coefficients = np.empty(identifier.n_p + 1)
         self._coefficients[-1] = -1.0
-        self._lagged: tuple[float, Array] | None = None  # (β, the coefficients of [Φ | ω | I])
 
     def error(self, p: Array, disturbance_input: Array) -> Array:
         """y − φ_m m_p − B_d d (``disturbance_input`` is the identifier's B_d): one product
@@ -171,20 +166,6 @@ class TorqueBalance:
         c = self._coefficients
         c[:-1] = p
         return self.identifier._augmented.dot(c)
-
-    def lagged(self, p: Array, disturbance_input: Array, r: Array, beta: float) -> Array:
-        """(1 − β) r + β e, e = :meth:`error`: the residual's first-order lag toward this
-        sample's error in one product with [Φ | ω | I], of coefficients [β p, −β, (1 − β) r]
-        (a new array; ``r`` keeps its value)."""
-        lagged = self._lagged
-        if lagged is None or lagged[0] != beta:
-            coefficients = np.empty(self.identifier._extended.shape[1])
-            coefficients[len(p)] = -beta
-            self._lagged = lagged = (beta, coefficients)
-        c, n_p = lagged[1], len(p)
-        np.multiply(p, beta, out=c[:n_p])
-        np.multiply(r, 1.0 - beta, out=c[n_p + 1 :])
-        return self.identifier._extended.dot(c)
 
     @property
     def phi_m(self) -> Array:

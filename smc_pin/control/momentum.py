@@ -100,15 +100,6 @@ class MomentumRegression:
         """y − φ_m m_p − B_d d: what the estimate p = [m_p, d] leaves of the last sample's y."""
         return self.y - self.phi_m * p[0] - disturbance_input.dot(p[1:])
 
-    def lagged(self, p: Array, disturbance_input: Array, r: Array, beta: float) -> Array:
-        """r + β (e − r), e = :meth:`error`: the residual's first-order lag toward this
-        sample's error (a new array; ``r`` keeps its value)."""
-        e = self.error(p, disturbance_input)
-        e -= r  # in place on e, a new array
-        e *= beta
-        e += r
-        return e
-
     def step(self, q: Array, v: Array, u_prev: Array) -> bool:
         """Advance with the sample (q[k], q̇[k]) and the torque held over the period before it."""
         p1, p2, f1, f2 = self.model.momentum_affine(q, v)
@@ -320,7 +311,13 @@ class MomentumResidual:
         if self._own is not None:
             self._own.step(q, v, u_prev)
         if reg.valid:
-            self.r = reg.lagged(p_hat, self.disturbance_input, self.r, self.beta)
+            # r + β (e − r) in place on e (a new array: a returned r keeps its value), the same
+            # operations in the same order
+            e = reg.error(p_hat, self.disturbance_input)
+            e -= self.r
+            e *= self.beta
+            e += self.r
+            self.r = e
         return self.r
 
 

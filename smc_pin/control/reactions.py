@@ -102,14 +102,10 @@ class Reactions(LoopState):
         detector, decoupler = self.detector, self._decoupler
         assert detector is not None and self.residual is not None
         # w while its floor is learnt, and after only when its thresholds came out
-        th_w = detector.threshold_decoupled
-        if decoupler is not None and (detector.threshold is None or th_w is not None):
-            matrix = decoupler.at(q, m_hat)  # [I; diag(H) H⁻¹]
-            if th_w is not None and detector.waiting(t, m_hat):
-                assert detector.threshold is not None
-                if decoupler.under(r, detector.threshold, th_w):  # certainly quiet: no w needed
-                    return
-            stacked = matrix.dot(r)  # [r; w]
+        if decoupler is not None and (
+            detector.threshold is None or detector.threshold_decoupled is not None
+        ):
+            stacked = decoupler.stacked(q, r, m_hat)  # [r; w]
             w: Array | None = stacked[self.n :]
         else:
             stacked, w = r, None
