@@ -4,7 +4,8 @@ from typing import Any
 
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
-from smc_pin.viz.viewer import LiveViewer, RobotScene, record_html, write_html
+from smc_pin.viz.live import LiveViewer
+from smc_pin.viz.viewer import RobotScene, record_html, write_html
 
 
 def show(

@@ -1,9 +1,10 @@
 """See the arm move: a MeshCat scene of the robot, a ghost of its reference, and the payload.
 
-One scene, two outputs:
+One scene (:class:`RobotScene`), two outputs:
 
-- :class:`LiveViewer`: a MeshCat server on 127.0.0.1 (see :mod:`smc_pin.viz.server`), the robot
-  streamed at real time (``speed`` factor) with a text line showing t;
+- :class:`~smc_pin.viz.live.LiveViewer` (:mod:`smc_pin.viz.live`): a MeshCat server on
+  127.0.0.1 (see :mod:`smc_pin.viz.server`), the robot streamed at real time (``speed`` factor)
+  with a text line showing t;
 - :func:`record_html` / :func:`write_html`: a self-contained HTML replay of a whole run that opens
   in any browser with no server and no network (:mod:`smc_pin.viz.static`).
 
@@ -14,13 +15,10 @@ whose volume follows m_p(t).
 
 from __future__ import annotations
 
-import io
 import sys
-import time
 from collections.abc import Mapping
 from importlib.util import find_spec
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import meshcat
@@ -32,7 +30,6 @@ from meshcat.animation import Animation
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel, frame_id
 from smc_pin.files import write_text_atomic
-from smc_pin.viz.server import MeshcatServer
 from smc_pin.viz.static import RecordingWindow
 
 
@@ -197,7 +194,7 @@ class RobotScene:
                 self._place_payload(f, q, m_p, animated=True)
 
 
-def _frame_indices(t: Array, fps: float, speed: float = 1.0) -> Array:
+def frame_indices(t: Array, fps: float, speed: float = 1.0) -> Array:
     """Indices of the log samples nearest to frame times 0, speed/fps, 2 speed/fps, ..."""
     if len(t) == 0:
         return np.zeros(0, dtype=int)
@@ -229,7 +226,7 @@ def record_html(
     t, q = np.asarray(log["t"]), np.asarray(log["q"])
     q_ref = np.asarray(log["q_ref"]) if "q_ref" in log else None
     m_p = np.asarray(log["p_true"])[:, 0] if "p_true" in log else None
-    idx = _frame_indices(t, fps)
+    idx = frame_indices(t, fps)
     if len(idx):
         k0 = idx[0]
         scene.show(q[k0], None if q_ref is None else q_ref[k0], None if m_p is None else m_p[k0])
@@ -280,147 +277,3 @@ def write_html(
 ) -> Path:
     """Write :func:`record_html` to ``path`` whole or not at all."""
     return write_text_atomic(Path(path), record_html(robot, log, **kwargs))
-
-
-def _text_png(text: str) -> bytes:
-    from PIL import Image, ImageDraw, ImageFont
-
-    img = Image.new("RGBA", (512, 64), (0, 0, 0, 150))
-    draw = ImageDraw.Draw(img)
-    try:
-        font = ImageFont.load_default(size=34)
-    except TypeError:  # pragma: no cover - Pillow < 10.1
-        font = ImageFont.load_default()
-    draw.text((14, 10), text, fill=(255, 255, 255, 255), font=font)
-    buf = io.BytesIO()
-    img.save(buf, format="PNG")
-    return buf.getvalue()
-
-
-class LiveViewer:
-    """A live MeshCat view of a robot, on a server bound to 127.0.0.1.
-
-    ``with LiveViewer(robot) as viewer: print(viewer.url); viewer.show(q)``. The server ends with
-    :meth:`close`, at the end of the ``with`` block, on error and on Ctrl-C.
-    """
-
-    def __init__(
-        self,
-        robot: RobotModel,
-        *,
-        ghost: bool = True,
-        payload_radius: float | None = None,
-        payload_mass_ref: float = 1.0,
-        hud: bool = True,
-        timeout: float = 10.0,
-    ) -> None:
-        self.server = MeshcatServer(timeout=timeout)
-        try:
-            self.scene = RobotScene(
-                self.server.visualizer,
-                robot,
-                ghost=ghost,
-                payload_radius=payload_radius,
-                payload_mass_ref=payload_mass_ref,
-            )
-        except BaseException:
-            self.server.close()
-            raise
-        self.hud = hud
-        self._hud_text = ""
-
-    @property
-    def url(self) -> str:
-        return self.server.web_url
-
-    @property
-    def visualizer(self) -> meshcat.Visualizer:
-        return self.server.visualizer
-
-    def show(
-        self,
-        q: Array,
-        q_ref: Array | None = None,
-        m_p: float | None = None,
-        t: float | None = None,
-    ) -> None:
-        """Place the robot (and ghost, payload); with ``t``, update the HUD line."""
-        self.scene.show(q, q_ref, m_p)
-        if self.hud and t is not None:
-            self.set_hud(f"t = {t:6.2f} s" + ("" if m_p is None else f"   m_p = {m_p:.2f} kg"))
-
-    def set_hud(self, text: str) -> None:
-        """A text panel above the robot (MeshCat has no 2-D overlay)."""
-        if text == self._hud_text:
-            return
-        self._hud_text = text
-        r = max(self.scene.reach, 0.3)
-        w = 0.9 * r
-        material = mg.MeshBasicMaterial(
-            map=mg.ImageTexture(image=mg.PngImage(_text_png(text))), transparent=True
-        )
-        node = self.visualizer["hud"]
-        node.set_object(mg.Box([w, 0.001, w / 8]), material)
-        T = np.eye(4)
-        T[:3, 3] = [0.0, 0.0, 0.45 * r]
-        node.set_transform(T)
-
-    def play(self, log: Mapping[str, Array], speed: float = 1.0, fps: float = 30.0) -> None:
-        """Replay a log at ``speed`` × real time."""
-        t = np.asarray(log["t"])
-        start = time.monotonic()
-        for k in _frame_indices(t, fps, speed=1.0):
-            due = start + (t[k] - t[0]) / speed
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            self.show(
-                log["q"][k],
-                log["q_ref"][k] if "q_ref" in log else None,
-                float(log["p_true"][k, 0]) if "p_true" in log else None,
-                t=float(t[k]),
-            )
-
-    def streamer(self, speed: float = 1.0, fps: float = 30.0) -> Streamer:
-        """A simulation callback that shows the run as it is computed, at ``speed`` × real time."""
-        return Streamer(self, speed=speed, fps=fps)
-
-    def close(self) -> None:
-        self.server.close()
-
-    def __enter__(self) -> LiveViewer:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class Streamer:
-    """Called by the simulation after each sample; draws a frame every 1/fps of simulated time
-    and sleeps so that the run goes no faster than ``speed`` × real time."""
-
-    def __init__(self, viewer: LiveViewer, speed: float = 1.0, fps: float = 30.0) -> None:
-        if not speed > 0 or not fps > 0:
-            raise ValueError("viewer speed and fps must be positive")
-        self.viewer = viewer
-        self.speed = speed
-        self.period = 1.0 / fps
-        self.next_t = 0.0
-        self.start: float | None = None
-
-    def __call__(self, k: int, log: Mapping[str, Array]) -> None:
-        t = float(log["t"][k])
-        if t + 1e-12 < self.next_t:
-            return
-        if self.start is None:
-            self.start = time.monotonic() - t / self.speed
-        delay = self.start + t / self.speed - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        self.viewer.show(log["q"][k], log["q_ref"][k], float(log["p_true"][k, 0]), t=t)
-        self.next_t = t + self.period * self.speed
