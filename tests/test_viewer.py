@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -9,9 +10,10 @@ import sys
 import time
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
-from smc_pin import load_robot
+from smc_pin import ConfigError, load_robot
 from smc_pin.apps.run import build, run
 from smc_pin.output.replay import write_animation
 from smc_pin.setup.loading import load_config
@@ -253,3 +255,63 @@ def test_the_replay_marks_each_detection():
     assert any(b"detection" in c for c in with_marks)
     assert not any(b"detection" in c for c in without)
     assert replay_log(log, {"faults": {"detections": []}}) is log
+
+
+def test_the_live_view_marks_the_detection_open_at_each_frame(tmp_path):
+    """A live run's detections are marked while they last (the latest open one), on the
+    isolated joint's origin (the payload frame for a payload change), and named on the HUD;
+    a saved run's, read from its summary.json, when it is replayed."""
+    from smc_pin.apps.run import saved_detections
+    from smc_pin.control.events import Detection
+    from smc_pin.viz.live import Streamer, open_at
+
+    hit = Detection(t=0.30, kind="collision", joint=1, joint_name="joint2", magnitude=2.0,
+                    end_t=0.50)  # fmt: skip
+    grasp = Detection(t=0.40, kind="payload", joint=None, joint_name=None, magnitude=0.8)
+    assert open_at([hit, grasp], 0.2) is None
+    assert open_at([hit, grasp], 0.35) is hit
+    assert open_at([hit, grasp], 0.45) is grasp  # the latest open one
+    assert open_at([hit], 0.6) is None
+    assert open_at([hit, grasp], 0.9) is grasp  # still on (end_t None)
+
+    class Recorder:  # a viewer's show(), recorded
+        def __init__(self):
+            self.shown = []
+
+        def show(self, q, q_ref, m_p, t, detection):
+            self.shown.append((t, detection))
+
+    found: list[Detection] = []  # what the controller has detected so far
+    recorder = Recorder()
+    streamer = Streamer(recorder, speed=1.0, fps=100.0, detections=lambda: found)  # 0.8 s
+    t = np.arange(0.0, 0.8, 0.001)
+    log = {"t": t, "q": np.zeros((t.size, 2)), "q_ref": np.zeros((t.size, 2)),
+           "p_true": np.zeros((t.size, 2))}  # fmt: skip
+    for k, tk in enumerate(t):
+        if abs(tk - 0.30) < 1e-9:
+            found.append(hit)
+        streamer(k, log)
+    by_time = dict(recorder.shown)
+    assert len(by_time) >= 70
+    assert all((d is hit) == (0.3 <= tk <= 0.5) for tk, d in by_time.items()), by_time
+
+    robot = load_robot("two_link", payload_frame="tip")
+    q = np.array([0.4, 0.9])
+    with LiveViewer(robot) as viewer:
+        viewer.show(q, q, 0.5, t=0.35, detection=hit)
+        assert viewer.marked is hit
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, q)
+        np.testing.assert_allclose(viewer.scene.mark_position(q, 1), data.oMi[2].translation)
+        tip = data.oMf[robot.model.getFrameId("tip")].translation
+        np.testing.assert_allclose(viewer.scene.mark_position(q, None), tip)
+        viewer.show(q, q, 0.5, t=0.6)
+        assert viewer.marked is None
+
+    assert saved_detections(tmp_path) == []  # no summary.json: none
+    summary = {"faults": {"detections": [hit.as_dict(), grasp.as_dict()]}}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert saved_detections(tmp_path) == [hit, grasp]
+    (tmp_path / "summary.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="summary.json"):
+        saved_detections(tmp_path)

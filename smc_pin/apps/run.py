@@ -34,6 +34,7 @@ from smc_pin.apps.run_checks import (
     limit_excursions,
     missing_metrics,
 )
+from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
 from smc_pin.errors import ConfigError
 from smc_pin.files import write_text_atomic
@@ -181,7 +182,9 @@ def _simulate_live(
         if vc.start_delay > 0:
             echo(f"starting in {vc.start_delay:g} s (viz.start_delay)")
             time.sleep(vc.start_delay)
-        streamer = viewer.streamer(speed=vc.speed, fps=vc.fps)
+        streamer = viewer.streamer(
+            speed=vc.speed, fps=vc.fps, detections=lambda: setup.controller.detections
+        )
         result, summary = run(setup, progress=progress, callbacks=[streamer])
         if vc.hold > 0 and not result.interrupted:
             echo(f"keeping the viewer open for {vc.hold:g} s (viz.hold; Ctrl-C to stop)")
@@ -323,7 +326,7 @@ def view_run(
         echo(f"MeshCat viewer (local only): {viewer.url}")
         if vc.start_delay > 0 and hold is None:
             time.sleep(vc.start_delay)
-        viewer.play(log, speed=speed, fps=vc.fps)
+        viewer.play(log, speed=speed, fps=vc.fps, detections=saved_detections(run_dir))
         wait = vc.hold if hold is None else hold
         if wait == float("inf"):
             echo("replay finished; Ctrl-C to close the viewer")
@@ -331,6 +334,19 @@ def view_run(
             time.sleep(wait) if wait != float("inf") else _sleep_forever()
         except KeyboardInterrupt:
             pass
+
+
+def saved_detections(run_dir: Path) -> list[Detection]:
+    """The detections a results folder's ``summary.json`` lists (none without one)."""
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        return []
+    try:
+        found = (json.loads(path.read_text()).get("faults") or {}).get("detections") or []
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read it ({exc})") from exc
+    keys = ("t", "kind", "joint", "joint_name", "magnitude", "end_t")
+    return [Detection(**{k: d.get(k) for k in keys}) for d in found]
 
 
 def _sleep_forever() -> None:

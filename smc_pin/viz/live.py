@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import io
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from types import TracebackType
 
 import meshcat
 import meshcat.geometry as mg
 import numpy as np
 
+from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.viz.server import MeshcatServer
-from smc_pin.viz.viewer import RobotScene, frame_indices
+from smc_pin.viz.viewer import MARK_RADIUS, RobotScene, frame_indices, mark_material
 
 
 def _text_png(text: str) -> bytes:
@@ -67,6 +68,9 @@ class LiveViewer:
             raise
         self.hud = hud
         self._hud_text = ""
+        self._mark_loaded = False  # the detection's sphere sent to the viewer
+        #: the detection marked now (None: no mark shown)
+        self.marked: Detection | None = None
 
     @property
     def url(self) -> str:
@@ -82,11 +86,38 @@ class LiveViewer:
         q_ref: Array | None = None,
         m_p: float | None = None,
         t: float | None = None,
+        detection: Detection | None = None,
     ) -> None:
-        """Place the robot (and ghost, payload); with ``t``, update the HUD line."""
+        """Place the robot (and ghost, payload); with ``t``, update the HUD line. A
+        ``detection`` is marked on its joint (a red sphere; on the payload frame for a payload
+        change) and named on the HUD line; None clears the mark."""
         self.scene.show(q, q_ref, m_p)
+        self.mark(q, detection)
         if self.hud and t is not None:
-            self.set_hud(f"t = {t:6.2f} s" + ("" if m_p is None else f"   m_p = {m_p:.2f} kg"))
+            text = f"t = {t:6.2f} s" + ("" if m_p is None else f"   m_p = {m_p:.2f} kg")
+            if detection is not None:
+                text += f"   {detection.kind}" + (
+                    "" if detection.joint_name is None else f" on {detection.joint_name}"
+                )
+            self.set_hud(text)
+
+    def mark(self, q: Array, detection: Detection | None) -> None:
+        """The red sphere of a detection at the posture ``q``, or none."""
+        if detection is None:
+            if self.marked is not None:
+                self.visualizer["detection"].set_property("visible", False)
+                self.marked = None
+            return
+        node = self.visualizer["detection"]
+        if not self._mark_loaded:
+            node.set_object(mg.Sphere(MARK_RADIUS), mark_material())
+            self._mark_loaded = True
+        T = np.eye(4)
+        T[:3, 3] = self.scene.mark_position(q, detection.joint)
+        node.set_transform(T)
+        if self.marked is None:
+            node.set_property("visible", True)
+        self.marked = detection
 
     def set_hud(self, text: str) -> None:
         """A text panel above the robot (MeshCat has no 2-D overlay)."""
@@ -104,8 +135,15 @@ class LiveViewer:
         T[:3, 3] = [0.0, 0.0, 0.45 * r]
         node.set_transform(T)
 
-    def play(self, log: Mapping[str, Array], speed: float = 1.0, fps: float = 30.0) -> None:
-        """Replay a log at ``speed`` × real time."""
+    def play(
+        self,
+        log: Mapping[str, Array],
+        speed: float = 1.0,
+        fps: float = 30.0,
+        detections: Sequence[Detection] = (),
+    ) -> None:
+        """Replay a log at ``speed`` × real time, each of ``detections`` marked while it
+        lasts."""
         t = np.asarray(log["t"])
         start = time.monotonic()
         for k in frame_indices(t, fps, speed=1.0):
@@ -118,11 +156,18 @@ class LiveViewer:
                 log["q_ref"][k] if "q_ref" in log else None,
                 float(log["p_true"][k, 0]) if "p_true" in log else None,
                 t=float(t[k]),
+                detection=open_at(detections, float(t[k])),
             )
 
-    def streamer(self, speed: float = 1.0, fps: float = 30.0) -> Streamer:
-        """A simulation callback that shows the run as it is computed, at ``speed`` × real time."""
-        return Streamer(self, speed=speed, fps=fps)
+    def streamer(
+        self,
+        speed: float = 1.0,
+        fps: float = 30.0,
+        detections: Callable[[], Sequence[Detection]] | None = None,
+    ) -> Streamer:
+        """A simulation callback that shows the run as it is computed, at ``speed`` × real time
+        (``detections``: what the controller has detected so far, marked while each lasts)."""
+        return Streamer(self, speed=speed, fps=fps, detections=detections)
 
     def close(self) -> None:
         self.server.close()
@@ -141,12 +186,21 @@ class LiveViewer:
 
 class Streamer:
     """Called by the simulation after each sample; draws a frame every 1/fps of simulated time
-    and sleeps so that the run goes no faster than ``speed`` × real time."""
+    and sleeps so that the run goes no faster than ``speed`` × real time. With ``detections``
+    (called at each frame: e.g. ``lambda: controller.detections``), the latest detection open
+    at the frame's time is marked (:meth:`LiveViewer.show`)."""
 
-    def __init__(self, viewer: LiveViewer, speed: float = 1.0, fps: float = 30.0) -> None:
+    def __init__(
+        self,
+        viewer: LiveViewer,
+        speed: float = 1.0,
+        fps: float = 30.0,
+        detections: Callable[[], Sequence[Detection]] | None = None,
+    ) -> None:
         if not speed > 0 or not fps > 0:
             raise ValueError("viewer speed and fps must be positive")
         self.viewer = viewer
+        self.detections = detections
         self.speed = speed
         self.period = 1.0 / fps
         self.next_t = 0.0
@@ -161,5 +215,16 @@ class Streamer:
         delay = self.start + t / self.speed - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        self.viewer.show(log["q"][k], log["q_ref"][k], float(log["p_true"][k, 0]), t=t)
+        found = None if self.detections is None else open_at(self.detections(), t)
+        self.viewer.show(
+            log["q"][k], log["q_ref"][k], float(log["p_true"][k, 0]), t=t, detection=found
+        )
         self.next_t = t + self.period * self.speed
+
+
+def open_at(detections: Sequence[Detection], t: float) -> Detection | None:
+    """The latest of ``detections`` open at ``t`` (detected by then, not cleared before)."""
+    for d in reversed(detections):
+        if d.t <= t and (d.end_t is None or t <= d.end_t):
+            return d
+    return None

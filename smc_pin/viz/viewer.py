@@ -101,6 +101,15 @@ class RobotScene:
             )
         self._set_camera()
 
+    def mark_position(self, q: Array, joint: int | None) -> list[float]:
+        """Where a detection is marked at the posture ``q``: the origin of ``joint`` (0-based
+        in the robot's joint order), or the payload frame for one with no joint (a payload
+        change; the first joint's origin without a payload frame)."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        if joint is not None or self.payload_frame_id is None:
+            return [float(x) for x in self.data.oMi[(joint or 0) + 1].translation]
+        return [float(x) for x in self.data.oMf[self.payload_frame_id].translation]
+
     # -- geometry ------------------------------------------------------------------------------
     def _load_ghost(self) -> None:
         """The same geometry, one translucent colour (mesh files as bare geometry, since a
@@ -242,31 +251,28 @@ def record_html(
     return window.html(title=title)
 
 
-#: m, the radius of the sphere that marks a detection in the replay
+#: m, the radius of the sphere that marks a detection (replay and live view), and its colour
 MARK_RADIUS = 0.06
+MARK_COLOR = 0xE02020
+
+
+def mark_material() -> mg.MeshLambertMaterial:
+    """The detection mark's material: translucent red."""
+    return mg.MeshLambertMaterial(color=MARK_COLOR, opacity=0.55, transparent=True)
 
 
 def _mark_detections(vis: meshcat.Visualizer, scene: RobotScene, anim: Animation,
                      marks: Array, t: Array, q: Array, idx: Array) -> None:  # fmt: skip
     """A red sphere on the joint a detection isolated (on the payload frame for a payload
     change, ``joint`` −1) while it lasts: ``marks`` rows (t, end_t (NaN: to the end), joint)."""
-    vis["detection"].set_object(
-        mg.Sphere(MARK_RADIUS), mg.MeshLambertMaterial(color=0xE02020, opacity=0.55,
-                                                      transparent=True),
-    )  # fmt: skip
-    model, data = scene.model, scene.data
+    vis["detection"].set_object(mg.Sphere(MARK_RADIUS), mark_material())
     for frame, k in enumerate(idx):
         tk = t[k]
         live = [m for m in marks if m[0] <= tk and (np.isnan(m[1]) or tk <= m[1])]
         position, scale = [0.0, 0.0, 0.0], 1e-6
         if live:
             joint = int(live[-1][2])
-            pin.framesForwardKinematics(model, data, q[k])
-            if joint >= 0 or scene.payload_frame_id is None:
-                position = data.oMi[max(joint, 0) + 1].translation.tolist()
-            else:
-                position = data.oMf[scene.payload_frame_id].translation.tolist()
-            scale = 1.0
+            position, scale = scene.mark_position(q[k], None if joint < 0 else joint), 1.0
         with anim.at_frame(vis, frame) as f:
             f["detection"].set_property("position", "vector3", position)
             f["detection"].set_property("scale", "vector3", [scale, scale, scale])
