@@ -21,17 +21,23 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.viz.server import MeshcatServer
 from smc_pin.viz.viewer import MARK_RADIUS, RobotScene, frame_indices, mark_material
 
+#: px of one line of the HUD's texture (512 wide)
+HUD_LINE = 64
+
 
 def _text_png(text: str) -> bytes:
+    """The HUD's texture: one line of ``HUD_LINE`` px per line of ``text``."""
     from PIL import Image, ImageDraw, ImageFont
 
-    img = Image.new("RGBA", (512, 64), (0, 0, 0, 150))
+    lines = text.split("\n")
+    img = Image.new("RGBA", (512, HUD_LINE * len(lines)), (0, 0, 0, 150))
     draw = ImageDraw.Draw(img)
     try:
         font = ImageFont.load_default(size=34)
     except TypeError:  # pragma: no cover - Pillow < 10.1
         font = ImageFont.load_default()
-    draw.text((14, 10), text, fill=(255, 255, 255, 255), font=font)
+    for i, line in enumerate(lines):
+        draw.text((14, 10 + HUD_LINE * i), line, fill=(255, 255, 255, 255), font=font)
     buf = io.BytesIO()
     img.save(buf, format="PNG")
     return buf.getvalue()
@@ -95,8 +101,8 @@ class LiveViewer:
         self.mark(q, detection)
         if self.hud and t is not None:
             text = f"t = {t:6.2f} s" + ("" if m_p is None else f"   m_p = {m_p:.2f} kg")
-            if detection is not None:
-                text += f"   {detection.kind}" + (
+            if detection is not None:  # on a line of its own
+                text += f"\n{detection.kind}" + (
                     "" if detection.joint_name is None else f" on {detection.joint_name}"
                 )
             self.set_hud(text)
@@ -120,7 +126,7 @@ class LiveViewer:
         self.marked = detection
 
     def set_hud(self, text: str) -> None:
-        """A text panel above the robot (MeshCat has no 2-D overlay)."""
+        """A text panel above the robot (MeshCat has no 2-D overlay), one row per line."""
         if text == self._hud_text:
             return
         self._hud_text = text
@@ -130,7 +136,7 @@ class LiveViewer:
             map=mg.ImageTexture(image=mg.PngImage(_text_png(text))), transparent=True
         )
         node = self.visualizer["hud"]
-        node.set_object(mg.Box([w, 0.001, w / 8]), material)
+        node.set_object(mg.Box([w, 0.001, w / 8 * (text.count("\n") + 1)]), material)
         T = np.eye(4)
         T[:3, 3] = [0.0, 0.0, 0.45 * r]
         node.set_transform(T)
