@@ -263,7 +263,8 @@ def test_the_live_view_marks_the_detection_open_at_each_frame(tmp_path):
     a saved run's, read from its summary.json, when it is replayed."""
     from smc_pin.apps.run import saved_detections
     from smc_pin.control.events import Detection
-    from smc_pin.viz.live import Streamer, open_at
+    from smc_pin.viz.live import Streamer
+    from smc_pin.viz.viewer import open_at
 
     hit = Detection(t=0.30, kind="collision", joint=1, joint_name="joint2", magnitude=2.0,
                     end_t=0.50)  # fmt: skip

@@ -19,7 +19,7 @@ from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
 from smc_pin.dynamics.robot import RobotModel
 from smc_pin.viz.server import MeshcatServer
-from smc_pin.viz.viewer import MARK_RADIUS, RobotScene, frame_indices, mark_material
+from smc_pin.viz.viewer import MARK_RADIUS, RobotScene, frame_indices, mark_material, open_at
 
 #: px of one line of the HUD's texture (512 wide)
 HUD_LINE = 64
@@ -226,11 +226,3 @@ class Streamer:
             log["q"][k], log["q_ref"][k], float(log["p_true"][k, 0]), t=t, detection=found
         )
         self.next_t = t + self.period * self.speed
-
-
-def open_at(detections: Sequence[Detection], t: float) -> Detection | None:
-    """The latest of ``detections`` open at ``t`` (detected by then, not cleared before)."""
-    for d in reversed(detections):
-        if d.t <= t and (d.end_t is None or t <= d.end_t):
-            return d
-    return None

@@ -16,10 +16,10 @@ whose volume follows m_p(t).
 from __future__ import annotations
 
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib.util import find_spec
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple, Protocol, TypeVar
 
 import meshcat
 import meshcat.geometry as mg
@@ -261,18 +261,49 @@ def mark_material() -> mg.MeshLambertMaterial:
     return mg.MeshLambertMaterial(color=MARK_COLOR, opacity=0.55, transparent=True)
 
 
+class Span(Protocol):
+    """Something that opens at ``t`` and ends at ``end_t`` (None: still on), as a
+    :class:`~smc_pin.control.events.Detection` does."""
+
+    @property
+    def t(self) -> float: ...
+
+    @property
+    def end_t(self) -> float | None: ...
+
+
+SpanT = TypeVar("SpanT", bound=Span)
+
+
+def open_at(spans: Sequence[SpanT], t: float) -> SpanT | None:
+    """The latest of ``spans`` open at ``t`` (opened by then, not ended before): the detection
+    the replay and the live view mark."""
+    for span in reversed(spans):
+        if span.t <= t and (span.end_t is None or t <= span.end_t):
+            return span
+    return None
+
+
+class _Mark(NamedTuple):
+    """A detection as the replay's log carries it (``detection_marks``)."""
+
+    t: float
+    end_t: float | None
+    joint: int | None  # None: a payload change
+
+
 def _mark_detections(vis: meshcat.Visualizer, scene: RobotScene, anim: Animation,
                      marks: Array, t: Array, q: Array, idx: Array) -> None:  # fmt: skip
     """A red sphere on the joint a detection isolated (on the payload frame for a payload
     change, ``joint`` −1) while it lasts: ``marks`` rows (t, end_t (NaN: to the end), joint)."""
     vis["detection"].set_object(mg.Sphere(MARK_RADIUS), mark_material())
+    spans = [_Mark(float(m[0]), None if np.isnan(m[1]) else float(m[1]),
+                   None if m[2] < 0 else int(m[2])) for m in marks]  # fmt: skip
     for frame, k in enumerate(idx):
-        tk = t[k]
-        live = [m for m in marks if m[0] <= tk and (np.isnan(m[1]) or tk <= m[1])]
+        found = open_at(spans, float(t[k]))
         position, scale = [0.0, 0.0, 0.0], 1e-6
-        if live:
-            joint = int(live[-1][2])
-            position, scale = scene.mark_position(q[k], None if joint < 0 else joint), 1.0
+        if found is not None:
+            position, scale = scene.mark_position(q[k], found.joint), 1.0
         with anim.at_frame(vis, frame) as f:
             f["detection"].set_property("position", "vector3", position)
             f["detection"].set_property("scale", "vector3", [scale, scale, scale])
