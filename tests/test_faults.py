@@ -113,6 +113,87 @@ def test_the_detector_isolates_classifies_and_identifies():
     assert detect(floor) == []
 
 
+def test_a_collision_that_never_clears_is_a_floor_learnt_again():
+    """A model error the warm-up did not see (a residual that rises on joint 2 at t = 2 s with
+    the motion, and stays): one collision detection, closed after ``relearn_after`` and marked
+    persistent; the thresholds learnt again over a warm-up's length, never below what they were;
+    a contact after that is its own detection, at its onset. Without the relearning the first
+    detection stays open and the contact is never seen."""
+    T, n = 1e-3, 3
+    t = np.arange(0, 9.0, T)
+    rng = np.random.default_rng(2)
+    r = 0.02 * rng.standard_normal((len(t), n))
+    r[:, 2] += np.where(t >= 2, 0.3 + 0.1 * np.sin(3 * t), 0.0)  # 0.2-0.4 N·m from t = 2 s
+    bump = np.where((t >= 7) & (t < 7.1), np.sin(np.pi * (t - 7) / 0.1), 0.0)
+    r += np.outer(bump, [6.0, -5.0, 4.0])  # a contact on the last link at t = 7 s
+    u = 10.0 + 2.0 * np.sin(np.outer(t, [1.0, 1.3, 1.7]))
+
+    def detect(**kw):
+        d = FaultDetector(joint_names=["a", "b", "c"], period=T, **kw)
+        return d, [x for k, tk in enumerate(t) if (x := d.step(tk, r[k], u[k])) is not None]
+
+    d, found = detect()
+    assert [(x.kind, x.joint_name) for x in found] == [("collision", "c"), ("collision", "c")]
+    first, contact = found
+    assert 2.0 <= first.t < 2.01 and first.end_t == pytest.approx(first.t + 2.0, abs=2 * T)
+    assert first.details.get("persistent") and not contact.details.get("persistent")
+    assert 7.0 <= contact.t < 7.03
+    (again,) = d.relearnt
+    assert again["t"] == pytest.approx(first.end_t) and again["until"] == again["t"] + 1.0
+    assert d.threshold is not None and np.all(d.threshold >= np.asarray(again["threshold"]))
+    assert d.threshold[2] > 4 * 0.3  # the floor it had missed, learnt
+    assert again["threshold_after"] == d.threshold.tolist() and again["raised_most"] == "c"
+    assert again["raised_by"] == pytest.approx(d.threshold[2] / again["threshold"][2])
+    d, found = detect(relearn_after=None)
+    assert len(found) == 1 and found[0].end_t is None and d.relearnt == []
+    # given thresholds are the user's: never learnt again
+    d, found = detect(threshold=0.2)
+    assert found[0].end_t is None and d.relearnt == []
+
+
+def test_the_issues_own_mujoco_loop_on_a_third_partys_panda():
+    """The issue's report, as its user wrote it: ``configs/panda.yaml`` driven from a MuJoCo loop
+    of one's own on a Panda with 0.1 kg·m² of rotor inertia and 1 N·m·s/rad of damping on every
+    joint (the model knows neither), joint 2 delivering 60% of its torque from t = 14 s (it
+    diverged within 1.8 s). It tracks on; the loss is a new detection, at its onset, its gain
+    within 10%, although the unmodelled rotors had opened a collision that never cleared
+    (learnt again after ``relearn_after``: a false alarm, marked persistent)."""
+    import mujoco
+
+    from smc_pin.sim.plants.mujoco import compile_robot
+
+    setup = load_setup(REPO / "configs" / "panda.yaml", ["sim.duration=16"])
+    oc, T = setup.controller, setup.controller.period
+    model, payload = compile_robot(setup.robot)
+    model.opt.timestep = T
+    model.dof_armature[:], model.dof_damping[:] = 0.1, 1.0
+    data, unit = mujoco.MjData(model), model.body_inertia[payload].copy()
+    steps = int(round(16.0 / T))
+    t = np.arange(steps) * T
+    y_r = oc.reference.sample(t)[0]
+    data.qpos[:] = y_r[0]
+    oc.reset(y_r[0])
+    error = np.zeros(steps)
+    for k in range(steps):
+        q = data.qpos.copy()
+        u = np.array(oc.update(t[k], q))
+        mid = t[k] + T / 2
+        mass = 1 + 0.3 * np.exp(-0.5 * mid)
+        model.body_mass[payload], model.body_inertia[payload] = mass, mass * unit
+        if t[k] >= 14.0:
+            u[1] *= 0.6
+        data.qfrc_applied[:] = u - 0.3 + 0.2 * np.sin(3 * mid)
+        mujoco.mj_step(model, data)
+        error[k] = np.abs(q - y_r[k]).max()
+    assert np.isfinite(data.qpos).all() and data.time == pytest.approx(16.0)
+    before, after = error[(t > 5) & (t < 14)].max(), error[t >= 14].max()
+    assert after < 1.5 * before < 0.05, (before, after)
+    loss = [d for d in oc.detections if d.kind == "actuator"]
+    assert len(loss) == 1 and loss[0].joint_name == "panda_joint2", oc.detections
+    assert 14.0 <= loss[0].t < 14.2 and loss[0].magnitude == pytest.approx(0.6, rel=0.1)
+    assert all(d.details.get("persistent") for d in oc.detections if d.t < 14.0)
+
+
 def test_the_decoupled_residual_is_diag_h_times_h_inverse_r_refreshed_every_few_samples(rng):
     robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
     dec = DecoupledResidual(robot, every=3)

@@ -177,6 +177,7 @@ def test_coulomb_friction_off_is_said(tmp_path):
     "override, words",
     [
         ("plant.mujoco.armature=[0.1, 0.2, 0.3]", "plant.mujoco.armature"),
+        ("plant.mujoco.damping=[1, 2, 3]", "plant.mujoco.damping"),
         ("plant.mujoco.timestep=0.0003", "does not divide the control period"),
         ("plant.mujoco.integrator=verlet", "plant.mujoco.integrator"),
         ("plant.dynamics=paper_closed_form", "plant.dynamics"),
@@ -229,3 +230,27 @@ def test_the_models_dry_friction_is_compensated(tmp_path):
     compensated = run(load_setup(data))[1]
     blind = run(load_setup({**data, "model": {"urdf": str(tmp_path / "nominal.urdf")}}))[1]
     assert max(compensated["tracking_max"]) < 0.5 * max(blind["tracking_max"])
+
+
+def test_a_saturated_loop_is_said():
+    """The shipped Panda on a plant whose every joint has 0.1 kg·m² of rotor inertia the model
+    lacks (and no damping): joint 7 (H_77 0.0067 kg·m² with 1 kg, 15 times less) saturates, and
+    the run says so by name; the shipped run does not."""
+    over = ["plant.engine=mujoco", "sim.duration=2", "metrics.after=1"]
+    _, summary = run(load_setup(CONFIGS / "panda.yaml", [*over, "plant.mujoco.armature=0.1"]))
+    (said,) = [w for w in summary["warnings"] if w.startswith("torque saturated")]
+    share = summary["saturation_fraction"][6]
+    assert share > 0.01 and f"panda_joint7 on {100 * share:.0f}%" in said, said
+    assert "panda_joint6" not in said
+    _, summary = run(load_setup(CONFIGS / "panda.yaml", over))
+    assert not any(w.startswith("torque saturated") for w in summary["warnings"])
+
+
+def test_the_plants_own_damping_is_what_mujoco_simulates():
+    """``plant.mujoco.damping``: viscous friction the model lacks (the model keeps its own)."""
+    over = ["plant.engine=mujoco", "plant.mujoco.damping=[1, 2]"]
+    setup = load_setup(CONFIGS / "two_link.yaml", over)
+    np.testing.assert_array_equal(setup.plant.damping, [1.0, 2.0])
+    np.testing.assert_array_equal(setup.plant.mj_model.dof_damping, [1.0, 2.0])
+    default = load_setup(CONFIGS / "two_link.yaml", ["plant.engine=mujoco"])
+    np.testing.assert_array_equal(default.plant.damping, default.robot.friction)

@@ -33,6 +33,7 @@ from smc_pin.apps.run_checks import (
     fault_warnings,
     limit_excursions,
     missing_metrics,
+    saturation_warnings,
 )
 from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
@@ -87,6 +88,7 @@ def run(
     events = setup.events if setup.events is not None else setup.controller.events
     warnings = list(setup.warnings)
     warnings += estimate_warnings(setup, result.log, summary)
+    warnings += saturation_warnings(summary, setup.robot.joint_names)
     excursions = limit_excursions(result.log, setup)
     warnings += [
         f"joint {e['joint']!r} left its position limits at t = {e['t']:.4f} s, by up to "
@@ -160,6 +162,8 @@ def describe_plant(setup: Setup) -> str:
         extras.append(f"armature up to {plant.armature.max():g} kg·m²")
     if plant.frictionloss.any():
         extras.append(f"dry friction up to {plant.frictionloss.max():g} N·m")
+    if mc.damping is not None:
+        extras.append(f"damping up to {plant.damping.max():g} N·m·s/rad")
     extras.append("joint limits on" if plant.joint_limits else "joint limits off")
     return f"mujoco ({', '.join(extras)})"
 

@@ -24,6 +24,9 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
         return None
     detector = oc.detector
     threshold = detector.threshold if detector is not None else None
+    relearnt = detector.relearnt if detector is not None else []
+    if threshold is None and relearnt:  # the run ended while they were learnt again
+        threshold = np.asarray(relearnt[-1]["threshold"])
     report = fault_report(
         setup.faults, oc.detections, result.log, setup.robot.joint_names,
         None if threshold is None else threshold.tolist(),
@@ -31,6 +34,7 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
     report["thresholds"] = None if threshold is None else threshold.tolist()
     decoupled = detector.threshold_decoupled if detector is not None else None
     report["thresholds_decoupled"] = None if decoupled is None else decoupled.tolist()
+    report["relearnt"] = relearnt
     report["bad_samples"] = oc.bad_samples
     report["missed_samples"] = oc.missed_samples
     gains = oc.actuator_gains
@@ -58,6 +62,14 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
         f"detection: the {e['kind']} fault at t = {e['t']:.3f} s was not detected"
         for e in faults["events"] if e["detected_t"] is None
     ]  # fmt: skip
+    for e in faults.get("relearnt", []):
+        out.append(
+            f"detection: a collision detection opened at t = {e['detection_t']:.3f} s was still "
+            f"open at {e['t']:.3f} s: no transient (a contact held that long, or the residual's "
+            "floor on a motion the warm-up did not see: a model error; calibrate the model, "
+            "widen detection.warmup or set detection.relearn_after); thresholds learnt again "
+            f"over [{e['t']:.3f}, {e['until']:.3f}] s" + _raised(e)
+        )
     if faults["false_alarms"]:
         first = faults["false_alarm_detections"][0]
         out.append(
@@ -66,6 +78,13 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
             "detection.threshold)"
         )
     return out
+
+
+def _raised(relearnt: dict[str, Any]) -> str:
+    """How far a relearning raised the thresholds on r: its largest factor and joint."""
+    if relearnt.get("threshold_after") is None:
+        return " (the run ended before they were set)"
+    return f", up to {relearnt['raised_by']:.3g} times what they were ({relearnt['raised_most']})"
 
 
 def missing_metrics(setup: Setup, result: SimulationResult) -> list[str]:
@@ -114,6 +133,28 @@ def estimate_warnings(setup: Setup, log: dict[str, Array], summary: dict[str, An
         for j in np.flatnonzero(still[1:]):
             summary["disturbance_error_rms"][j] = float("nan")
     return out
+
+
+#: a joint saturated on more than this share of the samples after ``metrics.after`` is said
+SATURATION_WARN = 0.01
+
+
+def saturation_warnings(summary: dict[str, Any], joint_names: list[str]) -> list[str]:
+    """Say which joints the torque limits held on more than ``SATURATION_WARN`` of the measured
+    samples: the controller's bounds (eqs. 12-18) assume the torque it asks for, and the
+    tracking and identification figures are then those of a saturated loop."""
+    shares = summary.get("saturation_fraction") or []
+    worst = [(s, name) for s, name in zip(shares, joint_names, strict=False)
+             if s is not None and s > SATURATION_WARN]  # fmt: skip
+    if not worst:
+        return []
+    listed = ", ".join(f"{name} on {100 * s:.0f}%" for s, name in sorted(worst, reverse=True))
+    return [
+        f"torque saturated after t = {summary.get('metrics_after_s', 0.0):g} s: {listed} of the "
+        "samples; the controller's bounds assume the torque it asks for, so the tracking and "
+        "identification figures are those of a saturated loop (lower the gains or the "
+        "reference's accelerations, or check robot.torque_limit)"
+    ]
 
 
 def limit_excursions(log: dict[str, Array], setup: Setup) -> list[dict[str, Any]]:

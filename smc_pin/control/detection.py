@@ -23,20 +23,23 @@ joint over a warm-up window (or is given thresholds) and then:
 - **identifies** the external torque (the residual at its peak, N·m) or the actuator's gain g.
 
 The rules about the payload column are :mod:`~smc_pin.control.payload_rules`'s, when and how an
-actuator fault is tested :mod:`~smc_pin.control.actuator_fit`'s (mixins of the detector); a
-:class:`Detection` is defined in :mod:`~smc_pin.control.events`.
+actuator fault is tested :mod:`~smc_pin.control.actuator_fit`'s, how the thresholds are learnt
+(and learnt again after a detection that cannot clear) :mod:`~smc_pin.control.thresholds`'s
+(mixins of the detector); a :class:`Detection` is defined in :mod:`~smc_pin.control.events`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules
+from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
 __all__ = ["DETECTION_KINDS", "Detection", "DetectionKind", "FaultDetector"]
@@ -54,7 +57,7 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-class FaultDetector(PayloadRules, ActuatorRules):
+class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -69,6 +72,12 @@ class FaultDetector(PayloadRules, ActuatorRules):
         persist: s a residual must last, dominated by one joint and proportional to its torque,
             to be an actuator fault (a collision is over sooner).
         alignment: |cos| between r and the payload column above which a detection is a payload.
+        relearn_after: s a collision detection may stay open with learnt thresholds: then it is
+            no transient but the floor of a motion the warm-up did not see (a model error): it
+            closes, ``details["persistent"]`` set, and the thresholds are learnt again over a
+            warm-up's length from then, never below what they were (recorded in
+            :attr:`relearnt`; no detection meanwhile). None: it stays open until the residuals
+            clear.
         residual_lag: the residual's first-order factor per sample (1 − e^{−K_O T}): the torque
             is lagged the same way before it is compared with r (r of an actuator fault is the
             lagged (g − 1) u).
@@ -86,6 +95,7 @@ class FaultDetector(PayloadRules, ActuatorRules):
         factor: float = 4.0, min_threshold: float = 0.05, hysteresis: float = 0.5,
         persist: float = 0.03, alignment: float = 0.9, residual_lag: float = 1.0,
         decoupled: bool = True, disturbance_input: Array | None = None,
+        relearn_after: float | None = RELEARN_AFTER,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -108,6 +118,9 @@ class FaultDetector(PayloadRules, ActuatorRules):
         self.lasting_samples = max(self.persist_samples + 1, int(round(LASTING / period)))
         self.refit_samples = max(self.persist_samples, int(round(REFIT / period)))
         self.residual_lag = float(residual_lag)
+        if relearn_after is not None and not relearn_after > 0:
+            raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
+        self.relearn_after = None if relearn_after is None else float(relearn_after)
         self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
         self.decoupled = bool(decoupled) and self.given is None
         self._b_d = (
@@ -121,6 +134,14 @@ class FaultDetector(PayloadRules, ActuatorRules):
         self.threshold: Array | None = None if self.given is None else self.given.copy()
         #: N·m per joint on the decoupled residual w (None: not used)
         self.threshold_decoupled: Array | None = None
+        #: each time the thresholds were learnt again after a persistent detection: ``t`` and
+        #: ``until`` (s, the window), ``detection_t`` (its onset), the thresholds before
+        #: (``threshold``, ``threshold_decoupled``; lists, None when unset) and, once learnt,
+        #: on r after (``threshold_after``), with the joint raised most and by what factor
+        #: (``raised_most``, ``raised_by``)
+        self.relearnt: list[dict[str, Any]] = []
+        self._learning = self.warmup  # the window the floors are learnt over
+        self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
         #: (threshold, threshold_decoupled, both stacked), for :meth:`_over`
         self._stacked: tuple[Array | None, Array | None, Array] = (None, None, np.empty(0))
         self._floor = np.zeros(self.n)
@@ -218,20 +239,6 @@ class FaultDetector(PayloadRules, ActuatorRules):
         if th_w is None or w is None:
             return not _under(r, threshold)
         return not _under(np.concatenate((r, w)), self._limits(threshold, th_w))
-
-    def _learn(self, t: float, r: Array, w: Array | None) -> None:
-        """The warm-up: the floors of r (and w) per joint, the thresholds set at its end."""
-        start, end = self.warmup
-        if t >= start:
-            np.maximum(self._floor, np.abs(r), out=self._floor)
-            if w is not None and self.decoupled:
-                np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
-        if t >= end:
-            self.threshold = np.maximum(self.factor * self._floor, self.min_threshold)
-            if self.decoupled and self._floor_w.any():
-                self.threshold_decoupled = np.maximum(
-                    self.factor * self._floor_w, self.min_threshold
-                )
 
     def _departed(
         self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
@@ -332,6 +339,13 @@ class FaultDetector(PayloadRules, ActuatorRules):
             self._actuator_window(d, r)
         if np.all(crossed < self.hysteresis):
             self._close(t, d)
+        elif (
+            d.kind == "collision" and self.relearn_after is not None and self.given is None
+            and t - d.t >= self.relearn_after
+        ):  # fmt: skip
+            d.details["persistent"] = True  # no transient: the floor is learnt again
+            self._close(t, d)
+            self._relearn(t, d)
 
     @property
     def settling(self) -> bool:

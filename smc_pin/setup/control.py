@@ -291,7 +291,7 @@ def build_detector(
             threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
             min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
             alignment=dc.alignment, decoupled=dc.decoupled, disturbance_input=b_d,
-            residual_lag=_residual_lag(cfg),
+            residual_lag=_residual_lag(cfg), relearn_after=dc.relearn_after,
         ),
     )  # fmt: skip
 

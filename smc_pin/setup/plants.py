@@ -62,7 +62,7 @@ def _mujoco_plant(cls: type[MuJoCoPlant], parts: Parts) -> tuple[Plant, list[str
             parts.plant_model if isinstance(parts.plant_model, RobotModel) else parts.robot,
             parts.scenario, period=cfg.sim.control_dt, substeps=cfg.sim.substeps,
             integrator=mc.integrator, timestep=mc.timestep, armature=mc.armature,
-            frictionloss=mc.frictionloss, joint_limits=mc.joint_limits,
+            frictionloss=mc.frictionloss, joint_limits=mc.joint_limits, damping=mc.damping,
         ),
     )  # fmt: skip
     return plant, []

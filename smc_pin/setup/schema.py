@@ -110,6 +110,9 @@ class MuJoCoConfig(_Section):
     timestep: float | None = Field(None, gt=0, description="s; default control_dt / substeps")
     armature: NonNegativeGain = 0.0  # kg·m², rotor inertia reflected through the gearbox
     frictionloss: NonNegativeGain | None = None  # N·m, dry friction; None: the URDF's friction
+    damping: NonNegativeGain | None = None
+    """N·m·s/rad, the plant's viscous friction per joint (or one for all); null: the model's
+    (``robot.friction``). A plant-only value is viscous friction the model does not know."""
     joint_limits: bool = True
     """Whether the URDF's position limits act as joint stops."""
 

@@ -109,6 +109,12 @@ class DetectionConfig(_Section):
     """s a single-joint residual proportional to its torque must last to be an actuator fault."""
     alignment: float = Field(0.9, gt=0, le=1)
     """|cos| between the residual and the payload column above which it is a payload change."""
+    relearn_after: float | None = Field(2.0, gt=0, le=3600)
+    """s a collision detection may last with learnt thresholds: then it is no contact but the
+    residual's floor on a motion the warm-up did not see (a model error): it closes (a false
+    alarm, ``persistent``) and the thresholds are learnt again over a warm-up's length, never
+    lower than they were (no detection meanwhile; said in the run's warnings); null: it stays
+    open until the residuals clear, and no new detection opens meanwhile."""
     reaction: ReactionConfig = Field(default_factory=ReactionConfig)
     hold_on_collision: bool = True
     """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),

@@ -105,7 +105,8 @@ class MuJoCoPlant(Plant):
         substeps: MuJoCo steps per period when ``timestep`` is not given.
         integrator: ``rk4`` | ``implicitfast`` | ``euler``.
         timestep: MuJoCo's step (s); it must divide the period.
-        armature, frictionloss: per joint or one for all; frictionloss None: the URDF's.
+        armature, frictionloss, damping: per joint or one for all; frictionloss None: the
+            URDF's dry friction; damping (N·m·s/rad, viscous) None: the robot's ``friction``.
         joint_limits: MuJoCo's limit constraints on (True) or off.
     """
 
@@ -121,6 +122,7 @@ class MuJoCoPlant(Plant):
         armature: float | Array | list[float] = 0.0,
         frictionloss: float | Array | list[float] | None = None,
         joint_limits: bool = True,
+        damping: float | Array | list[float] | None = None,
     ) -> None:
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator {integrator!r}: allowed {', '.join(INTEGRATORS)}")
@@ -150,16 +152,11 @@ class MuJoCoPlant(Plant):
         self._in_order = bool(np.array_equal(self._dof, np.arange(self.nv)))
         model.opt.integrator = INTEGRATORS[integrator]
         model.opt.timestep = self.timestep
-        model.dof_damping[self._dof] = robot.friction
-        model.dof_armature[self._dof] = _per_joint(armature, self.nv, "armature")
-        if frictionloss is not None:
-            model.dof_frictionloss[self._dof] = _per_joint(frictionloss, self.nv, "frictionloss")
-        if not joint_limits:
-            model.jnt_limited[:] = 0
         self.integrator = integrator
-        self.armature = np.array(model.dof_armature[self._dof])
-        self.frictionloss = np.array(model.dof_frictionloss[self._dof])
-        self.joint_limits = bool(joint_limits)
+        self._joint_properties(
+            model, robot.friction if damping is None else damping, armature, frictionloss,
+            joint_limits,
+        )  # fmt: skip
         self.mj_model = model
         self.data = mujoco.MjData(model)
         self._unit_inertia = (
@@ -167,6 +164,25 @@ class MuJoCoPlant(Plant):
         )
         self.t0, self.k = 0.0, 0
         self._stages = StageSignals(scenario, self.timestep, self.timestep / 2)
+
+    def _joint_properties(
+        self, model: mujoco.MjModel, damping: float | Array | list[float],
+        armature: float | Array | list[float], frictionloss: float | Array | list[float] | None,
+        joint_limits: bool,
+    ) -> None:  # fmt: skip
+        """What the plant's joints have and the model may not: viscous and dry friction, rotor
+        inertia, stops (each read back per joint in the robot's order)."""
+        dof = self._dof
+        model.dof_damping[dof] = _per_joint(damping, self.nv, "damping")
+        model.dof_armature[dof] = _per_joint(armature, self.nv, "armature")
+        if frictionloss is not None:
+            model.dof_frictionloss[dof] = _per_joint(frictionloss, self.nv, "frictionloss")
+        if not joint_limits:
+            model.jnt_limited[:] = 0
+        self.damping = np.array(model.dof_damping[dof])
+        self.armature = np.array(model.dof_armature[dof])
+        self.frictionloss = np.array(model.dof_frictionloss[dof])
+        self.joint_limits = bool(joint_limits)
 
     @property
     def q(self) -> Array:

@@ -1,0 +1,88 @@
+"""How :class:`~smc_pin.control.detection.FaultDetector` learns its thresholds: ``factor`` times
+the residual's floor per joint over the fault-free warm-up (on r, and on the decoupled residual
+w), at least ``min_threshold``; and again, over a window of the warm-up's length, after a
+collision detection has stayed open ``relearn_after`` s (no transient: a contact held that long,
+or the floor of a motion the warm-up did not see, a model error), never below what they were.
+A mixin of the detector over its state.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from smc_pin.control.events import Detection
+from smc_pin.dynamics.interface import Array
+
+#: s a collision detection may last before it is taken for the floor of a model the warm-up did
+#: not see (the default of ``relearn_after``): no contact of the kind detected lasts that long
+RELEARN_AFTER = 2.0
+
+
+class ThresholdLearning:
+    """The warm-up and the relearning (see the module); the state is the detector's."""
+
+    n: int
+    joint_names: list[str]
+    warmup: tuple[float, float]
+    factor: float
+    min_threshold: float
+    decoupled: bool
+    threshold: Array | None
+    threshold_decoupled: Array | None
+    relearnt: list[dict[str, Any]]
+    _learning: tuple[float, float]
+    _before: tuple[Array, Array | None] | None
+    _floor: Array
+    _floor_w: Array
+    _quiet_until: float
+
+    def _learn(self, t: float, r: Array, w: Array | None) -> None:
+        """The warm-up (or a window of its length after a persistent detection): the floors of
+        r (and w) per joint, the thresholds set at its end (after a persistent detection, never
+        below what they were)."""
+        start, end = self._learning
+        if t >= start:
+            np.maximum(self._floor, np.abs(r), out=self._floor)
+            if w is not None and self.decoupled:
+                np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
+        if t < end:
+            return
+        threshold = np.maximum(self.factor * self._floor, self.min_threshold)
+        th_w = (
+            np.maximum(self.factor * self._floor_w, self.min_threshold)
+            if self.decoupled and self._floor_w.any() else None
+        )  # fmt: skip
+        if self._before is not None:
+            before, before_w = self._before
+            np.maximum(threshold, before, out=threshold)
+            if th_w is not None and before_w is not None:
+                np.maximum(th_w, before_w, out=th_w)
+            self._before = None
+            raised = threshold / before
+            j = int(np.argmax(raised))
+            self.relearnt[-1].update(
+                threshold_after=threshold.tolist(),
+                raised_most=self.joint_names[j],
+                raised_by=float(raised[j]),
+            )
+        self.threshold, self.threshold_decoupled = threshold, th_w
+
+    def _relearn(self, t: float, d: Detection) -> None:
+        """After the collision detection ``d`` closed at ``t``, open ``relearn_after`` s (no
+        transient, but a floor the warm-up did not see): the floors are learnt again from now,
+        over a warm-up's length, and no detection opens meanwhile."""
+        assert self.threshold is not None
+        self._quiet_until = t
+        th_w = self.threshold_decoupled
+        self._before = (self.threshold, th_w)
+        span = self.warmup[1] - self.warmup[0]
+        self._learning = (t, t + span)
+        self.relearnt.append({
+            "t": t, "until": t + span, "detection_t": d.t,
+            "threshold": self.threshold.tolist(),
+            "threshold_decoupled": None if th_w is None else th_w.tolist(),
+        })  # fmt: skip
+        self.threshold = self.threshold_decoupled = None
+        self._floor, self._floor_w = np.zeros(self.n), np.zeros(self.n)
