@@ -211,6 +211,12 @@ def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, faul
     assert deviation[t >= 5.0 + within + 0.011].max() < 0.3
     if "duration" in fault and not stops:
         assert deviation[t >= 5.0 + fault["duration"] + 0.5].max() < 0.05
+    if fault["mode"] == "offset":
+        # the offset identified; the model now at a posture off by it, the thresholds learnt
+        # again (before: a collision opened on its floor, open to the end, a false alarm)
+        assert event["magnitude_estimate"] == pytest.approx(fault["value"], rel=0.05)
+        assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]
+        assert [e["cause"] for e in s["faults"]["relearnt"]] == ["offset"]
 
 
 def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_across_a_reset():

@@ -63,12 +63,18 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
         for e in faults["events"] if e["detected_t"] is None
     ]  # fmt: skip
     for e in faults.get("relearnt", []):
+        again = f"thresholds learnt again over [{e['t']:.3f}, {e['until']:.3f}] s" + _raised(e)
+        if e.get("cause") == "offset":
+            out.append(
+                f"detection: a sensor offset detected at t = {e['detection_t']:.3f} s was taken "
+                f"as measured (the model now runs at a posture off by it); {again}"
+            )
+            continue
         out.append(
             f"detection: a collision detection opened at t = {e['detection_t']:.3f} s was still "
             f"open at {e['t']:.3f} s: no transient (a contact held that long, or the residual's "
             "floor on a motion the warm-up did not see: a model error; calibrate the model, "
-            "widen detection.warmup or set detection.relearn_after); thresholds learnt again "
-            f"over [{e['t']:.3f}, {e['until']:.3f}] s" + _raised(e)
+            f"widen detection.warmup or set detection.relearn_after); {again}"
         )
     if faults["false_alarms"]:
         first = faults["false_alarm_detections"][0]

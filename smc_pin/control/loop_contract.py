@@ -118,9 +118,13 @@ class LoopContract(Reactions):
         if check.released is not None:
             if check.offset is not None:  # a lasting offset: measured from now on, reacted to
                 d = self._sensor_detection
+                offset = float((q - self.observer.q_hat)[check.offset][0])
                 if d is not None:
-                    d.details["offset"] = float((q - self.observer.q_hat)[check.offset][0])
+                    d.details["offset"] = d.magnitude = offset  # rad, identified
                 self._react("sensor", q)
+                if self.detector is not None:
+                    # the model runs at a posture off by the offset: the residual's floor moves
+                    self.detector.relearn(t + SENSOR_SETTLE, "offset", d.t if d else t)
             self.observer.x_hat[0, check.released] = q[check.released]
         if bad is None:
             return None

@@ -2,7 +2,8 @@
 the residual's floor per joint over the fault-free warm-up (on r, and on the decoupled residual
 w), at least ``min_threshold``; and again, over a window of the warm-up's length, after a
 collision detection has stayed open ``relearn_after`` s (no transient: a contact held that long,
-or the floor of a motion the warm-up did not see, a model error), never below what they were.
+or the floor of a motion the warm-up did not see, a model error) or a sensor's lasting offset was
+taken as measured (the model then runs at a posture off by it), never below what they were.
 A mixin of the detector over its state.
 """
 
@@ -31,12 +32,15 @@ class ThresholdLearning:
     decoupled: bool
     threshold: Array | None
     threshold_decoupled: Array | None
+    given: Array | None
     relearnt: list[dict[str, Any]]
     _learning: tuple[float, float]
     _before: tuple[Array, Array | None] | None
     _floor: Array
     _floor_w: Array
     _quiet_until: float
+    _now: float
+    active: Detection | None
 
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up (or a window of its length after a persistent detection): the floors of
@@ -71,16 +75,27 @@ class ThresholdLearning:
 
     def _relearn(self, t: float, d: Detection) -> None:
         """After the collision detection ``d`` closed at ``t``, open ``relearn_after`` s (no
-        transient, but a floor the warm-up did not see): the floors are learnt again from now,
-        over a warm-up's length, and no detection opens meanwhile."""
-        assert self.threshold is not None
+        transient, but a floor the warm-up did not see)."""
         self._quiet_until = t
+        self.relearn(t, "persistent", d.t)
+
+    def relearn(self, t: float, cause: str, since: float) -> None:
+        """Learn the floors again from ``t``, over a warm-up's length, the thresholds never
+        below what they are (nothing is detected meanwhile; learnt thresholds only, and not
+        while they are being learnt). ``cause`` (``persistent``: a collision detection that
+        did not clear; ``offset``: a sensor's lasting offset taken as measured, the model now
+        at a posture off by it) and ``since`` (s, its onset) are recorded in :attr:`relearnt`."""
+        if self.threshold is None or self.given is not None:
+            return
+        if self.active is not None:  # open on the floor that moved: ended now
+            self.active.end_t = self._now
+            self.active = None
         th_w = self.threshold_decoupled
         self._before = (self.threshold, th_w)
         span = self.warmup[1] - self.warmup[0]
         self._learning = (t, t + span)
         self.relearnt.append({
-            "t": t, "until": t + span, "detection_t": d.t,
+            "t": t, "until": t + span, "cause": cause, "detection_t": since,
             "threshold": self.threshold.tolist(),
             "threshold_decoupled": None if th_w is None else th_w.tolist(),
         })  # fmt: skip

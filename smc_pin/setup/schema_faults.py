@@ -114,7 +114,8 @@ class DetectionConfig(_Section):
     residual's floor on a motion the warm-up did not see (a model error): it closes (a false
     alarm, ``persistent``) and the thresholds are learnt again over a warm-up's length, never
     lower than they were (no detection meanwhile; said in the run's warnings); null: it stays
-    open until the residuals clear, and no new detection opens meanwhile."""
+    open until the residuals clear, and no new detection opens meanwhile. (A sensor's lasting
+    offset, taken as measured, has them learnt again too.)"""
     reaction: ReactionConfig = Field(default_factory=ReactionConfig)
     hold_on_collision: bool = True
     """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),
