@@ -174,6 +174,38 @@ def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
         MeasurementCheck(2, freeze_distance=0.0)
 
 
+def test_the_measurement_check_tells_a_locked_joint_from_a_lagging_or_frozen_one():
+    """Still within its noise while its reference moves on: locked (joint 0, from t = 1 s),
+    found once it has been still 0.15 s. A joint lagging its reference dwells at its own
+    reversal for less (joint 1: a sinusoid 0.1 rad behind its reference); a value repeating
+    bit for bit is a frozen sensor (joint 2: never locked)."""
+    from smc_pin.control.measurement_check import LOCK_STILL, MeasurementCheck
+
+    T, n = 1e-3, 3
+    check = MeasurementCheck(n, freeze_distance=2e-3, jump=0.01, start=0.5)
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 3.0, T)
+    y = np.column_stack([0.5 * np.sin(2.0 * t), 0.5 * np.sin(2.5 * t), 0.4 * np.sin(1.5 * t)])
+    q = y.copy()
+    q[:, 0] = np.where(t < 1.0, y[:, 0], 0.5 * np.sin(2.0))  # locked at t = 1 s
+    q[:, 1] = 0.5 * np.sin(2.5 * t - 0.2)  # 0.2 rad of phase: ~0.1 rad behind
+    q[:, :2] += 1e-5 * rng.standard_normal((len(t), 2))
+    q[t >= 2.0, 2] = q[np.searchsorted(t, 2.0), 2]  # frozen from t = 2 s
+    check.reset(q[0], y[0])
+    found, frozen = [], []
+    for k, tk in enumerate(t):
+        bad, mode = check.step(tk, q[k], y[k])
+        if check.still is not None:  # (the controller then confirms it by the residual)
+            found.append((tk, np.flatnonzero(check.still).tolist()))
+            check.lock(check.still, tk)
+        if mode == "freeze":
+            frozen.append(tk)
+    assert len(found) == 1 and found[0][1] == [0], found
+    assert 1.0 + LOCK_STILL - 0.011 <= found[0][0] <= 1.0 + LOCK_STILL + 0.02  # tested each 10 ms
+    assert check.stopped_at[0] == pytest.approx(0.5 * np.sin(2.0), abs=1e-3)
+    assert frozen and 2.0 <= frozen[0] < 2.01 and not check.locked[2]
+
+
 @pytest.mark.slow  # full 10 s runs
 @pytest.mark.parametrize(
     "config, fault, within, stops",
@@ -233,3 +265,32 @@ def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_acros
     assert len(oc._history) == 6  # the sample before the first repeat, and the 5 repeats
     oc.reset(q[0])
     assert len(oc._history) == 0
+
+
+@pytest.mark.slow  # full 10 s runs
+@pytest.mark.parametrize(
+    "config, joint",
+    [("ur5", "shoulder_lift_joint"), ("ur5", "wrist_2_joint"), ("panda", "panda_joint6")],
+)
+def test_a_locked_joint_is_an_actuator_fault_and_the_arm_goes_on(config, joint):
+    """A joint locked at t = 5 s (its brake holds it; 1e-5 rad of encoder noise): an actuator
+    fault of gain 0 on its joint within 0.2 s, no false alarm, its reference held where it
+    stopped and its torque zero; the other joints track on (before: missed, a collision that
+    never cleared, 0.2-1.8 rad of tracking error on the others and their torque saturated on
+    20-60% of the samples)."""
+    injected = json.dumps([{"kind": "actuator", "t": 5.0, "joint": joint, "locked": True}])
+    setup = load_setup(
+        REPO / "configs" / f"{config}.yaml",
+        ["sensor.noise_std=1e-5", f"plant.faults={injected}", "viz.html=false"],
+    )
+    result, s = run(setup)
+    (event,) = s["faults"]["events"]
+    assert (event["detected_kind"], event["detected_joint"]) == ("actuator", joint), event
+    assert 0 < event["delay"] <= 0.2 and event["magnitude_estimate"] == 0.0
+    assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]
+    assert not s["diverged"]
+    j = setup.robot.joint_names.index(joint)
+    others = [v for i, v in enumerate(s["tracking_max"]) if i != j]
+    assert max(others) < 0.05 and max(s["saturation_fraction"]) < 0.02, s
+    t, u = result.log["t"], result.log["u"]
+    assert np.all(u[t >= 5.0 + event["delay"] + 0.002, j] == 0.0)

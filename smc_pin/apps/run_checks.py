@@ -70,6 +70,12 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
                 f"as measured (the model now runs at a posture off by it); {again}"
             )
             continue
+        if e.get("cause") == "locked":
+            out.append(
+                f"detection: a joint locked (still since t = {e['detection_t']:.3f} s) is held "
+                f"where it stopped, its torque zero; {again}"
+            )
+            continue
         out.append(
             f"detection: a collision detection opened at t = {e['detection_t']:.3f} s was still "
             f"open at {e['t']:.3f} s: no transient (a contact held that long, or the residual's "

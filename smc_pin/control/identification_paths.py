@@ -118,17 +118,7 @@ class IdentificationPaths(Reactions):
                 return
             self._held_until = self.k + max(1, int(round(HOLD_MAX / self.period)))
             back = (t - active.t if t - active.t <= RESTORE_SPAN else 0.0) + HOLD_LOOKBACK
-            since = self.k - int(round(back / self.period))
-            before = None
-            for entry in reversed(self._fed_before):  # the newest entry at or before ``since``
-                if entry[0] <= since:
-                    before = entry
-                    break
-            if before is None and self._fed_before:
-                before = self._fed_before[0]
-            if before is not None:
-                self.feedback.value = before[1].copy()
-                self.observer_feedback.value = before[2].copy()
+            self._restore_fed(self.k - int(round(back / self.period)))
         elif held and self.k >= self._held_until:
             held = False
         elif not held:

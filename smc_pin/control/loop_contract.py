@@ -11,6 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.detection import Detection
+from smc_pin.control.measurement_check import Mask, MeasurementCheck
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
 
@@ -115,6 +116,8 @@ class LoopContract(Reactions):
         check = self._measurement
         assert check is not None
         bad, mode = check.step(t, q, y_r)
+        if check.still is not None:
+            self._lock(t, check, check.still)
         if check.released is not None:
             if check.offset is not None:  # a lasting offset: measured from now on, reacted to
                 d = self._sensor_detection
@@ -130,6 +133,37 @@ class LoopContract(Reactions):
             return None
         self._measurement_mode = mode
         return np.where(bad, np.nan, q)
+
+    def _lock(self, t: float, check: MeasurementCheck, still: Mask) -> None:
+        """Joints ``still`` while their references move away: locked (an actuator fault) when
+        the residual says a torque holds them (|r_j| above its threshold; a healthy joint
+        lagging at its own reversal is still with no such torque). Each an ``actuator``
+        detection of gain 0, dated now (``details``: where it stopped and since when), a
+        detection opened since it stopped withdrawn (the lock's torque), its reference held
+        where it stopped (the controller no longer asks it to move, and the rest of the arm is
+        controlled with it still), the thresholds learnt again."""
+        threshold = self.detector.threshold if self.detector is not None else None
+        if threshold is None:  # no residual's floor to tell a lock's torque by (yet)
+            return
+        held = still & (np.abs(self.residual_torque) > threshold)
+        if not held.any():
+            return
+        check.lock(held, t)
+        names = self.controller.model.joint_names
+        pinned = self._pinned if self._pinned is not None else np.full(self.n, np.nan)
+        for j in np.flatnonzero(held):
+            onset, at = float(check.stopped_t[j]), float(check.stopped_at[j])
+            self._withdraw_since(onset)
+            self._detected(Detection(
+                t=t, kind="actuator", joint=int(j), joint_name=names[j], magnitude=0.0,
+                details={"locked": True, "position": at, "onset": onset},
+            ))  # fmt: skip
+            pinned[j] = at
+            if self.detector is not None:
+                self.detector.hold_off(t + SENSOR_SETTLE)
+                self.detector.relearn(t + SENSOR_SETTLE, "locked", onset)
+        self._pinned, self._special = pinned, True
+        self._react("actuator", self.observer.q_hat)
 
     def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:
         """A bad measurement (non-finite, or NaN where a joint is frozen or jumps): a sensor

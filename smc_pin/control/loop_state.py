@@ -43,7 +43,7 @@ class LoopState:
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
-        "_fed_before", "_held", "_held_until", "_stiction",
+        "_fed_before", "_held", "_held_until", "_stiction", "_pinned",
     )  # fmt: skip
 
     # the parts
@@ -126,8 +126,23 @@ class LoopState:
     mode: str
     stopped: bool
     _hold: Array | None
+    #: per joint, where a locked joint is held (NaN: free); None: none locked
+    _pinned: Array | None
     _gain: Array | None
     _special: bool
+
+    def _restore_fed(self, since: int) -> None:
+        """The fed estimates back to what they were at sample ``since`` (the newest kept entry
+        at or before it, else the oldest kept)."""
+        if not self._fed_before:
+            return
+        before = self._fed_before[0]
+        for entry in reversed(self._fed_before):
+            if entry[0] <= since:
+                before = entry
+                break
+        self.feedback.value = before[1].copy()
+        self.observer_feedback.value = before[2].copy()
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:  # pragma: no cover
         """y_r, ẏ_r, ÿ_r at sample k: :class:`~smc_pin.control.ObserverController`'s."""

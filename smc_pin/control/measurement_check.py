@@ -15,6 +15,13 @@ through it). Two more a real encoder chain gives are finite:
   1 kHz), far below ``jump``: a jump is the sensor, not the arm. The test needs no model and no
   observer (an observer's own error grows with a fault it does not model: an actuator's).
 
+A third test is of the arm, not of the sensor: a joint whose value stays within a quarter of
+``lock_distance`` of where it stopped (not bit for bit: the encoder's noise goes on) while its
+reference moves ``lock_distance`` away from there is **still**, a locked joint (a brake, a
+jammed gear: an actuator fault) if the residual says a torque holds it (the caller's test,
+then :meth:`lock`). It is tested every ``lock_every`` samples and reported in ``still`` (the
+joint's measurement is good: it is not ridden through).
+
 A bad joint is ridden through as a non-finite one (the observer predicts it). A frozen joint is
 released when its value changes, a jumping one when it has stayed away from its extrapolation
 for ``max_jump_samples`` samples in a row (a lasting offset: the measurement is taken as it is,
@@ -32,6 +39,14 @@ from smc_pin.dynamics.interface import Array
 
 Mask = npt.NDArray[np.bool_]
 
+#: s a joint must have stayed still to be locked: longer than a lagging joint dwells at its own
+#: reversal while its reference moves on (2 sqrt(2 · band / acceleration): 50-75 ms for the
+#: shipped references with a quarter of lock_distance as the band)
+LOCK_STILL = 0.15
+#: s after a lock during which no other joint is taken for locked: the lock's jolt may stall
+#: the rest of the arm for a moment (its joints saturated, still while their references move)
+LOCK_SETTLE = 1.0
+
 
 class MeasurementCheck:
     """Frozen and jumping joint measurements (see the module), per joint, sample by sample.
@@ -40,19 +55,30 @@ class MeasurementCheck:
     last changed; which joints are frozen; for how many samples each has jumped. After
     :meth:`step`: ``released``, the joints whose fault ended at this sample (or None),
     ``offset``, those of them taken with a lasting offset (or None), ``onset``, when the
-    bad joints' fault began (a freeze: its first repeated sample), and ``repeating``, whether
-    some joint's value repeats (a freeze found later reaches back to its first repeat).
+    bad joints' fault began (a freeze: its first repeated sample), ``repeating``, whether
+    some joint's value repeats (a freeze found later reaches back to its first repeat), and
+    ``still``, the joints found still at this sample as a locked joint is (or None; ``locked``:
+    those taken for locked, ``stopped_at`` and ``stopped_t``: where and since when each joint
+    has stayed still).
     """
 
     def __init__(
         self, n: int, *, freeze_distance: float | None = 2e-3, jump: float | None = 0.01,
-        max_jump_samples: int = 10, start: float = 0.0,
+        max_jump_samples: int = 10, start: float = 0.0, lock_distance: float | None = 4e-3,
+        lock_every: int = 10,
     ) -> None:  # fmt: skip
         if freeze_distance is not None and not freeze_distance > 0:
             raise ValueError(f"freeze_distance must be positive (or None), got {freeze_distance}")
         if jump is not None and not jump > 0:
             raise ValueError(f"jump must be positive (or None), got {jump}")
+        if lock_distance is not None and not lock_distance > 0:
+            raise ValueError(f"lock_distance must be positive (or None), got {lock_distance}")
+        if lock_every < 1:
+            raise ValueError(f"lock_every must be at least 1, got {lock_every}")
         self.n = n
+        self.lock_distance = lock_distance
+        self._lock_band = lock_distance / 4 if lock_distance is not None else 0.0
+        self.lock_every = int(lock_every)
         self.freeze_distance = freeze_distance
         self.jump = jump
         self.max_jump_samples = int(max_jump_samples)
@@ -81,6 +107,15 @@ class MeasurementCheck:
         #: be found later, reaching back to its first repeat
         self.repeating = False
         self._jumping = False  # some joint jumping
+        # the lock test: where each joint stopped (last moved by a quarter of lock_distance),
+        # when, and where its reference was then
+        self.stopped_at = np.array(q, dtype=np.float64)
+        self.stopped_t = np.zeros(self.n)
+        self._stopped_y = np.array(y, dtype=np.float64)
+        self.locked: Mask = np.zeros(self.n, dtype=bool)
+        self.still: Mask | None = None
+        self._until_lock_test = self.lock_every
+        self._no_lock_until = -math.inf
 
     def suspects(self) -> Mask | None:
         """The joints whose value has repeated for two samples or more while the reference
@@ -104,8 +139,13 @@ class MeasurementCheck:
     def step(self, t: float, q: Array, y: Array) -> tuple[Mask | None, str]:
         """The joints whose sample ``q`` at ``t`` is bad (None: all good) and why (``freeze``
         or ``jump``, of the first bad one), given the reference ``y`` at this sample."""
-        self.released = self.offset = None
+        self.released = self.offset = self.still = None
         y_prev, self._y = self._y, y
+        self._until_lock_test -= 1
+        if self._until_lock_test <= 0:
+            self._until_lock_test = self.lock_every
+            if t >= self.start and self.lock_distance is not None:
+                self._lock_step(t, q, y)
         d = q - self._base  # the change since the last good value
         if self._gapped:
             e = d - self._rate * self._gap
@@ -171,6 +211,28 @@ class MeasurementCheck:
             return None
         self.onset = float(np.min(self._since[self.frozen]))
         return self.frozen.copy()
+
+    def _lock_step(self, t: float, q: Array, y: Array) -> None:
+        """The joints that moved are where they stopped now; those that have stayed
+        ``LOCK_STILL`` s while their reference moved ``lock_distance`` away (from its value
+        then, and from the joint) are ``still`` (a frozen one is the sensor's, not a lock; none
+        within ``LOCK_SETTLE`` of a lock)."""
+        moved = np.abs(q - self.stopped_at) > self._lock_band
+        if moved.any():
+            self.stopped_at = np.where(moved, q, self.stopped_at)
+            self._stopped_y = np.where(moved, y, self._stopped_y)
+            self.stopped_t = np.where(moved, t, self.stopped_t)
+        distance = self.lock_distance if self.lock_distance is not None else math.inf
+        away = (np.abs(y - self._stopped_y) >= distance) & (np.abs(y - self.stopped_at) >= distance)
+        new = away & ~moved & ~self.locked & ~self.frozen & (t - self.stopped_t >= LOCK_STILL)
+        if new.any() and t >= self._no_lock_until:
+            self.still = new
+
+    def lock(self, joints: Mask, t: float) -> None:
+        """Take ``joints`` (found ``still``) as locked from ``t`` on: not tested again, and no
+        other joint taken for locked for ``LOCK_SETTLE`` s."""
+        self.locked = self.locked | joints
+        self._no_lock_until = t + LOCK_SETTLE
 
     def _jump_step(self, away: Array) -> Mask | None:
         """The joints away from the prediction (returned, or None); a lasting one released

@@ -275,6 +275,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._dt_velocity = self.period
         self.mode, self.stopped = "normal", False
         self._hold: Array | None = None
+        self._pinned: Array | None = None
         self._gain: Array | None = None
         self._special = False  # a reaction or an accommodation is active
 

@@ -310,14 +310,18 @@ def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | Non
 
 
 def build_measurement_check(cfg: Config, n: int) -> MeasurementCheck | None:
-    """Frozen and jumping measurements (``detection.freeze_distance``, ``detection.jump``),
-    armed after the warm-up; None when detection is off or both are null."""
+    """Frozen and jumping measurements and locked joints (``detection.freeze_distance``,
+    ``detection.jump``, ``detection.lock_distance``), armed after the warm-up; None when
+    detection is off or all are null."""
     dc = cfg.detection
-    if not dc.enabled or (dc.freeze_distance is None and dc.jump is None):
+    if not dc.enabled or (
+        dc.freeze_distance is None and dc.jump is None and dc.lock_distance is None
+    ):
         return None
     return MeasurementCheck(
         n, freeze_distance=dc.freeze_distance, jump=dc.jump,
         max_jump_samples=dc.max_bad_samples, start=dc.warmup[1],
+        lock_distance=dc.lock_distance,
     )  # fmt: skip
 
 
