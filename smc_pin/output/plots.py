@@ -169,8 +169,9 @@ def identification_figure(
 def faults_figure(
     log: dict[str, Array], faults: dict[str, Any], joint_names: list[str], title: str = ""
 ) -> Figure:
-    """The momentum residual per joint with its detection threshold (dashed), the injected
-    faults (shaded) and the detections (vertical lines, labelled by kind)."""
+    """The momentum residual per joint with its detection threshold (dashed; in steps when the
+    thresholds were learnt again, none while they were), the injected faults (shaded) and the
+    detections (vertical lines, labelled by kind)."""
     t, r = log["t"], log.get("residual")
     n = len(joint_names)
     height = 1.1 * n + 1.2
@@ -178,16 +179,17 @@ def faults_figure(
     top = 1 - (0.6 if title else 0.3) / height
     fig.subplots_adjust(left=0.15, right=0.98, bottom=0.5 / height, top=top, hspace=0.12)
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
-    thresholds = faults.get("thresholds")
+    steps = _threshold_steps(faults, float(t[0]) if len(t) else 0.0,
+                             float(t[-1]) if len(t) else 0.0)  # fmt: skip
     colors = {"collision": "C3", "actuator": "C1", "sensor": "C4", "payload": "C2"}
     for j, ax in enumerate(axes):
         if r is not None:
             _plot(ax, t, r[:, j], color="C0", lw=0.8)
         if "tau_ext" in log:
             _plot(ax, t, log["tau_ext"][:, j], color="k", lw=0.8, ls=":")
-        if thresholds is not None:
+        for start, end, threshold in steps:
             for sign in (1, -1):
-                ax.axhline(sign * thresholds[j], color="0.5", ls="--", lw=0.8)
+                ax.hlines(sign * threshold[j], start, end, color="0.5", ls="--", lw=0.8)
         ax.set_ylabel(joint_names[j], fontsize=6, rotation=0, ha="right", va="center")
         ax.tick_params(labelsize=7)
         for e in faults["events"]:
@@ -204,6 +206,23 @@ def faults_figure(
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _threshold_steps(
+    faults: dict[str, Any], t0: float, t_end: float
+) -> list[tuple[float, float, list[float]]]:
+    """(from, to, thresholds on r) over the run: the final ones throughout, or in steps around
+    each time they were learnt again (``faults["relearnt"]``; none over its window)."""
+    final = faults.get("thresholds")
+    if final is None:
+        return []
+    steps, start = [], t0
+    for e in faults.get("relearnt") or []:
+        steps.append((start, min(e["t"], t_end), e["threshold"]))
+        start = e["until"]
+    if start < t_end:
+        steps.append((start, t_end, final))
+    return steps
 
 
 FIGURES = ("tracking", "identification", "faults")
