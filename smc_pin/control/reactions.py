@@ -78,31 +78,12 @@ class Reactions(LoopState):
             u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
         if self._special:
             u, acting = self._reacted(q, u_cmd, p_ctrl)
-            if self._pinned is not None:  # a locked joint: no torque asked of it
-                u, acting = self._locked_torques(q, v, u, acting, float(p_ctrl[0]))
+            if self._pinned is not None:  # a locked joint: no torque asked of it, none acts
+                free = np.isnan(self._pinned)
+                u, acting = np.where(free, u, 0.0), np.where(free, acting, 0.0)
         else:
             u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
         return u_cmd, u, acting
-
-    def _locked_torques(
-        self, q: Array, v: Array, u: Array, acting: Array, m_p: float
-    ) -> tuple[Array, Array]:  # fmt: skip
-        """(the torque returned, the torque the model says acts) with joints locked: none asked
-        of a locked joint, and what acts on it is its lock's torque, the one that keeps it still
-        under the others' (h_l + H_lf a_f, a_f = H_ff⁻¹ (u_f − h_f)): the observer, the residual
-        and the identifier then see the arm the lock makes (a first-order residual would lag
-        that algebraic torque, and the loop through it rang)."""
-        assert self._pinned is not None
-        locked = ~np.isnan(self._pinned)
-        free = ~locked
-        model = self.controller.model
-        H, h = model.mass_matrix(q, m_p), model.bias(q, v, m_p)
-        acting = acting.copy()
-        acting[locked] = h[locked]
-        if free.any():
-            a_free = np.linalg.solve(H[np.ix_(free, free)], acting[free] - h[free])
-            acting[locked] += H[np.ix_(locked, free)] @ a_free
-        return np.where(free, u, 0.0), acting
 
     def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
         """(the torque returned, the torque the model says acts) under the active reaction and
