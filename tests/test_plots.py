@@ -35,6 +35,8 @@ def test_the_fault_figures_thresholds_step_where_they_were_learnt_again():
     faults = {"thresholds": [3.0, 4.0], "relearnt": [again], "events": [], "detections": []}
     assert _threshold_steps(faults, 0.0, 10.0) == [(0.0, 4.0, [1.0, 2.0]), (5.0, 10.0, [3.0, 4.0])]
     assert _threshold_steps({"thresholds": [1.0, 2.0]}, 0.0, 10.0) == [(0.0, 10.0, [1.0, 2.0])]
+    learnt = {"thresholds": [1.0, 2.0], "thresholds_from": 1.5}  # over the warm-up, none
+    assert _threshold_steps(learnt, 0.0, 10.0) == [(1.5, 10.0, [1.0, 2.0])]
     ended = {"thresholds": [1.0, 2.0], "relearnt": [again]}
     assert _threshold_steps(ended, 0.0, 4.5) == [(0.0, 4.0, [1.0, 2.0])]
     t = np.arange(0, 10, 0.01)

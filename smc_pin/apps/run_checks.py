@@ -35,6 +35,10 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
     decoupled = detector.threshold_decoupled if detector is not None else None
     report["thresholds_decoupled"] = None if decoupled is None else decoupled.tolist()
     report["relearnt"] = relearnt
+    #: s, from when the (first) thresholds act: the warm-up's end, or the start when given
+    report["thresholds_from"] = (
+        detector.warmup[1] if detector is not None and detector.given is None else None
+    )
     report["bad_samples"] = oc.bad_samples
     report["missed_samples"] = oc.missed_samples
     gains = oc.actuator_gains

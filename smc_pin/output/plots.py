@@ -211,12 +211,13 @@ def faults_figure(
 def _threshold_steps(
     faults: dict[str, Any], t0: float, t_end: float
 ) -> list[tuple[float, float, list[float]]]:
-    """(from, to, thresholds on r) over the run: the final ones throughout, or in steps around
-    each time they were learnt again (``faults["relearnt"]``; none over its window)."""
+    """(from, to, thresholds on r) over the run: from ``faults["thresholds_from"]`` (the
+    warm-up's end; the start when absent), the final ones throughout, or in steps around each
+    time they were learnt again (``faults["relearnt"]``; none over its window)."""
     final = faults.get("thresholds")
     if final is None:
         return []
-    steps, start = [], t0
+    steps, start = [], max(t0, faults.get("thresholds_from") or t0)
     for e in faults.get("relearnt") or []:
         steps.append((start, min(e["t"], t_end), e["threshold"]))
         start = e["until"]
