@@ -195,3 +195,19 @@ def test_observer_rows_read_before_a_step_keep_their_values():
     np.testing.assert_array_equal(dq_before, kept[0])
     np.testing.assert_array_equal(theta_before, kept[1])
     assert not np.array_equal(obs.dq_hat, kept[0])
+
+
+def test_identifier_leaves_out_the_rows_it_is_told_to(rng):
+    """A locked joint's torque balance is its lock's: the identifier regresses the other
+    joints' (``rows``) and finds [m_p, d] exactly; with every row, the lock's torque spoils it."""
+    ur5 = load_robot("ur5", payload_frame="tool0")
+    ones = np.ones((6, 1))
+    ident = ProjectedIdentifier(ur5, disturbance_input=ones, p0=[0, 0], p_min=[0, -10],
+                                p_max=[10, 10])  # fmt: skip
+    q, v, a = rng.uniform(-1, 1, size=(3, 6))
+    p = np.array([2.0, -0.5])
+    u = ur5.inverse_dynamics(q, v, a, p[0]) + ur5.friction * v - ones @ p[1:]
+    u[2] += 30.0  # the elbow's lock
+    assert not np.allclose(ident.step(q, v, a, u), p, atol=1e-3)
+    ident.rows = np.arange(6) != 2
+    np.testing.assert_allclose(ident.step(q, v, a, u), p, rtol=1e-9, atol=1e-9)

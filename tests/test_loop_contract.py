@@ -294,3 +294,5 @@ def test_a_locked_joint_is_an_actuator_fault_and_the_arm_goes_on(config, joint):
     assert max(others) < 0.05 and max(s["saturation_fraction"]) < 0.02, s
     t, u = result.log["t"], result.log["u"]
     assert np.all(u[t >= 5.0 + event["delay"] + 0.002, j] == 0.0)
+    rows = setup.controller.identifier.rows  # its balance, the lock's, left out
+    assert rows is not None and not rows[j] and rows.sum() == len(rows) - 1

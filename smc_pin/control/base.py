@@ -17,6 +17,7 @@ from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import numpy as np
+import numpy.typing as npt
 
 from smc_pin.control.gains import GainLike
 from smc_pin.dynamics.interface import Array, DynamicsModel
@@ -83,6 +84,9 @@ class Identifier(ABC):
     p_raw: Array | None = None
     last_well_conditioned: bool
     ill_conditioned_steps: int
+    #: the joints whose torque balance is regressed (None: every one); a locked joint's is its
+    #: lock's, which no payload or disturbance explains
+    rows: npt.NDArray[np.bool_] | None = None
 
     @abstractmethod
     def reset(self) -> None:

@@ -138,8 +138,9 @@ class ProjectedIdentifier(ProjectedEstimate):
         if a is None:
             raise ValueError("eq. (32) needs the acceleration a (needs_acceleration is True)")
         self.regression(q, dq_hat, a, u)
+        aug = self._augmented if self.rows is None else self._augmented[self.rows]
         # [Φ | ω]ᵀ [Φ | ω] = [[ΦᵀΦ, Φᵀω], [ωᵀΦ, ωᵀω]]
-        return self.accept(self._augmented.T.dot(self._augmented).tolist())
+        return self.accept(aug.T.dot(aug).tolist())
 
 
 class TorqueBalance:

@@ -163,6 +163,8 @@ class LoopContract(Reactions):
                 self.detector.hold_off(t + SENSOR_SETTLE)
                 self.detector.relearn(t + SENSOR_SETTLE, "locked", onset)
         self._pinned, self._special = pinned, True
+        if self.identifier is not None:  # its lock's torque is no payload or disturbance
+            self.identifier.rows = np.isnan(pinned)
         self._react("actuator", self.observer.q_hat)
 
     def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:

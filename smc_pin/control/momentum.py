@@ -225,6 +225,8 @@ class MomentumIdentifier(ProjectedEstimate):
         else:
             aug[:, 0] = reg.phi_m_f
         aug[:, self.n_unknowns] = reg.y_f
+        if self.rows is not None:
+            aug = aug[self.rows]
         gram = aug.T.dot(aug)  # .dot: half the call cost of @ on these shapes
         if self.window_samples > 1:
             self._grams.append(gram)

@@ -361,6 +361,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.controller.reset()
         if self.identifier is not None:
             self.identifier.reset()
+            self.identifier.rows = None  # every joint's balance (a lock is for one run)
         self.feedback.reset()
         self.observer_feedback.reset()
         self._velocity_filter = (
