@@ -134,8 +134,8 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self.threshold: Array | None = None if self.given is None else self.given.copy()
         #: N·m per joint on the decoupled residual w (None: not used)
         self.threshold_decoupled: Array | None = None
-        #: each time the thresholds were learnt again after a persistent detection: ``t`` and
-        #: ``until`` (s, the window), ``detection_t`` (its onset), the thresholds before
+        #: each time the thresholds were learnt again (:meth:`relearn`): ``t`` and ``until``
+        #: (s, the window), ``cause``, ``detection_t`` (its onset), the thresholds before
         #: (``threshold``, ``threshold_decoupled``; lists, None when unset) and, once learnt,
         #: on r after (``threshold_after``), with the joint raised most and by what factor
         #: (``raised_most``, ``raised_by``)

@@ -125,6 +125,19 @@ class IdentificationPaths(Reactions):
             self._held_until = -1
         self._held = held
 
+    def _restore_fed(self, since: int) -> None:
+        """The fed estimates back to what they were at sample ``since`` (the newest kept entry
+        at or before it, else the oldest kept)."""
+        if not self._fed_before:
+            return
+        before = self._fed_before[0]
+        for entry in reversed(self._fed_before):
+            if entry[0] <= since:
+                before = entry
+                break
+        self.feedback.value = before[1].copy()
+        self.observer_feedback.value = before[2].copy()
+
     def _eq32_on_observer(
         self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int
     ) -> None:

@@ -159,9 +159,9 @@ class LoopContract(Reactions):
                 details={"locked": True, "position": at, "onset": onset},
             ))  # fmt: skip
             pinned[j] = at
-            if self.detector is not None:
-                self.detector.hold_off(t + SENSOR_SETTLE)
-                self.detector.relearn(t + SENSOR_SETTLE, "locked", onset)
+        if self.detector is not None:
+            self.detector.hold_off(t + SENSOR_SETTLE)
+            self.detector.relearn(t + SENSOR_SETTLE, "locked", float(check.stopped_t[held][0]))
         self._pinned, self._special = pinned, True
         if self.identifier is not None:  # its lock's torque is no payload or disturbance
             self.identifier.rows = np.isnan(pinned)

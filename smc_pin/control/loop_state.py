@@ -131,19 +131,6 @@ class LoopState:
     _gain: Array | None
     _special: bool
 
-    def _restore_fed(self, since: int) -> None:
-        """The fed estimates back to what they were at sample ``since`` (the newest kept entry
-        at or before it, else the oldest kept)."""
-        if not self._fed_before:
-            return
-        before = self._fed_before[0]
-        for entry in reversed(self._fed_before):
-            if entry[0] <= since:
-                before = entry
-                break
-        self.feedback.value = before[1].copy()
-        self.observer_feedback.value = before[2].copy()
-
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:  # pragma: no cover
         """y_r, ẏ_r, ÿ_r at sample k: :class:`~smc_pin.control.ObserverController`'s."""
         raise NotImplementedError

@@ -39,6 +39,8 @@ from smc_pin.dynamics.interface import Array
 
 Mask = npt.NDArray[np.bool_]
 
+#: rad, the default of ``lock_distance``: a joint this far behind its reference, still
+LOCK_DISTANCE = 4e-3
 #: s a joint must have stayed still to be locked: longer than a lagging joint dwells at its own
 #: reversal while its reference moves on (2 sqrt(2 · band / acceleration): 50-75 ms for the
 #: shipped references with a quarter of lock_distance as the band)
@@ -64,7 +66,8 @@ class MeasurementCheck:
 
     def __init__(
         self, n: int, *, freeze_distance: float | None = 2e-3, jump: float | None = 0.01,
-        max_jump_samples: int = 10, start: float = 0.0, lock_distance: float | None = 4e-3,
+        max_jump_samples: int = 10, start: float = 0.0,
+        lock_distance: float | None = LOCK_DISTANCE,
         lock_every: int = 10,
     ) -> None:  # fmt: skip
         if freeze_distance is not None and not freeze_distance > 0:

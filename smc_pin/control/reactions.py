@@ -67,19 +67,19 @@ class Reactions(LoopState):
         """(u_cmd, the torque returned, the torque the model says acts) of the controller's step
         toward the reference (the posture held under the reaction ``hold``), the residual ``r``
         rejected per joint when it is compensated."""
+        pinned = self._pinned  # where locked joints are held (NaN: free)
+        free = None if pinned is None else np.isnan(pinned)
         if self._hold is not None:  # the reaction "hold": the reference frozen
             y_r, dy_r, ddy_r = self._hold, self._zeros, self._zeros
-        elif self._pinned is not None:  # locked joints: held where they stopped
-            free = np.isnan(self._pinned)
-            y_r = np.where(free, y_r, self._pinned)
+        elif pinned is not None and free is not None:  # locked joints: held where they stopped
+            y_r = np.where(free, y_r, pinned)
             dy_r, ddy_r = np.where(free, dy_r, 0.0), np.where(free, ddy_r, 0.0)
         u_cmd = self.controller.step(q, v, y_r, dy_r, ddy_r, self.period, p_ctrl[0], p_ctrl[1:])
         if self.compensate_residual:
             u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
         if self._special:
             u, acting = self._reacted(q, u_cmd, p_ctrl)
-            if self._pinned is not None:  # a locked joint: no torque asked of it, none acts
-                free = np.isnan(self._pinned)
+            if free is not None:  # a locked joint: no torque asked of it, none acts
                 u, acting = np.where(free, u, 0.0), np.where(free, acting, 0.0)
         else:
             u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)

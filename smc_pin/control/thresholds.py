@@ -64,7 +64,7 @@ class ThresholdLearning:
             if th_w is not None and before_w is not None:
                 np.maximum(th_w, before_w, out=th_w)
             self._before = None
-            raised = threshold / before
+            raised = np.divide(threshold, before, out=np.ones(self.n), where=before > 0)
             j = int(np.argmax(raised))
             self.relearnt[-1].update(
                 threshold_after=threshold.tolist(),
@@ -84,7 +84,8 @@ class ThresholdLearning:
         below what they are (nothing is detected meanwhile; learnt thresholds only, and not
         while they are being learnt). ``cause`` (``persistent``: a collision detection that
         did not clear; ``offset``: a sensor's lasting offset taken as measured, the model now
-        at a posture off by it) and ``since`` (s, its onset) are recorded in :attr:`relearnt`."""
+        at a posture off by it; ``locked``: a joint locked) and ``since`` (s, its onset) are
+        recorded in :attr:`relearnt`."""
         if self.threshold is None or self.given is not None:
             return
         if self.active is not None:  # open on the floor that moved: ended now

@@ -8,7 +8,9 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
+from smc_pin.control.measurement_check import LOCK_DISTANCE
 from smc_pin.control.reactions import Reaction
+from smc_pin.control.thresholds import RELEARN_AFTER
 from smc_pin.setup.schema_types import PositiveGain, _Section
 
 
@@ -109,7 +111,7 @@ class DetectionConfig(_Section):
     """s a single-joint residual proportional to its torque must last to be an actuator fault."""
     alignment: float = Field(0.9, gt=0, le=1)
     """|cos| between the residual and the payload column above which it is a payload change."""
-    relearn_after: float | None = Field(2.0, gt=0, le=3600)
+    relearn_after: float | None = Field(RELEARN_AFTER, gt=0, le=3600)
     """s a collision detection may last with learnt thresholds: then it is no contact but the
     residual's floor on a motion the warm-up did not see (a model error): it closes (a false
     alarm, ``persistent``) and the thresholds are learnt again over a warm-up's length, never
@@ -139,7 +141,7 @@ class DetectionConfig(_Section):
     jump: float | None = Field(0.01, gt=0)
     """rad: a joint this far from the observer's prediction is a jumping sensor; null: not
     checked."""
-    lock_distance: float | None = Field(4e-3, gt=0)
+    lock_distance: float | None = Field(LOCK_DISTANCE, gt=0)
     """rad: a joint that stays within a quarter of this of where it stopped (its encoder's
     noise going on, not repeating bit for bit: that is ``freeze_distance``'s frozen sensor)
     while its reference moves this far from there, its residual above its threshold (a torque
