@@ -115,7 +115,8 @@ def test_bench_json_has_one_object_per_robot(tmp_path):
 
 def test_bench_bad_options_name_the_option_and_allowed_values():
     cases = [(["--steps", "0"], "--steps"), (["--robots", "nope"], "allowed: kinova"),
-             (["--chains", "x"], "--chains"), (["--cpu", "999"], "allowed CPUs")]  # fmt: skip
+             (["--chains", "x"], "--chains"), (["--chains", "0"], "at least 1 joint"),
+             (["--cpu", "999"], "allowed CPUs")]  # fmt: skip
     for args, expected in cases:
         out = subprocess.run([sys.executable, "-m", "smc_pin", "bench", *args],
                              capture_output=True, text=True, timeout=120)  # fmt: skip

@@ -318,8 +318,11 @@ def parse_list(text: str) -> tuple[str, ...]:
 
 def parse_chains(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(x) for x in parse_list(text))
+        counts = tuple(int(x) for x in parse_list(text))
     except ValueError:
         raise SmcPinError(
             f"--chains: expected comma-separated joint counts, got {text!r}"
         ) from None
+    if any(n < 1 for n in counts):
+        raise SmcPinError(f"--chains: a chain has at least 1 joint, got {text!r} ('' for no chain)")
+    return counts

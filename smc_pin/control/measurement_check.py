@@ -221,14 +221,21 @@ class MeasurementCheck:
         then, and from the joint) are ``still`` (a frozen one is the sensor's, not a lock; none
         within ``LOCK_SETTLE`` of a lock)."""
         moved = np.abs(q - self.stopped_at) > self._lock_band
-        if moved.any():
-            self.stopped_at = np.where(moved, q, self.stopped_at)
-            self._stopped_y = np.where(moved, y, self._stopped_y)
-            self.stopped_t = np.where(moved, t, self.stopped_t)
+        if moved.any():  # in place: the arrays are the check's own
+            np.copyto(self.stopped_at, q, where=moved)
+            np.copyto(self._stopped_y, y, where=moved)
+            np.copyto(self.stopped_t, t, where=moved)
+        if t < self._no_lock_until:
+            return
+        # still long enough (a joint that moved has stopped_t = t: not one); the common test
+        # ends here, the rest only for such a joint
+        long = (t - self.stopped_t) >= LOCK_STILL
+        if not long.any():
+            return
         distance = self.lock_distance if self.lock_distance is not None else math.inf
         away = (np.abs(y - self._stopped_y) >= distance) & (np.abs(y - self.stopped_at) >= distance)
-        new = away & ~moved & ~self.locked & ~self.frozen & (t - self.stopped_t >= LOCK_STILL)
-        if new.any() and t >= self._no_lock_until:
+        new = away & long & ~self.locked & ~self.frozen
+        if new.any():
             self.still = new
 
     def lock(self, joints: Mask, t: float) -> None:
