@@ -588,3 +588,34 @@ def test_the_mujoco_arms_reversals_are_no_collisions():
 
     assert false_alarms() == 0
     assert false_alarms("detection.stiction_band=null") >= 3
+
+
+def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():
+    """Thresholds learnt again mid-run (raised on the wrist): a contact before the relearning is
+    judged against the first thresholds, one after against the raised ones, not both against
+    the run's last."""
+    from smc_pin.apps.run_checks import threshold_schedule
+    from smc_pin.sim.faults import fault_report
+
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    contacts = [
+        CollisionFault(t=t0, duration=0.1, frame="link2", force=(0.0, 0.0, 1.0)) for t0 in (1, 5)
+    ]
+    faults = FaultInjector(contacts, robot)
+    t = np.arange(0.0, 6.0, 1e-3)
+    tau = np.zeros((len(t), 2))
+    for f in contacts:  # the same true torque in both contacts: 2 N·m and 0.5 N·m at its peak
+        tau[(t >= f.t) & (t < f.t + f.duration)] = [2.0, 0.5]
+    log = {"t": t, "tau_ext": tau}
+    relearnt = [{"t": 3.0, "until": 4.0, "threshold": [1.0, 0.3],
+                 "threshold_after": [1.0, 0.8]}]  # fmt: skip
+    schedule = threshold_schedule(relearnt)
+    names = robot.joint_names
+    report = fault_report(faults, [], log, names, [1.0, 0.8], schedule)
+    assert [e["loaded_joint"] for e in report["events"]] == [names[1], names[0]]
+    # a relearning the run ended in: the thresholds before it judge throughout
+    unfinished = threshold_schedule([{k: v for k, v in relearnt[0].items()
+                                      if k != "threshold_after"}])  # fmt: skip
+    report = fault_report(faults, [], log, names, None, unfinished)
+    assert [e["loaded_joint"] for e in report["events"]] == [names[1], names[1]]
+    assert threshold_schedule([]) == []

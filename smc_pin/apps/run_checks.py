@@ -6,6 +6,7 @@ false alarms), and the joints that left their limits. :func:`smc_pin.apps.run.ru
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,7 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
         threshold = np.asarray(relearnt[-1]["threshold"])
     report = fault_report(
         setup.faults, oc.detections, result.log, setup.robot.joint_names,
-        None if threshold is None else threshold.tolist(),
+        None if threshold is None else threshold.tolist(), threshold_schedule(relearnt),
     )  # fmt: skip
     report["thresholds"] = None if threshold is None else threshold.tolist()
     decoupled = detector.threshold_decoupled if detector is not None else None
@@ -44,6 +45,19 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
     gains = oc.actuator_gains
     report["actuator_gains"] = None if gains is None else gains.tolist()
     return report
+
+
+def threshold_schedule(relearnt: list[dict[str, Any]]) -> list[tuple[float, list[float]]]:
+    """(from when, thresholds) over a run whose thresholds were learnt again (``relearnt``, the
+    detector's record; empty when never): the first ones from the start, each learning's result
+    from its end (while it learns, the ones before it still judge what the residual can see)."""
+    if not relearnt:
+        return []
+    schedule = [(-math.inf, list(relearnt[0]["threshold"]))]
+    for e in relearnt:
+        if "threshold_after" in e:
+            schedule.append((float(e["until"]), list(e["threshold_after"])))
+    return schedule
 
 
 def fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:

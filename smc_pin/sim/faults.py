@@ -189,6 +189,7 @@ def _end(f: Fault, t_end: float) -> float:
 def fault_report(
     faults: FaultInjector | None, detections: Sequence[Any], log: dict[str, Array],
     joint_names: Sequence[str], thresholds: Sequence[float] | None = None,
+    schedule: Sequence[tuple[float, Sequence[float]]] = (),
 ) -> dict[str, Any]:  # fmt: skip
     """``summary.json``'s ``faults``: one event per injected fault, with the detection that
     matches it (the first of a compatible kind from its start to ``MATCH_WINDOW`` s after its end;
@@ -203,6 +204,9 @@ def fault_report(
     that joint's detection threshold (10% of the peak without thresholds): what a residual can
     isolate (a force along a joint's axis loads it with nothing); an actuator's magnitude is its
     gain; a sensor's the number of samples it spoils (``mode: nan``) or its offset (rad).
+    ``schedule``: (from when, thresholds) pairs in time order, when the thresholds changed over
+    the run (learnt again): a collision is judged against those in force at its onset (the
+    first pair's before it), ``thresholds`` when there is none.
     """
     t = log["t"]
     t_end = float(t[-1]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0) if len(t) else 0.0
@@ -211,7 +215,8 @@ def fault_report(
     events = []
     for f in sorted(faults.faults if faults is not None else [], key=lambda f: f.t):
         if isinstance(f, CollisionFault):
-            truth = _collision_truth(f, log, joint_names, link_joint, thresholds)
+            level = _in_force(schedule, f.t) if schedule else thresholds
+            truth = _collision_truth(f, log, joint_names, link_joint, level)
         else:
             truth = _truth(f, log, joint_names, t_end)
         event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
@@ -239,6 +244,17 @@ def fault_report(
         "false_alarm_detections": false,
         "detections": [d.as_dict() for d in detections],
     }
+
+
+def _in_force(schedule: Sequence[tuple[float, Sequence[float]]], t: float) -> Sequence[float]:
+    """The thresholds of ``schedule`` in force at ``t``: the last pair from at or before it,
+    else the first."""
+    level = schedule[0][1]
+    for since, thresholds in schedule:
+        if since > t:
+            break
+        level = thresholds
+    return level
 
 
 def _collision_truth(
