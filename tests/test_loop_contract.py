@@ -206,6 +206,31 @@ def test_the_measurement_check_tells_a_locked_joint_from_a_lagging_or_frozen_one
     assert frozen and 2.0 <= frozen[0] < 2.01 and not check.locked[2]
 
 
+def test_a_locked_joint_that_moves_again_is_unlocked_at_that_sample():
+    """Locked, a joint stays within its noise (never unlocked); released, it is unlocked at the
+    first sample a quarter of lock_distance from where it stopped, and tested for a lock again."""
+    from smc_pin.control.measurement_check import MeasurementCheck
+
+    T = 1e-3
+    check = MeasurementCheck(1, lock_distance=4e-3, start=0.0)
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 2.0, T)
+    q = np.where(t < 1.0, 0.3, 0.3 + 0.5 * (t - 1.0) ** 2)  # released at t = 1 s, falling
+    q = q + 1e-5 * rng.standard_normal(len(t))
+    y = 0.3 + 0.2 * t  # its reference moves on
+    check.reset(q[:1], y[:1])
+    check.lock(np.array([True]), 0.0)
+    check.stopped_at[:] = 0.3
+    unlocked = []
+    for k, tk in enumerate(t):
+        check.step(tk, q[k : k + 1], y[k : k + 1])
+        if check.unlocked is not None:
+            unlocked.append(tk)
+    first = 1.0 + np.sqrt(1e-3 / 0.5)  # 1e-3 rad from where it stopped
+    assert len(unlocked) == 1 and first - 0.002 <= unlocked[0] <= first + 0.002, unlocked
+    assert not check.locked[0] and check.stopped_t[0] > unlocked[0]  # moving: stops again later
+
+
 @pytest.mark.slow  # full 10 s runs
 @pytest.mark.parametrize(
     "config, fault, within, stops",
@@ -296,3 +321,42 @@ def test_a_locked_joint_is_an_actuator_fault_and_the_arm_goes_on(config, joint):
     assert np.all(u[t >= 5.0 + event["delay"] + 0.002, j] == 0.0)
     rows = setup.controller.identifier.rows  # its balance, the lock's, left out
     assert rows is not None and not rows[j] and rows.sum() == len(rows) - 1
+
+
+@pytest.mark.slow  # full 11 s runs
+@pytest.mark.parametrize(
+    "config, joint",
+    [("ur5", "elbow_joint"), ("panda", "panda_joint4"), ("kinova", "j2s6s200_joint_5")],
+)
+def test_a_released_lock_is_noticed_and_the_joint_rejoins_its_reference(config, joint):
+    """Locked at t = 5 s for 1 s (a brake let go, a jam cleared): before, the joint was left
+    with zero torque and fell (the UR5's elbow 3.1 rad off, its other joints 1 rad). Now its
+    lock's detection ends within 30 ms of the release, the joint is controlled again, blended
+    back to its reference (on it by the run's end), the identifier has its balance back, the
+    thresholds are learnt again never below those before the lock, and no false alarm."""
+    injected = json.dumps(
+        [{"kind": "actuator", "t": 5.0, "joint": joint, "locked": True, "duration": 1.0}]
+    )
+    setup = load_setup(
+        REPO / "configs" / f"{config}.yaml",
+        ["sensor.noise_std=1e-5", f"plant.faults={injected}", "viz.html=false",
+         "sim.duration=11"],
+    )  # fmt: skip
+    result, s = run(setup)
+    oc = setup.controller
+    (lock,) = [d for d in oc.detections if d.details.get("locked")]
+    assert lock.joint_name == joint and 6.0 < lock.details["released"] <= 6.03, lock
+    assert lock.end_t == lock.details["released"]
+    assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]
+    assert not s["diverged"]
+    assert oc._pinned is None and not oc._rejoin and oc.identifier.rows is None
+    t, log = result.log["t"], result.log
+    err = np.abs(log["q"] - log["q_ref"])
+    assert err[t >= 10.5].max() < 0.005, err[t >= 10.5].max(axis=0)
+    j = setup.robot.joint_names.index(joint)
+    released = t >= lock.details["released"] + 0.002
+    assert np.abs(log["u"][released, j]).max() > 0.0  # controlled again
+    locked_, again = (e for e in s["faults"]["relearnt"])
+    assert (locked_["cause"], again["cause"]) == ("locked", "released")
+    assert again["never_below"] == locked_["threshold"]
+    assert np.all(np.asarray(again["threshold_after"]) >= np.asarray(locked_["threshold"]))

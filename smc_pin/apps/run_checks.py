@@ -94,6 +94,13 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
                 f"where it stopped, its torque zero; {again}"
             )
             continue
+        if e.get("cause") == "released":
+            out.append(
+                f"detection: a locked joint moved again at t = {e['detection_t']:.3f} s "
+                f"(released): controlled again, its reference blended back to its own; {again}, "
+                "never below those before the lock"
+            )
+            continue
         out.append(
             f"detection: a collision detection opened at t = {e['detection_t']:.3f} s was still "
             f"open at {e['t']:.3f} s: no transient (a contact held that long, or the residual's "

@@ -277,6 +277,16 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._pending = [p for p in self._pending if p[0] is not d]
         return d
 
+    def withdraw_pending_since(self, t0: float) -> list[Detection]:
+        """The closed payload detections opened at ``t0`` or later whose confirmation is still
+        pending: dropped (never confirmed, as a payload or a collision) and returned."""
+        gone = [p[0] for p in self._pending if p[0].t >= t0]
+        if gone:
+            self._pending = [p for p in self._pending if p[0].t < t0]
+            if self._last in gone:
+                self._last = None
+        return gone
+
     def hold_off(self, until: float) -> None:
         """Open no detection before ``until`` (s): the observer re-anchored after a sensor
         fault, the residual settling."""

@@ -18,6 +18,10 @@ from smc_pin.dynamics.interface import Array
 #: s after a bad measurement run during which the fault detector opens nothing: the observer
 #: re-anchors on the measurement and the residual settles (K_O = 150 1/s: 7 ms; Γ1 = 400)
 SENSOR_SETTLE = 0.1
+#: s a released locked joint's reference takes at least to blend back to its own
+REJOIN = 1.0
+#: rad/s: the blend's peak speed toward a reference far away (it takes longer then)
+REJOIN_SPEED = 0.5
 #: s after a bad measurement run during which the identifier and the residual skip their
 #: samples: the observer's velocity re-converging on the measurement (5/Γ1 at Γ1 = 400: 12.5 ms)
 REANCHOR = 0.02
@@ -118,6 +122,8 @@ class LoopContract(Reactions):
         bad, mode = check.step(t, q, y_r)
         if check.still is not None:
             self._lock(t, check, check.still)
+        if check.unlocked is not None:
+            self._unlock(t, q, y_r, check.unlocked)
         if check.released is not None:
             if check.offset is not None:  # a lasting offset: measured from now on, reacted to
                 d = self._sensor_detection
@@ -153,7 +159,8 @@ class LoopContract(Reactions):
         pinned = self._pinned if self._pinned is not None else np.full(self.n, np.nan)
         for j in np.flatnonzero(held):
             onset, at = float(check.stopped_t[j]), float(check.stopped_at[j])
-            self._withdraw_since(onset)
+            # it stopped since the lock test before the one that found it still
+            self._withdraw_since(onset - check.lock_every * self.period, "a locked joint", True)
             self._detected(Detection(
                 t=t, kind="actuator", joint=int(j), joint_name=names[j], magnitude=0.0,
                 details={"locked": True, "position": at, "onset": onset},
@@ -166,6 +173,47 @@ class LoopContract(Reactions):
         if self.identifier is not None:  # its lock's torque is no payload or disturbance
             self.identifier.rows = np.isnan(pinned)
         self._react("actuator", self.observer.q_hat)
+
+    def _unlock(self, t: float, q: Array, y_r: Array, joints: Mask) -> None:
+        """Locked joints that moved again (released): controlled again, their reference blended
+        from where they are to their own over ``REJOIN`` s at least (longer for a reference
+        far away: ``REJOIN_SPEED``), the identifier given their torque balance back, their lock's
+        detection ended (``details["released"]``), and the thresholds learnt again, never below
+        those before the lock (the lock's torque had raised them)."""
+        pinned = self._pinned
+        if pinned is None:
+            return
+        for j in np.flatnonzero(joints):
+            pinned[j] = np.nan
+            gap = abs(float(y_r[j] - q[j]))
+            span = max(REJOIN, 1.875 * gap / REJOIN_SPEED)  # 1.875: the quintic's peak slope
+            self._rejoin.append((int(j), t, span, float(q[j])))
+            for d in reversed(self.detections):
+                if d.joint == j and d.details.get("locked") and "released" not in d.details:
+                    d.end_t = t
+                    d.details["released"] = t
+                    break
+        # the lock's torque is gone with it: the residual restarts from zero on those joints
+        # (rejected, its lag would push the joint with the lock's torque once more)
+        self.residual_torque = np.where(joints, 0.0, self.residual_torque)
+        if self.residual is not None:
+            self.residual.r = self.residual_torque
+        free = np.isnan(pinned)
+        if self.identifier is not None:
+            self.identifier.rows = None if free.all() else free
+        if self.detector is not None:
+            before = next(
+                (e for e in reversed(self.detector.relearnt) if e["cause"] == "locked"), None
+            )
+            self.detector.hold_off(t + SENSOR_SETTLE)
+            self.detector.relearn(
+                t + SENSOR_SETTLE, "released", t,
+                never_below=None if before is None else (
+                    np.asarray(before["threshold"]),
+                    None if before["threshold_decoupled"] is None
+                    else np.asarray(before["threshold_decoupled"]),
+                ),
+            )  # fmt: skip
 
     def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:
         """A bad measurement (non-finite, or NaN where a joint is frozen or jumps): a sensor
@@ -235,16 +283,24 @@ class LoopContract(Reactions):
         if self.residual is not None:
             self.residual.r = self.residual_torque
 
-    def _withdraw_since(self, onset: float) -> None:
-        """A detection the detector opened since a sensor fault's onset (before the check
-        could see the fault: a freeze takes ``freeze_distance`` of travel) was the fault's
-        effect: withdrawn from ``detections`` (its details say so)."""
+    def _withdraw_since(self, onset: float, cause: str = "a sensor fault", closed: bool = False
+                        ) -> None:  # fmt: skip
+        """A detection the detector opened since a fault's onset (before the check could see
+        the fault: a freeze takes ``freeze_distance`` of travel, a lock ``LOCK_STILL``) was the
+        fault's effect: withdrawn from ``detections`` (its details say so). ``closed``: the
+        collision and payload detections closed since then too (a lock's jolt, which the
+        identifier's payload test would otherwise confirm later)."""
         if self.detector is None:
             return
-        gone = self.detector.withdraw_since(onset)
-        if gone is not None and gone in self.detections:
-            self.detections.remove(gone)
-            gone.details["withdrawn"] = "a sensor fault"
+        gone = [self.detector.withdraw_since(onset)]
+        if closed:
+            gone += self.detector.withdraw_pending_since(onset)
+            gone += [d for d in self.detections
+                     if d.t >= onset and d.kind in ("collision", "payload")]  # fmt: skip
+        for d in gone:
+            if d is not None and d in self.detections:
+                self.detections.remove(d)
+                d.details["withdrawn"] = cause
 
     def _end_bad_run(self, t: float) -> None:
         if self._sensor_detection is not None:

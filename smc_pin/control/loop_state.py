@@ -43,7 +43,7 @@ class LoopState:
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
-        "_fed_before", "_held", "_held_until", "_stiction", "_pinned",
+        "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin",
     )  # fmt: skip
 
     # the parts
@@ -128,6 +128,8 @@ class LoopState:
     _hold: Array | None
     #: per joint, where a locked joint is held (NaN: free); None: none locked
     _pinned: Array | None
+    #: released locked joints blending back to their reference: (joint, from t, for s, from q)
+    _rejoin: list[tuple[int, float, float, float]]
     _gain: Array | None
     _special: bool
 

@@ -20,7 +20,9 @@ A third test is of the arm, not of the sensor: a joint whose value stays within 
 reference moves ``lock_distance`` away from there is **still**, a locked joint (a brake, a
 jammed gear: an actuator fault) if the residual says a torque holds it (the caller's test,
 then :meth:`lock`). It is tested every ``lock_every`` samples and reported in ``still`` (the
-joint's measurement is good: it is not ridden through).
+joint's measurement is good: it is not ridden through). A locked joint that moves a quarter of
+``lock_distance`` from where it stopped (tested every sample: no torque is asked of it, so
+only a release moves it: a brake let go, a jam cleared) is **unlocked**.
 
 A bad joint is ridden through as a non-finite one (the observer predicts it). A frozen joint is
 released when its value changes, a jumping one when it has stayed away from its extrapolation
@@ -61,7 +63,8 @@ class MeasurementCheck:
     some joint's value repeats (a freeze found later reaches back to its first repeat), and
     ``still``, the joints found still at this sample as a locked joint is (or None; ``locked``:
     those taken for locked, ``stopped_at`` and ``stopped_t``: where and since when each joint
-    has stayed still).
+    has stayed still), and ``unlocked``, the locked joints that moved at this sample (or None:
+    released, no longer ``locked``).
     """
 
     def __init__(
@@ -116,7 +119,9 @@ class MeasurementCheck:
         self.stopped_t = np.zeros(self.n)
         self._stopped_y = np.array(y, dtype=np.float64)
         self.locked: Mask = np.zeros(self.n, dtype=bool)
+        self._any_locked = False
         self.still: Mask | None = None
+        self.unlocked: Mask | None = None
         self._until_lock_test = self.lock_every
         self._no_lock_until = -math.inf
 
@@ -142,8 +147,10 @@ class MeasurementCheck:
     def step(self, t: float, q: Array, y: Array) -> tuple[Mask | None, str]:
         """The joints whose sample ``q`` at ``t`` is bad (None: all good) and why (``freeze``
         or ``jump``, of the first bad one), given the reference ``y`` at this sample."""
-        self.released = self.offset = self.still = None
+        self.released = self.offset = self.still = self.unlocked = None
         y_prev, self._y = self._y, y
+        if self._any_locked:
+            self._unlock_step(t, q, y)
         self._until_lock_test -= 1
         if self._until_lock_test <= 0:
             self._until_lock_test = self.lock_every
@@ -242,7 +249,21 @@ class MeasurementCheck:
         """Take ``joints`` (found ``still``) as locked from ``t`` on: not tested again, and no
         other joint taken for locked for ``LOCK_SETTLE`` s."""
         self.locked = self.locked | joints
+        self._any_locked = True
         self._no_lock_until = t + LOCK_SETTLE
+
+    def _unlock_step(self, t: float, q: Array, y: Array) -> None:
+        """The locked joints that moved from where they stopped: ``unlocked``, no longer locked,
+        stopped where they are now (a joint moving again is tested for a lock again)."""
+        moved = self.locked & (np.abs(q - self.stopped_at) > self._lock_band)
+        if not moved.any():
+            return
+        self.unlocked = moved
+        self.locked = self.locked & ~moved
+        self._any_locked = bool(self.locked.any())
+        np.copyto(self.stopped_at, q, where=moved)
+        np.copyto(self._stopped_y, y, where=moved)
+        np.copyto(self.stopped_t, t, where=moved)
 
     def _jump_step(self, away: Array) -> Mask | None:
         """The joints away from the prediction (returned, or None); a lasting one released

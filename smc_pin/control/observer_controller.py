@@ -276,6 +276,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.mode, self.stopped = "normal", False
         self._hold: Array | None = None
         self._pinned: Array | None = None
+        self._rejoin: list[tuple[int, float, float, float]] = []
         self._gain: Array | None = None
         self._special = False  # a reaction or an accommodation is active
 

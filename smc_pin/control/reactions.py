@@ -74,6 +74,8 @@ class Reactions(LoopState):
         elif pinned is not None and free is not None:  # locked joints: held where they stopped
             y_r = np.where(free, y_r, pinned)
             dy_r, ddy_r = np.where(free, dy_r, 0.0), np.where(free, ddy_r, 0.0)
+            if self._rejoin:  # released ones: back to their reference
+                y_r, dy_r, ddy_r = self._rejoined(y_r, dy_r, ddy_r)
         u_cmd = self.controller.step(q, v, y_r, dy_r, ddy_r, self.period, p_ctrl[0], p_ctrl[1:])
         if self.compensate_residual:
             u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
@@ -84,6 +86,31 @@ class Reactions(LoopState):
         else:
             u = acting = saturate(u_cmd, self.torque_limit, self._neg_limit)
         return u_cmd, u, acting
+
+    def _rejoined(self, y_r: Array, dy_r: Array, ddy_r: Array) -> tuple[Array, Array, Array]:
+        """The reference of each released locked joint blended from where it was released to its
+        own, y = a + s (y_r − a) with s the quintic 10τ³ − 15τ⁴ + 6τ⁵ of τ = (t − t_0) / D (no
+        step in position, velocity or acceleration at either end); a blend that has ended is
+        dropped, and with no joint held or blending the reference is the user's again."""
+        t = self.t0 + self.k * self.period
+        y_r, dy_r, ddy_r = y_r.copy(), dy_r.copy(), ddy_r.copy()
+        going = []
+        for entry in self._rejoin:
+            j, t0, span, a = entry
+            tau = min(max((t - t0) / span, 0.0), 1.0)
+            s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+            ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / span
+            dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / span**2
+            gap = y_r[j] - a
+            ddy_r[j] = s * ddy_r[j] + 2.0 * ds * dy_r[j] + dds * gap
+            dy_r[j] = s * dy_r[j] + ds * gap
+            y_r[j] = a + s * gap
+            if tau < 1.0:
+                going.append(entry)
+        self._rejoin = going
+        if not going and self._pinned is not None and np.isnan(self._pinned).all():
+            self._pinned = None
+        return y_r, dy_r, ddy_r
 
     def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
         """(the torque returned, the torque the model says acts) under the active reaction and

@@ -79,26 +79,41 @@ class ThresholdLearning:
         self._quiet_until = t
         self.relearn(t, "persistent", d.t)
 
-    def relearn(self, t: float, cause: str, since: float) -> None:
+    def relearn(
+        self, t: float, cause: str, since: float,
+        never_below: tuple[Array, Array | None] | None = None,
+    ) -> None:  # fmt: skip
         """Learn the floors again from ``t``, over a warm-up's length, the thresholds never
         below what they are (nothing is detected meanwhile; learnt thresholds only, and not
         while they are being learnt). ``cause`` (``persistent``: a collision detection that
         did not clear; ``offset``: a sensor's lasting offset taken as measured, the model now
-        at a posture off by it; ``locked``: a joint locked) and ``since`` (s, its onset) are
-        recorded in :attr:`relearnt`."""
-        if self.threshold is None or self.given is not None:
+        at a posture off by it; ``locked``: a joint locked; ``released``: a locked joint moving
+        again) and ``since`` (s, its onset) are recorded in :attr:`relearnt`. ``never_below``:
+        the (r, w) thresholds the new ones may not go under instead of the present ones (a
+        released lock: those before it); with it, a learning in progress starts again."""
+        if self.given is not None:
+            return
+        if self.threshold is None and (never_below is None or self._before is None):
             return
         if self.active is not None:  # open on the floor that moved: ended now
             self.active.end_t = self._now
             self.active = None
-        th_w = self.threshold_decoupled
-        self._before = (self.threshold, th_w)
+        # those in force until now (a learning in progress: the ones it started from)
+        if self.threshold is not None:
+            in_force = (self.threshold, self.threshold_decoupled)
+        else:
+            assert self._before is not None
+            in_force = self._before
+        self._before = in_force if never_below is None else never_below
+        threshold, th_w = in_force
         span = self.warmup[1] - self.warmup[0]
         self._learning = (t, t + span)
         self.relearnt.append({
             "t": t, "until": t + span, "cause": cause, "detection_t": since,
-            "threshold": self.threshold.tolist(),
+            "threshold": threshold.tolist(),
             "threshold_decoupled": None if th_w is None else th_w.tolist(),
         })  # fmt: skip
+        if never_below is not None:
+            self.relearnt[-1]["never_below"] = never_below[0].tolist()
         self.threshold = self.threshold_decoupled = None
         self._floor, self._floor_w = np.zeros(self.n), np.zeros(self.n)
