@@ -537,6 +537,39 @@ def test_the_stop_reaction_ends_the_run_with_its_results(tmp_path):
     assert (tmp_path / "out" / "log.npz").is_file()
 
 
+@pytest.mark.slow  # a 4 s UR5 run
+def test_the_compliant_reaction_compensates_gravity_and_payload_only():
+    """After a collision with ``reaction.collision: compliant``, every torque is G(q, m̂_p) at the
+    measured q and the fed payload mass (no tracking, no d̂): the arm yields. This contact (down,
+    near the tool) opens as a payload change and is found a collision later (measured: 83 ms):
+    the reaction applies then (before, a detection classified a collision after its opening got
+    no reaction at all)."""
+    contact = ("[{kind: collision, t: 3.0, duration: 0.1, frame: wrist_1_link, "
+               "point: [0.1, 0, 0], force: [0, 0, -40]}]")  # fmt: skip
+    setup = load_setup(UR5_FAULTS, ["detection.reaction.collision=compliant", "sim.duration=4",
+                                    f"plant.faults={contact}"])  # fmt: skip
+    result, s = run(setup)
+    oc, log = setup.controller, result.log
+    (d,) = [d for d in oc.detections if d.kind == "collision"]
+    assert oc.mode == "compliant" and 3.0 < d.t < 3.03
+    t = log["t"]
+    model = oc.controller.model
+
+    def gravity_only(k: int) -> bool:
+        # the mass fed at k: the log holds each sample's starting state, and the momentum
+        # identifier steps before the control, so sample k used what k + 1 starts from
+        expected = model.gravity(log["q_meas"][k], float(log["p_fb"][k + 1][0]))
+        return bool(np.allclose(log["u"][k], expected, rtol=0.0, atol=1e-9))
+
+    after = np.flatnonzero(t >= d.t)
+    first = next(k for k in after if gravity_only(k))
+    assert t[first] - d.t <= 0.1, (t[first], d.t)
+    assert all(gravity_only(k) for k in range(first, len(t) - 1))
+    before = np.flatnonzero(t < d.t - 0.01)[-1]  # tracking before it: not gravity alone
+    gravity = model.gravity(log["q_meas"][before], float(log["p_fb"][before + 1][0]))
+    assert np.abs(log["u"][before] - gravity).max() > 0.1
+
+
 BAD_FAULTS = [
     ("{kind: actuator, t: 1, joint: elbow}",
      r"plant\.faults\[0\]\.joint: .*no joint 'elbow'.*Did you mean: elbow_joint"),

@@ -163,6 +163,9 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._fit.reset()  # the actuator test's sums over its window
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
+        #: detections opened as a payload change and found a collision since the caller last
+        #: emptied this (it reacts to them as to a new collision)
+        self.reclassified: list[Detection] = []
 
     @property
     def armed(self) -> bool:
@@ -264,6 +267,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
         j = int(over[-1]) if over.size else int(np.argmax(ratio))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        self.reclassified.append(d)
         self._continue(t, r, u, ratio, crossed, d)
         return None
 

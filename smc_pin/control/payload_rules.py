@@ -36,6 +36,7 @@ class PayloadRules:
     """The payload column's rules (see the module); the state is the detector's."""
 
     joint_names: list[str]
+    reclassified: list[Detection]
     period: float
     alignment: float
     residual_lag: float
@@ -76,6 +77,7 @@ class PayloadRules:
         j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
         d.magnitude = float(peak[j])
+        self.reclassified.append(d)
 
     def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
         """While a payload detection lasts: the residual above threshold and off the payload

@@ -146,6 +146,9 @@ class Reactions(LoopState):
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
             return
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
+        if detector.reclassified:  # a payload detection found a collision: reacted to as one
+            detector.reclassified.clear()
+            self._react("collision", self.observer.q_hat)
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()
             if suspects is not None and np.any(r[suspects] != 0.0):
@@ -195,3 +198,4 @@ class Reactions(LoopState):
             active.details.pop(key, None)
         active.details["undone"] = True
         active.kind, active.magnitude = "collision", active.details["peak"]
+        self._react("collision", self.observer.q_hat)
