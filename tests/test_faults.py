@@ -652,3 +652,20 @@ def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():
     report = fault_report(faults, [], log, names, None, unfinished)
     assert [e["loaded_joint"] for e in report["events"]] == [names[1], names[1]]
     assert threshold_schedule([]) == []
+
+
+@pytest.mark.slow  # a full 10 s UR5 run
+def test_on_detection_is_called_again_when_a_detection_changes_kind():
+    """A user's callback sees each detection when it opens and again when its kind changes:
+    the contact of ur5_faults.yaml opens as a payload change and is found a collision, the
+    elbow's loss opens as a collision and is found an actuator fault (before: one call each,
+    with the kind at opening, so a loop reacting to collisions in its callback missed both)."""
+    setup = load_setup(UR5_FAULTS, ["viz.html=false"])
+    calls: list[tuple[int, str]] = []
+    setup.controller.on_detection = lambda d: calls.append((id(d), d.kind))
+    run(setup)
+    kinds: dict[int, list[str]] = {}
+    for key, kind in calls:
+        kinds.setdefault(key, []).append(kind)
+    seen = [kinds[id(d)] for d in setup.controller.detections]
+    assert seen == [["payload", "collision"], ["collision", "actuator"], ["sensor"]], seen

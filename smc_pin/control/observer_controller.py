@@ -115,7 +115,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             now, when that crossing came more than 0.15 s after the opening): the identifier
             does not take a contact for a payload or a disturbance, and the residual shows the
             contact whole.
-        on_detection: called with each new :class:`~smc_pin.control.detection.Detection`.
+        on_detection: called with each new :class:`~smc_pin.control.detection.Detection`,
+            and again with it when its kind changes (a payload detection found a collision, a
+            collision found an actuator fault, an actuator fault refuted).
         measurement_check: frozen and jumping joint measurements, ridden through as
             non-finite ones (:class:`~smc_pin.control.measurement_check.MeasurementCheck`);
             None for none.

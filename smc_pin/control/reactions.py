@@ -48,6 +48,14 @@ class Reactions(LoopState):
             self.on_detection(d)
         return d
 
+    def _reclassified(self, d: Detection) -> None:
+        """A detection whose kind changed after it opened (a payload detection found a
+        collision, a collision found an actuator fault or back): ``on_detection`` is called
+        with it again (the same object, its new kind) and its kind's reaction applies."""
+        if self.on_detection is not None:
+            self.on_detection(d)
+        self._react(d.kind, self.observer.q_hat)
+
     def _react(self, kind: str, q: Array) -> None:
         """Apply the reaction configured for ``kind``."""
         mode = self.reactions.get(kind, "none")
@@ -146,9 +154,10 @@ class Reactions(LoopState):
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
             return
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
-        if detector.reclassified:  # a payload detection found a collision: reacted to as one
-            detector.reclassified.clear()
-            self._react("collision", self.observer.q_hat)
+        if detector.reclassified:  # a payload detection found a collision
+            found, detector.reclassified = detector.reclassified, []
+            for d in found:
+                self._reclassified(d)
         if new is not None and self._measurement is not None:
             suspects = self._measurement.suspects()
             if suspects is not None and np.any(r[suspects] != 0.0):
@@ -167,7 +176,7 @@ class Reactions(LoopState):
             return
         if not active.details.get("accommodated"):
             active.details["accommodated"] = True
-            self._react("actuator", self.observer.q_hat)
+            self._reclassified(active)  # (opened as a collision)
             g = active.magnitude
         else:  # refined while the residual says part of the loss is still there
             refit = detector.actuator_refit()
@@ -198,4 +207,4 @@ class Reactions(LoopState):
             active.details.pop(key, None)
         active.details["undone"] = True
         active.kind, active.magnitude = "collision", active.details["peak"]
-        self._react("collision", self.observer.q_hat)
+        self._reclassified(active)
