@@ -148,11 +148,11 @@ class Reactions(LoopState):
             detector.threshold is None or detector.threshold_decoupled is not None
         ):
             stacked = decoupler.stacked(q, r, m_hat)  # [r; w]
-            w: Array | None = stacked[self.n :]
         else:
-            stacked, w = r, None
+            stacked = r
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
             return
+        w = stacked[self.n :] if stacked is not r else None
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
         if detector.reclassified:  # a payload detection found a collision
             found, detector.reclassified = detector.reclassified, []
