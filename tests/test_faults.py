@@ -70,6 +70,29 @@ def test_actuator_and_sensor_faults_change_what_they_say():
     assert injector.locked(1.2, q) == {4: q[4]}
 
 
+def test_two_faults_on_one_joint_do_not_undo_each_other():
+    """A joint locked (or frozen) twice, the second fault later: while the first lasts the
+    second, not yet active, does not release it (it did: the lock's position re-taken at every
+    sample, the joint crept along with its motion, and a frozen value followed the joint)."""
+    robot = load_robot("ur5", payload_frame="tool0")
+    injector = FaultInjector([
+        ActuatorFault(t=1.0, joint=2, locked=True, duration=1.0),
+        ActuatorFault(t=3.0, joint=2, locked=True, duration=1.0),
+        SensorFault(t=1.0, joint=0, mode="freeze", duration=1.0),
+        SensorFault(t=3.0, joint=0, mode="freeze", duration=1.0),
+    ], robot)  # fmt: skip
+    q = np.linspace(0.1, 0.6, 6)
+    assert injector.locked(1.1, q) == {2: q[2]} and injector.measure(1.1, q)[0] == q[0]
+    moved = q + 0.05
+    assert injector.locked(1.2, moved) == {2: q[2]}  # held where it locked
+    assert injector.measure(1.2, moved)[0] == q[0]  # frozen at its first value
+    assert injector.locked(2.5, moved) == {} and injector.measure(2.5, moved)[0] == moved[0]
+    later = moved + 0.05
+    assert injector.locked(3.1, later) == {2: later[2]}  # the second: where it is then
+    assert injector.measure(3.1, later)[0] == later[0]
+    assert injector.locked(3.2, q) == {2: later[2]} and injector.measure(3.2, q)[0] == later[0]
+
+
 def _lagged(u, beta):
     out, x = np.zeros_like(u), np.zeros(u.shape[1])
     for k in range(len(u)):

@@ -360,3 +360,30 @@ def test_a_released_lock_is_noticed_and_the_joint_rejoins_its_reference(config, 
     assert (locked_["cause"], again["cause"]) == ("locked", "released")
     assert again["never_below"] == locked_["threshold"]
     assert np.all(np.asarray(again["threshold_after"]) >= np.asarray(locked_["threshold"]))
+
+
+@pytest.mark.slow  # an 8 s UR5 run
+def test_a_joint_locked_again_while_the_thresholds_are_learnt_is_found():
+    """The elbow locked at 5 s, released at 6 s, locked again at 6.3 s for good: the second
+    lock comes while the thresholds are learnt again after the release, and is told by its
+    torque against those before (before: never found, the plant's two locks also undid each
+    other); the joint is held again, its blend back dropped."""
+    injected = json.dumps([
+        {"kind": "actuator", "t": 5.0, "joint": "elbow_joint", "locked": True, "duration": 1.0},
+        {"kind": "actuator", "t": 6.3, "joint": "elbow_joint", "locked": True},
+    ])  # fmt: skip
+    setup = load_setup(
+        REPO / "configs" / "ur5.yaml",
+        ["sensor.noise_std=1e-5", f"plant.faults={injected}", "viz.html=false",
+         "sim.duration=8"],
+    )  # fmt: skip
+    result, s = run(setup)
+    oc = setup.controller
+    first, second = [e for e in s["faults"]["events"]]
+    assert first["detected_kind"] == second["detected_kind"] == "actuator"
+    assert 0 < second["delay"] <= 0.2, second
+    assert s["faults"]["false_alarms"] == 0 and not s["diverged"]
+    j = setup.robot.joint_names.index("elbow_joint")
+    assert oc._pinned is not None and np.isfinite(oc._pinned[j]) and not oc._rejoin
+    t, u = result.log["t"], result.log["u"]
+    assert np.all(u[t >= 6.3 + second["delay"] + 0.002, j] == 0.0)

@@ -148,7 +148,8 @@ class LoopContract(Reactions):
         detection opened since it stopped withdrawn (the lock's torque), its reference held
         where it stopped (the controller no longer asks it to move, and the rest of the arm is
         controlled with it still), the thresholds learnt again."""
-        threshold = self.detector.threshold if self.detector is not None else None
+        # (while the thresholds are learnt again, the ones before: a lock meanwhile is found)
+        threshold = self.detector.threshold_in_force if self.detector is not None else None
         if threshold is None:  # no residual's floor to tell a lock's torque by (yet)
             return
         held = still & (np.abs(self.residual_torque) > threshold)
@@ -166,6 +167,8 @@ class LoopContract(Reactions):
                 details={"locked": True, "position": at, "onset": onset},
             ))  # fmt: skip
             pinned[j] = at
+        # a joint locked again while it blends back after a release: held, no longer blended
+        self._rejoin = [entry for entry in self._rejoin if not held[entry[0]]]
         if self.detector is not None:
             self.detector.hold_off(t + SENSOR_SETTLE)
             self.detector.relearn(t + SENSOR_SETTLE, "locked", float(check.stopped_t[held][0]))

@@ -42,6 +42,15 @@ class ThresholdLearning:
     _now: float
     active: Detection | None
 
+    @property
+    def threshold_in_force(self) -> Array | None:
+        """The thresholds on r, or while they are learnt again the ones they may not go under
+        (None before the first are set): what a torque the model misses is measured against
+        when no detection may open (a lock is still told by its torque then)."""
+        if self.threshold is not None:
+            return self.threshold
+        return self._before[0] if self._before is not None else None
+
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up (or a window of its length after a persistent detection): the floors of
         r (and w) per joint, the thresholds set at its end (after a persistent detection, never

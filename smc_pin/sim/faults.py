@@ -149,23 +149,21 @@ class FaultInjector:
 
     def locked(self, t: float, q: Array) -> dict[int, float]:
         """The joints whose brake holds them now, and where (the position at the lock)."""
-        out = {}
-        for f in self.actuators:
-            if f.locked and f.active(t):
-                out[f.joint] = self._locks.setdefault(f.joint, float(q[f.joint]))
-            elif f.locked:
-                self._locks.pop(f.joint, None)
-        return out
+        held = {f.joint for f in self.actuators if f.locked and f.active(t)}
+        for joint in [j for j in self._locks if j not in held]:  # released: forgotten
+            del self._locks[joint]
+        return {j: self._locks.setdefault(j, float(q[j])) for j in sorted(held)}
 
     def measure(self, t: float, q: Array) -> Array:
         """The measurement of the true (or noisy) ``q`` under the sensor faults."""
         if not self.sensors:
             return q
         out = np.array(q, dtype=np.float64)
+        frozen = {f.joint for f in self.sensors if f.mode == "freeze" and f.active(t)}
+        for joint in [j for j in self._frozen if j not in frozen]:  # thawed: forgotten
+            del self._frozen[joint]
         for f in self.sensors:
             if not f.active(t):
-                if f.mode == "freeze":
-                    self._frozen.pop(f.joint, None)
                 continue
             if f.mode == "nan":
                 out[f.joint] = np.nan
