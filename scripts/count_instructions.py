@@ -1,6 +1,6 @@
 """Count the instructions a control sample costs, detection on and off, under valgrind.
 
-    python scripts/count_instructions.py [--robots two_link,kinova,ur5,panda] [--samples 2000]
+    python scripts/count_instructions.py [--robots two_link,kinova,ur5,panda] [--samples 3000]
 
 `smc-pin bench` times the control step in seconds, which a shared virtual machine moves by
 ±5-20% from run to run; an instruction count does not move (callgrind counts what the CPU
@@ -19,6 +19,8 @@ Needs valgrind (Debian: ``apt-get install valgrind``). It prints its figures; it
 from __future__ import annotations
 
 import argparse
+import gc
+import os
 import re
 import shutil
 import subprocess
@@ -56,8 +58,10 @@ def replay(robot: str, detection: str, samples: int, positions: Path) -> None:
     oc = setup.closed_loop().controller  # reset by the loop
     q, T = np.load(positions), setup.settings.control_dt
     u = np.zeros(q.shape[1])
+    gc.disable()  # as the simulation loop runs (a collection's cost depends on the whole heap)
     for k in range(samples):
         u = oc.update(k * T, q[k])
+    gc.enable()
     print(f"replayed {samples} samples, |u| sum {float(np.abs(u).sum()):.12g}")
 
 
@@ -65,7 +69,9 @@ def counted(robot: str, detection: str, samples: int, positions: Path) -> tuple[
     """valgrind's instruction count of a replay of ``samples`` samples, and what it printed."""
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable,
            __file__, "--replay", robot, detection, str(samples), str(positions)]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    # one string hash for every process: dict and set layouts (and their cost) the same
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     found = re.search(r"Collected : (\d+)", out.stderr)
     if found is None:
         raise RuntimeError(f"valgrind printed no count:\n{out.stderr[-2000:]}")
@@ -75,7 +81,7 @@ def counted(robot: str, detection: str, samples: int, positions: Path) -> tuple[
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", default="two_link,kinova,ur5,panda")
-    parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--samples", type=int, default=3000)
     parser.add_argument("--replay", nargs=4, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.replay:

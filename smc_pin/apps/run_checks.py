@@ -119,6 +119,9 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
 
 def _raised(relearnt: dict[str, Any]) -> str:
     """How far a relearning raised the thresholds on r: its largest factor and joint."""
+    if relearnt.get("interrupted") is not None:
+        again = relearnt["interrupted"]
+        return f" (interrupted before they were set: learnt again from t = {again:.3f} s)"
     if relearnt.get("threshold_after") is None:
         return " (the run ended before they were set)"
     return f", up to {relearnt['raised_by']:.3g} times what they were ({relearnt['raised_most']})"

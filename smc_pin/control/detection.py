@@ -142,6 +142,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self.relearnt: list[dict[str, Any]] = []
         self._learning = self.warmup  # the window the floors are learnt over
         self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
+        self._fallback: Array | None = None  # see threshold_in_force
         #: (threshold, threshold_decoupled, both stacked), for :meth:`_over`
         self._stacked: tuple[Array | None, Array | None, Array] = (None, None, np.empty(0))
         self._floor = np.zeros(self.n)

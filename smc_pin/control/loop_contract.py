@@ -18,6 +18,11 @@ from smc_pin.dynamics.interface import Array
 #: s after a bad measurement run during which the fault detector opens nothing: the observer
 #: re-anchors on the measurement and the residual settles (K_O = 150 1/s: 7 ms; Γ1 = 400)
 SENSOR_SETTLE = 0.1
+#: s after a lock's release before the thresholds are learnt again, no detection opening
+#: meanwhile: the joint's torque, back, rings through the observer and the residual (learnt from
+#: 0.1 s after it, the thresholds came out up to 75 times those before the lock on the Kinova,
+#: 14 on the UR5; from 0.5 s, within 1.33 times on the UR5, the Panda and the Kinova)
+RELEASE_SETTLE = 0.5
 #: s a released locked joint's reference takes at least to blend back to its own
 REJOIN = 1.0
 #: rad/s: the blend's peak speed toward a reference far away (it takes longer then)
@@ -94,6 +99,8 @@ class LoopContract(Reactions):
             self._remember((observer.x_hat, observer.theta, q_used, u_obs, p_obs,
                             self.residual_torque))  # fmt: skip
         observer.step(q_used, u_obs, T, p_obs[0], p_obs[1:])
+        if self._pinned is not None:
+            self._pin_observer(q_used)
         if self.identifier is not None:
             self.identifier.skip()
         if self.residual is not None:
@@ -177,6 +184,18 @@ class LoopContract(Reactions):
             self.identifier.rows = np.isnan(pinned)
         self._react("actuator", self.observer.q_hat)
 
+    def _pin_observer(self, q: Array) -> None:
+        """The observer's state on the locked joints where they are: x̂1 = q, x̂2 = 0. Its model
+        has them free, moved by the torque r estimates; through the lag of r the lock's torque
+        rang through every joint (measured, the UR5's elbow locked: r at 94–101 N·m rms on
+        `shoulder_lift` and `elbow`, 23–61% of the samples saturated on two joints, as long
+        as the lock lasted; pinned: 14 N·m, none)."""
+        assert self._pinned is not None
+        locked = ~np.isnan(self._pinned)
+        x_hat = self.observer.x_hat
+        x_hat[0, locked] = q[locked]
+        x_hat[1, locked] = 0.0
+
     def _unlock(self, t: float, q: Array, y_r: Array, joints: Mask) -> None:
         """Locked joints that moved again (released): controlled again, their reference blended
         from where they are to their own over ``REJOIN`` s at least (longer for a reference
@@ -208,9 +227,9 @@ class LoopContract(Reactions):
             before = next(
                 (e for e in reversed(self.detector.relearnt) if e["cause"] == "locked"), None
             )
-            self.detector.hold_off(t + SENSOR_SETTLE)
+            self.detector.hold_off(t + RELEASE_SETTLE)
             self.detector.relearn(
-                t + SENSOR_SETTLE, "released", t,
+                t + RELEASE_SETTLE, "released", t,
                 never_below=None if before is None else (
                     np.asarray(before["threshold"]),
                     None if before["threshold_decoupled"] is None

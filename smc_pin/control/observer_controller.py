@@ -488,6 +488,8 @@ class ObserverController(LoopContract, IdentificationPaths):
         if self._history is not None:
             self._remember((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
         observer.step(q, u_obs, T, p_obs[0], p_obs[1:])
+        if self._pinned is not None:
+            self._pin_observer(q)
         self._after_observer(q, v_c, dq_hat_k, applied, k)
         self._dq_hat_prev = dq_hat_k
         self._applied_prev = applied

@@ -36,6 +36,7 @@ class ThresholdLearning:
     relearnt: list[dict[str, Any]]
     _learning: tuple[float, float]
     _before: tuple[Array, Array | None] | None
+    _fallback: Array | None
     _floor: Array
     _floor_w: Array
     _quiet_until: float
@@ -44,12 +45,13 @@ class ThresholdLearning:
 
     @property
     def threshold_in_force(self) -> Array | None:
-        """The thresholds on r, or while they are learnt again the ones they may not go under
-        (None before the first are set): what a torque the model misses is measured against
-        when no detection may open (a lock is still told by its torque then)."""
+        """The thresholds on r; while they are learnt again after a released lock, the ones
+        before the lock (``never_below``: the healthy floor, which the release has not moved;
+        a lock meanwhile is still told by its torque); else None while they are learnt (after
+        an offset or a persistent detection the floor itself moved)."""
         if self.threshold is not None:
             return self.threshold
-        return self._before[0] if self._before is not None else None
+        return self._fallback
 
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up (or a window of its length after a persistent detection): the floors of
@@ -113,7 +115,9 @@ class ThresholdLearning:
         else:
             assert self._before is not None
             in_force = self._before
+            self.relearnt[-1]["interrupted"] = t  # started again before it set them
         self._before = in_force if never_below is None else never_below
+        self._fallback = None if never_below is None else never_below[0]
         threshold, th_w = in_force
         span = self.warmup[1] - self.warmup[0]
         self._learning = (t, t + span)

@@ -220,7 +220,7 @@ def _threshold_steps(
     steps, start = [], max(t0, faults.get("thresholds_from") or t0)
     for e in faults.get("relearnt") or []:
         steps.append((start, min(e["t"], t_end), e["threshold"]))
-        start = e["until"]
+        start = e.get("interrupted") or e["until"]  # (learnt again before they were set)
     if start < t_end:
         steps.append((start, t_end, final))
     return steps
