@@ -155,7 +155,7 @@ class LoopContract(Reactions):
         detection opened since it stopped withdrawn (the lock's torque), its reference held
         where it stopped (the controller no longer asks it to move, and the rest of the arm is
         controlled with it still), the thresholds learnt again."""
-        # (while the thresholds are learnt again, the ones before: a lock meanwhile is found)
+        # (while they are learnt again after a release, those before the lock)
         threshold = self.detector.threshold_in_force if self.detector is not None else None
         if threshold is None:  # no residual's floor to tell a lock's torque by (yet)
             return
@@ -224,18 +224,13 @@ class LoopContract(Reactions):
         if self.identifier is not None:
             self.identifier.rows = None if free.all() else free
         if self.detector is not None:
-            before = next(
-                (e for e in reversed(self.detector.relearnt) if e["cause"] == "locked"), None
-            )
             self.detector.hold_off(t + RELEASE_SETTLE)
             self.detector.relearn(
-                t + RELEASE_SETTLE, "released", t,
-                never_below=None if before is None else (
-                    np.asarray(before["threshold"]),
-                    None if before["threshold_decoupled"] is None
-                    else np.asarray(before["threshold_decoupled"]),
-                ),
-            )  # fmt: skip
+                t + RELEASE_SETTLE,
+                "released",
+                t,
+                never_below=self.detector.thresholds_before("locked"),
+            )
 
     def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:
         """A bad measurement (non-finite, or NaN where a joint is frozen or jumps): a sensor

@@ -228,10 +228,8 @@ class MeasurementCheck:
         then, and from the joint) are ``still`` (a frozen one is the sensor's, not a lock; none
         within ``LOCK_SETTLE`` of a lock)."""
         moved = np.abs(q - self.stopped_at) > self._lock_band
-        if moved.any():  # in place: the arrays are the check's own
-            np.copyto(self.stopped_at, q, where=moved)
-            np.copyto(self._stopped_y, y, where=moved)
-            np.copyto(self.stopped_t, t, where=moved)
+        if moved.any():
+            self._stop_at(moved, t, q, y)
         if t < self._no_lock_until:
             return
         # still long enough (a joint that moved has stopped_t = t: not one); the common test
@@ -261,9 +259,14 @@ class MeasurementCheck:
         self.unlocked = moved
         self.locked = self.locked & ~moved
         self._any_locked = bool(self.locked.any())
-        np.copyto(self.stopped_at, q, where=moved)
-        np.copyto(self._stopped_y, y, where=moved)
-        np.copyto(self.stopped_t, t, where=moved)
+        self._stop_at(moved, t, q, y)
+
+    def _stop_at(self, joints: Mask, t: float, q: Array, y: Array) -> None:
+        """``joints`` stopped now, where they are, their reference at ``y`` (in place: the
+        arrays are the check's own)."""
+        np.copyto(self.stopped_at, q, where=joints)
+        np.copyto(self._stopped_y, y, where=joints)
+        np.copyto(self.stopped_t, t, where=joints)
 
     def _jump_step(self, away: Array) -> Mask | None:
         """The joints away from the prediction (returned, or None); a lasting one released

@@ -53,6 +53,15 @@ class ThresholdLearning:
             return self.threshold
         return self._fallback
 
+    def thresholds_before(self, cause: str) -> tuple[Array, Array | None] | None:
+        """The (r, w) thresholds in force when the last relearning of ``cause`` began (None
+        when there was none)."""
+        e = next((e for e in reversed(self.relearnt) if e["cause"] == cause), None)
+        if e is None:
+            return None
+        th_w = e["threshold_decoupled"]
+        return np.asarray(e["threshold"]), None if th_w is None else np.asarray(th_w)
+
     def _learn(self, t: float, r: Array, w: Array | None) -> None:
         """The warm-up (or a window of its length after a persistent detection): the floors of
         r (and w) per joint, the thresholds set at its end (after a persistent detection, never

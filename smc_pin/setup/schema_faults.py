@@ -146,8 +146,8 @@ class DetectionConfig(_Section):
     noise going on, not repeating bit for bit: that is ``freeze_distance``'s frozen sensor)
     while its reference moves this far from there, its residual above its threshold (a torque
     holds it), is locked, an actuator fault (a brake, a jammed gear): detected (gain 0), its
-    reference held where it stopped and no torque asked of it, for the rest of the run; null:
-    not checked."""
+    reference held where it stopped and no torque asked of it, until it moves again (released:
+    controlled again, its reference blended back to its own); null: not checked."""
     max_missed_samples: int = Field(5, ge=0, le=100000)
     """Missed samples (a late call) bridged by the observer; a longer gap is an error."""
     stiction_band: float | None = Field(0.1, gt=0)
