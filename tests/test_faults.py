@@ -19,6 +19,7 @@ from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, Sen
 from .conftest import REPO
 
 UR5_FAULTS = REPO / "configs" / "ur5_faults.yaml"
+KINOVA = REPO / "configs" / "kinova.yaml"
 #: configs/ur5.yaml's m_p(t) with the Monte Carlo's 0.8 kg grasp at 6.5 s
 UR5_GRASP = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
 
@@ -692,3 +693,32 @@ def test_on_detection_is_called_again_when_a_detection_changes_kind():
         kinds.setdefault(key, []).append(kind)
     seen = [kinds[id(d)] for d in setup.controller.detections]
     assert seen == [["payload", "collision"], ["collision", "actuator"], ["sensor"]], seen
+
+
+@pytest.mark.slow  # two 7 s Kinova runs
+def test_an_accommodated_joint_is_left_out_of_the_identifier_while_its_gain_is_refined():
+    """The Kinova's joint 2 delivering half its torque from 5 s. The first gain identified (from
+    30 ms of a lagging residual) is 0.72; eq. (32) solved each sample took the rest of the loss
+    for a payload and a disturbance (m̂_p 0.97 kg for 0.82, d̂ off by 0.26 N·m), spread it over
+    every joint and hid it from the residual the refinements read: the wrist 0.12 rad off, the
+    gain 0.51 only after 3 s (30x the fault-free error after 6 s). Now the joint's balance is left
+    out while the gain is refined, and back once it is settled."""
+    fault = {"kind": "actuator", "t": 5.0, "joint": "j2s6s200_joint_2", "gain": 0.5}
+    runs = {}
+    for name, faults in (("clean", []), ("fault", [fault])):
+        setup = load_setup(KINOVA, ["sim.duration=7", f"plant.faults={json.dumps(faults)}"])
+        result, s = run(setup)
+        runs[name] = (setup, result, s)
+    setup, result, s = runs["fault"]
+    (d,) = [x for x in setup.controller.detections if x.kind != "payload"]
+    assert d.kind == "actuator" and d.joint == 1 and d.t - 5.0 < 0.2
+    assert d.magnitude == pytest.approx(0.5, rel=0.05)
+    assert 5.0 < d.details["distrusted"] < 5.1
+    assert setup.controller.identifier.rows is None  # trusted again, the gain settled
+    t, log = result.log["t"], result.log
+    clean = runs["clean"][1].log
+    window = (t >= 5.3) & (t < 6.0)  # the identifier does not take the loss in
+    assert np.abs(log["p_hat"][window] - clean["p_hat"][window]).max() < 0.1
+    e = np.abs(log["q"] - log["q_ref"])[t >= 6.0].max()
+    e_clean = np.abs(clean["q"] - clean["q_ref"])[t >= 6.0].max()
+    assert e <= 5 * e_clean, (e, e_clean)

@@ -35,7 +35,7 @@ HALVES_AGREE = 0.6
 #: (gravity holding a shoulder) (g − 1) u_j is nearly constant too; the data must prefer the gain
 EVIDENCE = 3.0
 #: the largest correction of an accommodated gain at one refinement
-REFIT_STEP = 1.25
+REFIT_STEP = 1.6
 #: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
 #: refutes it (the accommodation made it worse) ...
 WORSE = 1.5
@@ -267,11 +267,14 @@ class ActuatorRules:
             return None
         j = d.joint
         c, explained = self._fit.share(j), self._fit.explained(j)
-        if (c is not None and refuted(c, d.details.get("c", 0.0))) or rings(
-            self._fit.rms(j), d.details.get("rms", math.inf), explained
-        ):
+        rms = self._fit.rms(j)
+        # ringing grows: above the residual before the accommodation and the last window's
+        # (a transient the accommodation ends decays from window to window)
+        before = max(d.details.get("rms", math.inf), d.details.get("rms_last", 0.0))
+        if (c is not None and refuted(c, d.details.get("c", 0.0))) or rings(rms, before, explained):
             d.details["refuted"] = True  # not an actuator: a collision
             return None
+        d.details["rms_last"] = rms
         self._restart_fit()  # the accommodation changed the gain: a new step
         if c is None or explained < ACTUATOR_FIT:
             return None

@@ -180,8 +180,7 @@ class LoopContract(Reactions):
             self.detector.hold_off(t + SENSOR_SETTLE)
             self.detector.relearn(t + SENSOR_SETTLE, "locked", float(check.stopped_t[held][0]))
         self._pinned, self._special = pinned, True
-        if self.identifier is not None:  # its lock's torque is no payload or disturbance
-            self.identifier.rows = np.isnan(pinned)
+        self._identifier_rows()  # its lock's torque is no payload or disturbance
         self._react("actuator", self.observer.q_hat)
 
     def _pin_observer(self, q: Array) -> None:
@@ -220,9 +219,7 @@ class LoopContract(Reactions):
         self.residual_torque = np.where(joints, 0.0, self.residual_torque)
         if self.residual is not None:
             self.residual.r = self.residual_torque
-        free = np.isnan(pinned)
-        if self.identifier is not None:
-            self.identifier.rows = None if free.all() else free
+        self._identifier_rows()
         if self.detector is not None:
             self.detector.hold_off(t + RELEASE_SETTLE)
             self.detector.relearn(

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # types only: the mixins import nothing of each other
     from smc_pin.control.detection import Detection, FaultDetector
     from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
     from smc_pin.control.identifier import EstimateFilter
-    from smc_pin.control.measurement_check import MeasurementCheck
+    from smc_pin.control.measurement_check import Mask, MeasurementCheck
     from smc_pin.control.momentum import MomentumResidual
     from smc_pin.control.observer import SlidingObserver
     from smc_pin.control.stiction import StictionAllowance
@@ -43,7 +43,7 @@ class LoopState:
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
-        "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin",
+        "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin", "_untrusted",
     )  # fmt: skip
 
     # the parts
@@ -128,6 +128,7 @@ class LoopState:
     _hold: Array | None
     #: per joint, where a locked joint is held (NaN: free); None: none locked
     _pinned: Array | None
+    _untrusted: tuple[Mask, float] | None
     #: released locked joints blending back to their reference: (joint, from t, for s, from q)
     _rejoin: list[tuple[int, float, float, float]]
     _gain: Array | None

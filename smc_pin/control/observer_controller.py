@@ -43,7 +43,7 @@ from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identification_paths import HOLD_HISTORY, IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
-from smc_pin.control.measurement_check import MeasurementCheck
+from smc_pin.control.measurement_check import Mask, MeasurementCheck
 from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
@@ -280,6 +280,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._pinned: Array | None = None
         self._rejoin: list[tuple[int, float, float, float]] = []
         self._gain: Array | None = None
+        self._untrusted: tuple[Mask, float] | None = None
         self._special = False  # a reaction or an accommodation is active
 
     # -- construction from a config ----------------------------------------------------------

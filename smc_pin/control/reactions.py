@@ -15,6 +15,12 @@ from smc_pin.control.detection import DETECTION_KINDS, Detection
 from smc_pin.control.loop_state import LoopState
 from smc_pin.dynamics.interface import Array
 
+#: a refinement of an accommodated gain this close to 1 (a correction of 2% or less): the gain
+#: is settled, and its joint's balance goes back into the identifier
+SETTLED = 0.02
+#: s an accommodated joint's balance is left out of the identifier at most
+UNTRUSTED_MAX = 2.0
+
 #: what the controller does on a detection
 Reaction = Literal["none", "hold", "compliant", "stop"]
 
@@ -143,6 +149,8 @@ class Reactions(LoopState):
         it is classified (its gain divides the joint's command)."""
         detector, decoupler = self.detector, self._decoupler
         assert detector is not None and self.residual is not None
+        if self._untrusted is not None:
+            self._check_trust(t)
         # w while its floor is learnt, and after only when its thresholds came out
         if decoupler is not None and (
             detector.threshold is None or detector.threshold_decoupled is not None
@@ -187,6 +195,7 @@ class Reactions(LoopState):
                 return
             g = refit
         if self.accommodate:
+            self._distrust(active, g, t)
             gain = self._gain if self._gain is not None else np.ones(self.n)
             before = gain[active.joint]
             gain[active.joint] = min(max(before * g, 0.1), 1.0)
@@ -197,10 +206,64 @@ class Reactions(LoopState):
             if gain[active.joint] >= 1.0:  # refined back to its full gain: there was no loss
                 self._undo_accommodation(active)
 
+    def _distrust(self, active: Detection, g: float, t: float) -> None:
+        """While an accommodated gain is refined, the identifier leaves its joint's balance out
+        (``UNTRUSTED``): what the gain still misses, (g − ĝ) u_j, is no payload or disturbance,
+        and taken in by them it would be spread over every joint (eq. (32) solves each sample
+        afresh; the light wrist joints felt it most) and hidden from the residual the
+        refinement reads. Trusted again once a refinement corrects by ``SETTLED`` or less, after
+        ``UNTRUSTED_MAX`` s, or when the fault is refuted; never when the rest of the joints
+        would not outnumber the unknowns."""
+        j = active.joint
+        assert j is not None
+        if self._untrusted is None:
+            if not active.details.get("distrusted"):  # the first accommodation
+                trusted = self.n - 1 - (0 if self._pinned is None else
+                                        int((~np.isnan(self._pinned)).sum()))  # fmt: skip
+                if self.identifier is not None and trusted > self.n_p:
+                    mask = np.zeros(self.n, dtype=bool)
+                    mask[j] = True
+                    self._untrusted = (mask, t)
+                    active.details["distrusted"] = t
+                    self._identifier_rows()
+            return
+        if self._untrusted[0][j] and abs(g - 1.0) <= SETTLED:
+            self._trust_again()
+
+    def _check_trust(self, t: float) -> None:
+        """The accommodated joint's balance back in the identifier ``UNTRUSTED_MAX`` s after it
+        was left out, or once its detection has ended (refuted, cleared, another fault)."""
+        assert self._untrusted is not None and self.detector is not None
+        active = self.detector.active
+        if (
+            t - self._untrusted[1] >= UNTRUSTED_MAX or active is None
+            or active.kind != "actuator" or not active.details.get("accommodated")
+        ):  # fmt: skip
+            self._trust_again()
+
+    def _trust_again(self) -> None:
+        """The accommodated joint's balance back in the identifier."""
+        if self._untrusted is not None:
+            self._untrusted = None
+            self._identifier_rows()
+
+    def _identifier_rows(self) -> None:
+        """The joints whose torque balance the identifier solves with: all but the locked ones
+        and the one whose accommodation is being refined."""
+        if self.identifier is None:
+            return
+        trusted = np.ones(self.n, dtype=bool)
+        if self._pinned is not None:
+            trusted &= np.isnan(self._pinned)
+        if self._untrusted is not None:
+            trusted &= ~self._untrusted[0]
+        self.identifier.rows = None if trusted.all() else trusted
+
     def _undo_accommodation(self, active: Detection) -> None:
         """An actuator fault refuted: its gain restored, the detection a collision (its peak
         residual), never tested for an actuator again."""
         assert active.joint is not None
+        self._trust_again()
         if self._gain is not None:
             self._gain[active.joint] /= active.details.get("applied", 1.0)
         for key in ("refuted", "accommodated", "applied"):
