@@ -722,3 +722,37 @@ def test_an_accommodated_joint_is_left_out_of_the_identifier_while_its_gain_is_r
     e = np.abs(log["q"] - log["q_ref"])[t >= 6.0].max()
     e_clean = np.abs(clean["q"] - clean["q_ref"])[t >= 6.0].max()
     assert e <= 5 * e_clean, (e, e_clean)
+
+
+@pytest.mark.slow  # two 5 s UR5 runs
+def test_the_compliant_reactions_damping_brings_the_arm_to_rest():
+    """``detection.compliant_damping``: compliant is G(q, m̂_p) − D q̇ (q̇ the observer's x̂2 the
+    controller uses). Without it the UR5 coasts after this contact and its plant's d(t) pushes it
+    on (measured over a 6 s run: 3.1 rad of travel, still at 1.6 rad/s at the end); with 5
+    N·m·s/rad 0.31 rad, at 0.15 rad/s (d/D)."""
+    contact = ("[{kind: collision, t: 3.0, duration: 0.1, frame: wrist_1_link, "
+               "point: [0.1, 0, 0], force: [0, 0, -40]}]")  # fmt: skip
+    travel = {}
+    for damping in (0.0, 5.0):
+        setup = load_setup(UR5_FAULTS, [
+            "detection.reaction.collision=compliant", "sim.duration=5",
+            f"plant.faults={contact}", f"detection.compliant_damping={damping}",
+        ])  # fmt: skip
+        result, _ = run(setup)
+        oc, log = setup.controller, result.log
+        (d,) = [d for d in oc.detections if d.kind == "collision"]
+        t, model = log["t"], oc.controller.model
+        after = np.flatnonzero(t >= d.t + 0.2)
+        for k in after[:-1]:  # the fed mass of sample k is the one k + 1 starts from
+            gravity = model.gravity(log["q_meas"][k], float(log["p_fb"][k + 1][0]))
+            expected = gravity - damping * log["dq_hat"][k]
+            assert np.allclose(log["u"][k], expected, rtol=0.0, atol=1e-9), t[k]
+        travel[damping] = np.abs(log["q"][-1] - log["q"][after[0]]).max()
+    assert travel[5.0] < 0.25 * travel[0.0], travel
+
+
+def test_compliant_damping_names_its_key():
+    with pytest.raises(ConfigError, match=r"detection\.compliant_damping: expected a scalar or 6"):
+        load_setup(UR5_FAULTS, ["detection.compliant_damping=[1, 2]"])
+    with pytest.raises(ConfigError, match=r"compliant_damping"):
+        load_setup(UR5_FAULTS, ["detection.compliant_damping=-1"])

@@ -36,6 +36,12 @@ HALVES_AGREE = 0.6
 EVIDENCE = 3.0
 #: the largest correction of an accommodated gain at one refinement
 REFIT_STEP = 1.6
+#: a refinement this close to 1 (a correction of 2% or less) settles the gain
+SETTLED = 0.02
+#: s from its classification an accommodated gain is refined at most with its detection held
+#: open (its residual may clear while the gain is still off: the residual compensation takes
+#: what it misses) and its joint's balance left out of the identifier
+REFINE_MAX = 2.0
 #: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
 #: refutes it (the accommodation made it worse) ...
 WORSE = 1.5
@@ -194,6 +200,8 @@ class ActuatorRules:
     n: int
     joint_names: list[str]
     threshold: Array | None
+    hysteresis: float
+    _now: float
     persist_samples: int
     lasting_samples: int
     refit_samples: int
@@ -277,8 +285,23 @@ class ActuatorRules:
         d.details["rms_last"] = rms
         self._restart_fit()  # the accommodation changed the gain: a new step
         if c is None or explained < ACTUATOR_FIT:
+            assert self.threshold is not None
+            if rms <= self.hysteresis * self.threshold[j]:
+                d.details["settled"] = True  # no gain's residual left above the floor
             return None
+        if abs(c) <= SETTLED:
+            d.details["settled"] = True
         return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
+
+    def _refining(self, t: float, d: Detection) -> bool:
+        """Whether ``d`` is an accommodated actuator fault whose gain is still refined (not
+        ``settled``, classified less than ``REFINE_MAX`` s ago): it stays open when its
+        residuals clear."""
+        return (
+            d.kind == "actuator" and "accommodated" in d.details
+            and not d.details.get("settled")
+            and t - d.details.get("classified", d.t) < REFINE_MAX
+        )  # fmt: skip
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
@@ -295,4 +318,5 @@ class ActuatorRules:
         d.details["peak"] = float(self._peak[j])
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
         d.details["rms"] = self._fit.rms(j)  # the residual's size before it
+        d.details["classified"] = self._now
         self._restart_fit()  # the accommodation changed the gain: a new step

@@ -262,7 +262,8 @@ class LoopContract(Reactions):
             if self._sensor_detection is not None:
                 self._sensor_detection.details["stopped"] = t
         if self.mode in ("compliant", "stop"):
-            self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value)
+            self.u, _ = self._reacted(q_used, self.u_cmd, self.feedback.value,
+                                      self.observer.x_hat[1])  # fmt: skip
         elif self._bad_run > self.max_bad_samples:
             self._control_on_prediction(q_used)
         self._propagate(q_used)

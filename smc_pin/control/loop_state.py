@@ -39,7 +39,8 @@ class LoopState:
         "_t_tol", "p_hat", "p_fed", "residual", "compensate_residual", "events",
         "residual_torque", "_momentum", "_momentum_path", "_residual_after", "_after_observer",
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
-        "on_detection", "detections", "missed_samples", "repeated_samples", "bad_samples",
+        "on_detection", "compliant_damping", "detections", "missed_samples", "repeated_samples",
+        "bad_samples",
         "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
@@ -95,6 +96,7 @@ class LoopState:
     max_bad_samples: int
     reactions: dict[str, str]
     accommodate: bool
+    compliant_damping: Array
     _shape: tuple[int]
     _zeros: Array
     # per sample

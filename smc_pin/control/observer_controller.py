@@ -108,6 +108,9 @@ class ObserverController(LoopContract, IdentificationPaths):
         reactions: per detection kind, ``none`` | ``hold`` (the reference frozen at the current
             position) | ``compliant`` (gravity and payload compensation only) | ``stop`` (zero
             torque; ``stopped`` is set). Default: ``hold`` for a sensor fault, ``none`` else.
+        compliant_damping: N·m·s/rad per joint (or one for all) that ``compliant`` adds:
+            u = G(q, m̂_p) − D q̇ (q̇ the velocity the controller uses). 0: gravity and payload
+            only, the arm coasts on its momentum and yields to any disturbance.
         accommodate: compensate an actuator's identified gain (within the torque limits).
         hold_on_collision: while a collision detection lasts (from its joint's residual
             crossing, 0.3 s at most), the estimate [m̂_p, d̂] the controller, the observer and
@@ -156,6 +159,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         max_bad_samples: int = 10,
         detector: FaultDetector | None = None,
         reactions: Mapping[str, str] | None = None,
+        compliant_damping: GainLike = 0.0,
         accommodate: bool = True,
         hold_on_collision: bool = True,
         on_detection: Callable[[Detection], None] | None = None,
@@ -232,6 +236,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             deque(maxlen=SAMPLE_HISTORY) if measurement_check is not None else None
         )
         self.reactions = _reactions(reactions)
+        self.compliant_damping = diag_gain(compliant_damping, n, "compliant_damping")
+        if np.any(~(self.compliant_damping >= 0)):
+            raise ValueError("compliant_damping: every value must be >= 0 (N·m·s/rad)")
         self._shape = (n,)
         self._zeros = np.zeros(n)
         self._momentum = identifier is not None and not identifier.needs_acceleration

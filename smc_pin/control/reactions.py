@@ -10,16 +10,11 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from smc_pin.control.actuator_fit import REFINE_MAX
 from smc_pin.control.controller import saturate
 from smc_pin.control.detection import DETECTION_KINDS, Detection
 from smc_pin.control.loop_state import LoopState
 from smc_pin.dynamics.interface import Array
-
-#: a refinement of an accommodated gain this close to 1 (a correction of 2% or less): the gain
-#: is settled, and its joint's balance goes back into the identifier
-SETTLED = 0.02
-#: s an accommodated joint's balance is left out of the identifier at most
-UNTRUSTED_MAX = 2.0
 
 #: what the controller does on a detection
 Reaction = Literal["none", "hold", "compliant", "stop"]
@@ -94,7 +89,7 @@ class Reactions(LoopState):
         if self.compensate_residual:
             u_cmd = u_cmd - r  # reject, per joint, the torque the model misses
         if self._special:
-            u, acting = self._reacted(q, u_cmd, p_ctrl)
+            u, acting = self._reacted(q, u_cmd, p_ctrl, v)
             if free is not None:  # a locked joint: no torque asked of it, none acts
                 u, acting = np.where(free, u, 0.0), np.where(free, acting, 0.0)
         else:
@@ -126,14 +121,14 @@ class Reactions(LoopState):
             self._pinned = None
         return y_r, dy_r, ddy_r
 
-    def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array) -> tuple[Array, Array]:
+    def _reacted(self, q: Array, u_cmd: Array, p_ctrl: Array, v: Array) -> tuple[Array, Array]:
         """(the torque returned, the torque the model says acts) under the active reaction and
-        the actuators' identified gains."""
+        the actuators' identified gains (``v``: the velocity the controller uses)."""
         mode = self.mode
         if mode == "stop":
             return self._zeros.copy(), self._zeros.copy()
-        if mode == "compliant":  # gravity and payload compensation only
-            u_cmd = self.controller.model.gravity(q, float(p_ctrl[0]))
+        if mode == "compliant":  # gravity and payload compensation (and the damping asked)
+            u_cmd = self.controller.model.gravity(q, float(p_ctrl[0])) - self.compliant_damping * v
         gain = self._gain
         if gain is None:
             u = saturate(u_cmd, self.torque_limit, self._neg_limit)
@@ -195,7 +190,7 @@ class Reactions(LoopState):
                 return
             g = refit
         if self.accommodate:
-            self._distrust(active, g, t)
+            self._distrust(active, t)
             gain = self._gain if self._gain is not None else np.ones(self.n)
             before = gain[active.joint]
             gain[active.joint] = min(max(before * g, 0.1), 1.0)
@@ -206,14 +201,15 @@ class Reactions(LoopState):
             if gain[active.joint] >= 1.0:  # refined back to its full gain: there was no loss
                 self._undo_accommodation(active)
 
-    def _distrust(self, active: Detection, g: float, t: float) -> None:
-        """While an accommodated gain is refined, the identifier leaves its joint's balance out
-        (``UNTRUSTED``): what the gain still misses, (g − ĝ) u_j, is no payload or disturbance,
-        and taken in by them it would be spread over every joint (eq. (32) solves each sample
-        afresh; the light wrist joints felt it most) and hidden from the residual the
-        refinement reads. Trusted again once a refinement corrects by ``SETTLED`` or less, after
-        ``UNTRUSTED_MAX`` s, or when the fault is refuted; never when the rest of the joints
-        would not outnumber the unknowns."""
+    def _distrust(self, active: Detection, t: float) -> None:
+        """While an accommodated gain is refined, the identifier leaves its joint's balance out:
+        what the gain still misses, (g − ĝ) u_j, is no payload or disturbance, and taken in by
+        them it would be spread over every joint (eq. (32) solves each sample afresh; the light
+        wrist joints felt it most) and hidden from the residual the refinement reads. Trusted
+        again once the gain is ``settled`` (a refinement corrects by ``SETTLED`` or less, or no
+        gain's residual is left), after ``REFINE_MAX`` s, or when the fault is refuted or its
+        detection ends (:meth:`_check_trust`); never when the rest of the joints would not
+        outnumber the unknowns."""
         j = active.joint
         assert j is not None
         if self._untrusted is None:
@@ -227,17 +223,19 @@ class Reactions(LoopState):
                     active.details["distrusted"] = t
                     self._identifier_rows()
             return
-        if self._untrusted[0][j] and abs(g - 1.0) <= SETTLED:
+        if self._untrusted[0][j] and active.details.get("settled"):
             self._trust_again()
 
     def _check_trust(self, t: float) -> None:
-        """The accommodated joint's balance back in the identifier ``UNTRUSTED_MAX`` s after it
-        was left out, or once its detection has ended (refuted, cleared, another fault)."""
+        """The accommodated joint's balance back in the identifier ``REFINE_MAX`` s after it was
+        left out, once its gain is settled, or once its detection has ended (refuted, cleared,
+        another fault)."""
         assert self._untrusted is not None and self.detector is not None
         active = self.detector.active
         if (
-            t - self._untrusted[1] >= UNTRUSTED_MAX or active is None
+            t - self._untrusted[1] >= REFINE_MAX or active is None
             or active.kind != "actuator" or not active.details.get("accommodated")
+            or active.details.get("settled")
         ):  # fmt: skip
             self._trust_again()
 

@@ -365,6 +365,8 @@ def build_observer_controller(
     )
     residual, residual_warnings = build_residual(parts, identifier, observer)
     source = cfg.velocity.source
+    damping = _guard("detection", lambda: diag_gain(
+        cfg.detection.compliant_damping, model.nv, "compliant_damping"))  # fmt: skip
     controller_side = _guard(
         "velocity",
         lambda: ObserverController(
@@ -377,6 +379,7 @@ def build_observer_controller(
             compensate_residual=cfg.controller.residual_compensation,
             detector=build_detector(cfg, model, parts.b_d),
             reactions=cfg.detection.reaction.model_dump(),
+            compliant_damping=damping,
             accommodate=cfg.detection.accommodate,
             hold_on_collision=cfg.detection.hold_on_collision,
             max_bad_samples=cfg.detection.max_bad_samples,

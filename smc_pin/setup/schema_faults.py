@@ -11,7 +11,7 @@ from pydantic import Field
 from smc_pin.control.measurement_check import LOCK_DISTANCE
 from smc_pin.control.reactions import Reaction
 from smc_pin.control.thresholds import RELEARN_AFTER
-from smc_pin.setup.schema_types import PositiveGain, _Section
+from smc_pin.setup.schema_types import NonNegativeGain, PositiveGain, _Section
 
 
 class CollisionFaultConfig(_Section):
@@ -119,6 +119,10 @@ class DetectionConfig(_Section):
     open until the residuals clear, and no new detection opens meanwhile. (A sensor's lasting
     offset, taken as measured, has them learnt again too.)"""
     reaction: ReactionConfig = Field(default_factory=ReactionConfig)
+    compliant_damping: NonNegativeGain = 0.0
+    """N·m·s/rad, one per joint or one for all: what the ``compliant`` reaction adds to gravity
+    and payload compensation, u = G(q, m̂_p) − D q̇. 0 (the issue's definition): the arm coasts
+    on its momentum and yields to any disturbance; a few N·m·s/rad bring it to rest."""
     hold_on_collision: bool = True
     """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),
     hold the estimate [m̂_p, d̂] the controller, the observer and the residual use at its value
