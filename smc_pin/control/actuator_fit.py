@@ -43,8 +43,10 @@ SETTLED = 0.02
 #: what it misses) and its joint's balance left out of the identifier
 REFINE_MAX = 2.0
 #: a residual share of the torque (r_j / u_j) this many times the one before the accommodation
-#: refutes it (the accommodation made it worse) ...
-WORSE = 1.5
+#: refutes it (the accommodation made it worse; the first gain, fitted on 30 ms of a lagging
+#: residual, may leave more than the share it saw: the Kinova's joint 3 at 30%, ĝ 0.71, then
+#: −0.46 for −0.29, was refuted at 1.5 times and the arm diverged) ...
+WORSE = 2.5
 #: ... and so does one of the opposite sign, at least this share of the one before: the loss
 #: went away as the accommodation came in (a contact on a joint whose torque hardly varies, as
 #: gravity holds a shoulder, is (g − 1) u_j over a short window as a loss of gain is)
