@@ -756,3 +756,21 @@ def test_compliant_damping_names_its_key():
         load_setup(UR5_FAULTS, ["detection.compliant_damping=[1, 2]"])
     with pytest.raises(ConfigError, match=r"compliant_damping"):
         load_setup(UR5_FAULTS, ["detection.compliant_damping=-1"])
+
+
+@pytest.mark.slow  # a 7 s Kinova run
+def test_a_joint_lagging_beside_an_accommodated_loss_is_not_taken_for_locked():
+    """The Kinova's joint 4 at 30% from 5 s, with encoder noise: joint 5 beside it lagged, still
+    while its reference moved, its residual over its threshold, and was taken for locked at
+    5.129 s (released 13 ms later); the lock withdrew joint 4's detection and the thresholds
+    learnt again with the loss in them: it was never accommodated (17x became 413x the
+    fault-free tracking). While a loss of gain is accommodated, no other joint is taken for
+    locked."""
+    fault = {"kind": "actuator", "t": 5.0, "joint": "j2s6s200_joint_4", "gain": 0.3}
+    setup = load_setup(KINOVA, ["sim.duration=7", "sensor.noise_std=1e-5", "sensor.seed=1",
+                                f"plant.faults={json.dumps([fault])}"])  # fmt: skip
+    result, s = run(setup)
+    found = [d for d in setup.controller.detections if d.kind != "payload"]
+    assert [(d.kind, d.joint) for d in found] == [("actuator", 3)], found
+    assert found[0].magnitude == pytest.approx(0.3, rel=0.05)
+    assert not s["diverged"] and s["faults"]["false_alarms"] == 0

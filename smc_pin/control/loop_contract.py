@@ -160,6 +160,15 @@ class LoopContract(Reactions):
         if threshold is None:  # no residual's floor to tell a lock's torque by (yet)
             return
         held = still & (np.abs(self.residual_torque) > threshold)
+        active = self.detector.active if self.detector is not None else None
+        if (
+            active is not None and active.kind == "actuator" and active.joint is not None
+            and not active.details.get("settled") and "locked" not in active.details
+        ):  # fmt: skip
+            # a loss of gain being accommodated makes the joints beside it lag, still, and
+            # their residuals cross (the Kinova's joint 5 beside joint 4 at 30%, with noise);
+            # its own joint may be found locked (a lock read as a loss of gain at first)
+            held &= np.arange(self.n) == active.joint
         if not held.any():
             return
         check.lock(held, t)
@@ -168,7 +177,9 @@ class LoopContract(Reactions):
         for j in np.flatnonzero(held):
             onset, at = float(check.stopped_t[j]), float(check.stopped_at[j])
             # it stopped since the lock test before the one that found it still
-            self._withdraw_since(onset - check.lock_every * self.period, "a locked joint", True)
+            self._withdraw_since(
+                onset - check.lock_every * self.period, "a locked joint", True, int(j)
+            )
             self._detected(Detection(
                 t=t, kind="actuator", joint=int(j), joint_name=names[j], magnitude=0.0,
                 details={"locked": True, "position": at, "onset": onset},
@@ -298,16 +309,25 @@ class LoopContract(Reactions):
         if self.residual is not None:
             self.residual.r = self.residual_torque
 
-    def _withdraw_since(self, onset: float, cause: str = "a sensor fault", closed: bool = False
-                        ) -> None:  # fmt: skip
+    def _withdraw_since(
+        self, onset: float, cause: str = "a sensor fault", closed: bool = False,
+        joint: int | None = None,
+    ) -> None:  # fmt: skip
         """A detection the detector opened since a fault's onset (before the check could see
         the fault: a freeze takes ``freeze_distance`` of travel, a lock ``LOCK_STILL``) was the
         fault's effect: withdrawn from ``detections`` (its details say so). ``closed``: the
         collision and payload detections closed since then too (a lock's jolt, which the
-        identifier's payload test would otherwise confirm later)."""
+        identifier's payload test would otherwise confirm later). ``joint``: the fault's (a
+        lock's); an actuator fault classified on another joint, from that joint's own torque,
+        is kept (withdrawn, a loss of gain that had made the other joint still was lost)."""
         if self.detector is None:
             return
-        gone = [self.detector.withdraw_since(onset)]
+        active = self.detector.active
+        spared = (
+            joint is not None and active is not None and active.kind == "actuator"
+            and active.joint != joint
+        )  # fmt: skip
+        gone = [] if spared else [self.detector.withdraw_since(onset)]
         if closed:
             gone += self.detector.withdraw_pending_since(onset)
             gone += [d for d in self.detections
