@@ -175,13 +175,20 @@ class Reactions(LoopState):
             self._react(new.kind, self.observer.q_hat)
             return
         active = detector.active
-        if active is None or active.kind != "actuator" or active.joint is None:
-            return
+        if active is not None and active.kind == "actuator" and active.joint is not None:
+            self._accommodation(t, active)
+
+    def _accommodation(self, t: float, active: Detection) -> None:
+        """The active actuator fault: accommodated once classified (its gain ĝ divides the
+        joint's command), ĝ refined while the residual says part of the loss is still there,
+        undone when refuted."""
+        detector = self.detector
+        assert detector is not None and active.joint is not None
         if not active.details.get("accommodated"):
             active.details["accommodated"] = True
             self._reclassified(active)  # (opened as a collision)
             g = active.magnitude
-        else:  # refined while the residual says part of the loss is still there
+        else:
             refit = detector.actuator_refit()
             if active.details.get("refuted"):  # not an actuator after all: undo, a collision
                 self._undo_accommodation(active)
