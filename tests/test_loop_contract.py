@@ -9,6 +9,7 @@ import pytest
 
 from smc_pin import ObserverController
 from smc_pin.apps.run import run
+from smc_pin.control.events import Detection
 from smc_pin.setup.build import load_setup
 
 from .conftest import REPO
@@ -387,3 +388,18 @@ def test_a_joint_locked_again_while_the_thresholds_are_learnt_is_found():
     assert oc._pinned is not None and np.isfinite(oc._pinned[j]) and not oc._rejoin
     t, u = result.log["t"], result.log["u"]
     assert np.all(u[t >= 6.3 + second["delay"] + 0.002, j] == 0.0)
+
+
+def test_a_lock_withdraws_what_it_caused_and_spares_another_joints_actuator_fault():
+    """A detection opened since a joint stopped is the lock's torque and is withdrawn with it;
+    an actuator fault classified on another joint, from that joint's own torque, is not."""
+    for kind, joint, withdrawn in (("actuator", 0, False), ("collision", 0, True),
+                                   ("actuator", 1, True)):  # fmt: skip
+        oc = _oc("detection.enabled=true")
+        oc.reset([0.1, -0.2])
+        d = Detection(t=1.0, kind=kind, joint=joint, joint_name=f"joint{joint + 1}", magnitude=0.5)
+        oc.detector.active = d
+        oc.detections.append(d)
+        oc._withdraw_since(0.9, "a locked joint", True, 1)  # joint 2 found locked
+        assert (d not in oc.detections) == withdrawn, (kind, joint)
+        assert (d.details.get("withdrawn") == "a locked joint") == withdrawn
