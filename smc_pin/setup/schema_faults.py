@@ -122,7 +122,8 @@ class DetectionConfig(_Section):
     compliant_damping: NonNegativeGain = 0.0
     """N·m·s/rad, one per joint or one for all: what the ``compliant`` reaction adds to gravity
     and payload compensation, u = G(q, m̂_p) − D q̇. 0 (the issue's definition): the arm coasts
-    on its momentum and yields to any disturbance; a few N·m·s/rad bring it to rest."""
+    on its momentum and yields to any disturbance; with D it drifts at d/D under a disturbance
+    torque d (the UR5 after a contact: 0.31 rad with 5 N·m·s/rad, 3.1 rad without)."""
     hold_on_collision: bool = True
     """While a collision detection lasts (from its joint's residual crossing, 0.3 s at most),
     hold the estimate [m̂_p, d̂] the controller, the observer and the residual use at its value
