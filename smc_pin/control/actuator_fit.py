@@ -295,12 +295,14 @@ class ActuatorRules:
             d.details["settled"] = True
         return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
 
-    def _refining(self, t: float, d: Detection) -> bool:
-        """Whether ``d`` is an accommodated actuator fault whose gain is still refined (not
-        ``settled``, classified less than ``REFINE_MAX`` s ago): it stays open when its
-        residuals clear."""
+    def refining(self, t: float) -> bool:
+        """Whether the active detection is an accommodated actuator fault whose gain is still
+        refined at ``t`` (not ``settled``, classified less than ``REFINE_MAX`` s ago): it stays
+        open when its residuals clear, its joint's balance is left out of the identifier, and
+        no other joint is taken for locked meanwhile."""
+        d = self.active
         return (
-            d.kind == "actuator" and "accommodated" in d.details
+            d is not None and d.kind == "actuator" and "accommodated" in d.details
             and not d.details.get("settled")
             and t - d.details.get("classified", d.t) < REFINE_MAX
         )  # fmt: skip

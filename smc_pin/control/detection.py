@@ -353,7 +353,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
             d.magnitude = float(self._peak[d.joint])
             self._actuator_window(d, r)
         if np.all(crossed < self.hysteresis):
-            if not self._refining(t, d):
+            if not self.refining(t):  # (d is the active detection)
                 self._close(t, d)
         elif (
             d.kind == "collision" and self.relearn_after is not None and self.given is None

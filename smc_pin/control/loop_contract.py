@@ -160,15 +160,12 @@ class LoopContract(Reactions):
         if threshold is None:  # no residual's floor to tell a lock's torque by (yet)
             return
         held = still & (np.abs(self.residual_torque) > threshold)
-        active = self.detector.active if self.detector is not None else None
-        if (
-            active is not None and active.kind == "actuator" and active.joint is not None
-            and not active.details.get("settled") and "locked" not in active.details
-        ):  # fmt: skip
+        if self.detector is not None and self.detector.refining(t):
             # a loss of gain being accommodated makes the joints beside it lag, still, and
             # their residuals cross (the Kinova's joint 5 beside joint 4 at 30%, with noise);
             # its own joint may be found locked (a lock read as a loss of gain at first)
-            held &= np.arange(self.n) == active.joint
+            assert self.detector.active is not None
+            held &= np.arange(self.n) == self.detector.active.joint
         if not held.any():
             return
         check.lock(held, t)

@@ -131,8 +131,8 @@ class LoopState:
     #: per joint, where a locked joint is held (NaN: free); None: none locked
     _pinned: Array | None
     #: the joint whose torque balance the identifier leaves out while its accommodated gain is
-    #: refined (a mask), and since when (s); None: every joint's is in
-    _untrusted: tuple[Mask, float] | None
+    #: refined (a mask); None: every joint's is in
+    _untrusted: Mask | None
     #: released locked joints blending back to their reference: (joint, from t, for s, from q)
     _rejoin: list[tuple[int, float, float, float]]
     _gain: Array | None

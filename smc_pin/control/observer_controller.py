@@ -287,7 +287,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._pinned: Array | None = None
         self._rejoin: list[tuple[int, float, float, float]] = []
         self._gain: Array | None = None
-        self._untrusted: tuple[Mask, float] | None = None
+        self._untrusted: Mask | None = None
         self._special = False  # a reaction or an accommodation is active
 
     # -- construction from a config ----------------------------------------------------------

@@ -10,7 +10,6 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from smc_pin.control.actuator_fit import REFINE_MAX
 from smc_pin.control.controller import saturate
 from smc_pin.control.detection import DETECTION_KINDS, Detection
 from smc_pin.control.loop_state import LoopState
@@ -226,24 +225,19 @@ class Reactions(LoopState):
                 if self.identifier is not None and trusted > self.n_p:
                     mask = np.zeros(self.n, dtype=bool)
                     mask[j] = True
-                    self._untrusted = (mask, t)
+                    self._untrusted = mask
                     active.details["distrusted"] = t
                     self._identifier_rows()
             return
-        if self._untrusted[0][j] and active.details.get("settled"):
+        if self._untrusted[j] and active.details.get("settled"):
             self._trust_again()
 
     def _check_trust(self, t: float) -> None:
-        """The accommodated joint's balance back in the identifier ``REFINE_MAX`` s after it was
-        left out, once its gain is settled, or once its detection has ended (refuted, cleared,
-        another fault)."""
+        """The accommodated joint's balance back in the identifier once its gain is no longer
+        refined (:meth:`~smc_pin.control.detection.FaultDetector.refining`: settled, refined for
+        ``REFINE_MAX`` s, or its detection ended: refuted, cleared, another fault)."""
         assert self._untrusted is not None and self.detector is not None
-        active = self.detector.active
-        if (
-            t - self._untrusted[1] >= REFINE_MAX or active is None
-            or active.kind != "actuator" or not active.details.get("accommodated")
-            or active.details.get("settled")
-        ):  # fmt: skip
+        if not self.detector.refining(t):
             self._trust_again()
 
     def _trust_again(self) -> None:
@@ -261,7 +255,7 @@ class Reactions(LoopState):
         if self._pinned is not None:
             trusted &= np.isnan(self._pinned)
         if self._untrusted is not None:
-            trusted &= ~self._untrusted[0]
+            trusted &= ~self._untrusted
         self.identifier.rows = None if trusted.all() else trusted
 
     def _undo_accommodation(self, active: Detection) -> None:
