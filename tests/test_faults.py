@@ -121,7 +121,10 @@ def test_the_detector_isolates_classifies_and_identifies():
     r = floor + np.outer(bump, [1.0, -0.8, 0.6, 0.0])
     (c,) = detect(r)
     assert (c.kind, c.joint_name) == ("collision", "j2") and 2.0 < c.t < 2.03
-    assert c.magnitude == pytest.approx(0.6, abs=0.05)
+    # identified: the external torque's peak per joint, and its largest (as the truth's)
+    peaks = c.details["torque_peak"]
+    np.testing.assert_allclose(peaks, [1.0, 0.8, 0.6, 0.0], atol=0.08)  # the floor's 0.07
+    assert c.magnitude == pytest.approx(1.0, abs=0.06)
     # an actuator of joint 1 at 60% from t = 2: r_1 = −0.4 u_1, lagged as the residual is
     r = floor.copy()
     r[:, 1] += _lagged(np.where(t[:, None] >= 2, -0.4 * u, 0.0), beta)[:, 1]
@@ -774,3 +777,34 @@ def test_a_joint_lagging_beside_an_accommodated_loss_is_not_taken_for_locked():
     assert [(d.kind, d.joint) for d in found] == [("actuator", 3)], found
     assert found[0].magnitude == pytest.approx(0.3, rel=0.05)
     assert not s["diverged"] and s["faults"]["false_alarms"] == 0
+
+
+def test_the_residual_on_eq32_sees_a_contact_on_a_light_joint_with_friction():
+    """On eq. (32)'s regression the residual takes the friction at the observer's x̂1', not at
+    x̂2: under a contact x̂2 lags q̇, and the Kinova's last joint (light, 0.3 N·m·s/rad of
+    friction) had a residual peak of 0.1 of the true torque's there (the contact isolated to
+    joint 5); the observer's rate x̂1' is the one its Euler step takes."""
+    fault = {
+        "kind": "collision", "t": 3.0, "duration": 0.0621, "frame": "j2s6s200_link_6",
+        "force": [5.46, 18.99, -14.91], "point": [0.0205, 0.0047, -0.0112],
+    }  # fmt: skip
+    setup = load_setup(
+        REPO / "configs" / "kinova.yaml",
+        ["sim.duration=3.3", f"plant.faults=[{json.dumps(fault)}]"],
+    )
+    result, summary = run(setup)
+    t, log = result.log["t"], result.log
+    window = (t >= 3.0) & (t <= 3.0 + fault["duration"])
+    peak_r = np.abs(log["residual"][window, 5]).max()
+    peak_tau = np.abs(log["tau_ext"][window, 5]).max()
+    assert peak_tau > 0.2  # N·m: the contact loads the last joint (0.30)
+    # a 62 ms half-sine through the residual's lag: 0.61–0.68 of it on every joint (the last
+    # joint's was 0.10 with the friction at x̂2)
+    assert peak_r > 0.5 * peak_tau
+    event = summary["faults"]["events"][0]
+    assert event["detected_kind"] == "collision"
+    assert event["detected_joint"] == event["loaded_joint"] == "j2s6s200_joint_6"
+    observer = setup.closed_loop().controller.observer
+    x_before = observer.x_hat.copy()
+    observer.step(observer.q_hat + 1e-3, np.zeros(6), 1e-3)
+    np.testing.assert_allclose(observer.rate[0], (observer.x_hat[0] - x_before[0]) / 1e-3)

@@ -319,7 +319,7 @@ class ActuatorRules:
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
         self._actuator = d
         d.magnitude = g
-        d.details["peak"] = float(self._peak[j])
+        d.details["peak"] = float(self._peak.max())  # the collision's size, if refuted
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
         d.details["rms"] = self._fit.rms(j)  # the residual's size before it
         d.details["classified"] = self._now

@@ -311,7 +311,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self.active = Detection(
             t=t, kind=kind, joint=None if kind == "payload" else joint,
             joint_name=None if kind == "payload" else self.joint_names[joint],
-            magnitude=float(abs(r[joint])),
+            magnitude=float(np.abs(r).max()),
         )  # fmt: skip
         self._last = self.active
         self._reopened = None
@@ -350,7 +350,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
                     assert self.threshold is not None
                     d.joint = int(np.argmax(self._peak / self.threshold))
                     d.joint_name = self.joint_names[d.joint]
-            d.magnitude = float(self._peak[d.joint])
+            d.take_torque_peak(self._peak)
             self._actuator_window(d, r)
         if np.all(crossed < self.hysteresis):
             if not self.refining(t):  # (d is the active detection)

@@ -35,7 +35,8 @@ class Detection:
     ``t``: when it was detected (s); ``kind``: one of :data:`DETECTION_KINDS`; ``joint``: the
     isolated joint (0-based, in the controller's joint order; None for a payload change, which
     loads them all) and ``joint_name``; ``magnitude``: the identified size, N·m for a collision
-    (the peak external joint torque on ``joint``), the gain g for an actuator, kg for a payload
+    (the peak of the identified external joint torque r over the joints; per joint in
+    ``details["torque_peak"]``), the gain g for an actuator, kg for a payload
     (the change of m̂_p the residual implies, when the detector knows it), and for a sensor the
     number of bad samples; ``end_t``: when it cleared (None while it lasts).
     """
@@ -47,6 +48,13 @@ class Detection:
     magnitude: float
     end_t: float | None = None
     details: dict[str, Any] = field(default_factory=dict)
+
+    def take_torque_peak(self, peak: Array) -> None:
+        """A collision's identified external torque: the residual's peak per joint over the
+        detection (``details["torque_peak"]``, N·m) and its largest (``magnitude``), the
+        quantity the true contact's is measured by (its peak over the joints)."""
+        self.details["torque_peak"] = peak.tolist()
+        self.magnitude = float(peak.max())
 
     def as_dict(self) -> dict[str, Any]:
         return {

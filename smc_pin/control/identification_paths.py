@@ -68,9 +68,12 @@ class IdentificationPaths(Reactions):
             return self.residual_torque
         return self._residual_sample(t, q, v_c, u_prev)
 
-    def _residual_sample(self, t: float, q: Array, v: Array, u: Array) -> Array:
-        """The residual r of the sample (``u`` the torque its regression pairs), the detector's
-        step on it and the hold of the estimate; returns r."""
+    def _residual_sample(
+        self, t: float, q: Array, v: Array, u: Array, friction_velocity: Array | None = None
+    ) -> Array:
+        """The residual r of the sample (``u`` the torque its regression pairs; its friction
+        taken at ``friction_velocity`` when given), the detector's step on it and the hold of
+        the estimate; returns r."""
         assert self.residual is not None
         # what the identifier's estimate leaves unexplained (beside a self-adapting controller
         # too: measured against its own estimate, the residual and the adaptation integrate the
@@ -79,7 +82,7 @@ class IdentificationPaths(Reactions):
             self.feedback.value if self.identifier is not None or not self._adaptive
             else self.p_hat
         )  # fmt: skip
-        self.residual_torque = r = self.residual.step(q, v, u, p_res)
+        self.residual_torque = r = self.residual.step(q, v, u, p_res, friction_velocity)
         if self.detector is not None:
             seen = r
             if self._stiction is not None:
@@ -153,7 +156,8 @@ class IdentificationPaths(Reactions):
             a = (dq_hat_k - self._dq_hat_prev) / T
         self._accept(identifier.step(q, dq_hat_k, a, applied), identifier)
         if self._residual_after and k >= self._settle_k:  # r of eq. (32)'s own regression
-            self._residual_sample(self.t0 + k * T, q, dq_hat_k, applied)
+            # its friction at x̂1'[k], which follows q̇ where x̂2 lags it (see MomentumResidual)
+            self._residual_sample(self.t0 + k * T, q, dq_hat_k, applied, self.observer.rate[0])
 
     def _eq32_on_previous(
         self, q: Array, v_c: Array, dq_hat_k: Array, applied: Array, k: int

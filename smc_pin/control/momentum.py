@@ -270,7 +270,15 @@ class MomentumResidual:
     sample (a :class:`~smc_pin.control.identifier.TorqueBalance`, ``after_identifier``: the
     residual of sample k is then stepped after the observer's and the identifier's steps, from
     the observer's x̂2[k + 1], and used at sample k + 1, as the momentum form would compute it
-    there)."""
+    there).
+
+    ``friction_velocity`` (:meth:`step`): the velocity the model's friction (viscous and dry)
+    is taken at instead of the regression's ``v``; the controller passes the observer's x̂1'
+    on eq. (32)'s regression. Under a torque the model misses (a contact, a lost actuator)
+    x̂2 lags q̇ by about Γ1/Γ2 times the acceleration it causes, and F̂ x̂2 then cancels part of
+    the residual, most on a light joint with friction (the Kinova's last joint: r's peak 0.15
+    of a contact's true torque, 0.85 with x̂1'), while x̂1 stays on q and its rate on q̇ (its
+    noise Γ1 times the encoder's)."""
 
     def __init__(
         self,
@@ -295,6 +303,10 @@ class MomentumResidual:
             )
         self.regression: MomentumRegression | TorqueBalance = regression
         self.r = np.zeros(model.nv)
+        friction = np.asarray(model.friction, dtype=np.float64)
+        self._viscous = friction if friction.any() else None
+        self._dry = dry_friction_of(model)
+        self._dry_vs = dry_friction_velocity_of(model)
 
     def reset(self) -> None:
         if self._own is not None:
@@ -307,8 +319,17 @@ class MomentumResidual:
         if self._own is not None:
             self._own.skip()
 
-    def step(self, q: Array, v: Array, u_prev: Array, p_hat: Array) -> Array:
-        """Advance one sample; ``p_hat`` is the estimate the controller compensates."""
+    def step(
+        self,
+        q: Array,
+        v: Array,
+        u_prev: Array,
+        p_hat: Array,
+        friction_velocity: Array | None = None,
+    ) -> Array:
+        """Advance one sample; ``p_hat`` is the estimate the controller compensates;
+        ``friction_velocity``: the velocity the model's friction is taken at, when not ``v``
+        (the regression's, at ``v``, is replaced: see the class)."""
         reg = self.regression
         if self._own is not None:
             self._own.step(q, v, u_prev)
@@ -316,6 +337,12 @@ class MomentumResidual:
             # r + β (e − r) in place on e (a new array: a returned r keeps its value), the same
             # operations in the same order
             e = reg.error(p_hat, self.disturbance_input)
+            if friction_velocity is not None:  # F̂ (v_f − v) + dry(v_f) − dry(v)
+                if self._viscous is not None:
+                    e += self._viscous * (friction_velocity - v)
+                if self._dry is not None:
+                    e += dry_friction_torque(self._dry, friction_velocity, self._dry_vs)
+                    e -= dry_friction_torque(self._dry, v, self._dry_vs)
             e -= self.r
             e *= self.beta
             e += self.r

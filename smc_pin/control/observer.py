@@ -79,6 +79,10 @@ class SlidingObserver:
         self._dry_vs = dry_friction_velocity_of(model)
         self.x_hat = np.zeros((2, n))
         self.theta = np.zeros((2, n))
+        #: the last step's rates [x̂1'; x̂2'] (2, n), at the state it started from: x̂1' =
+        #: x̂2 − Γ1 S_o + Θ1 tanh(k_o S_o) follows q̇ where x̂2 lags it (a torque the model
+        #: misses); the momentum residual takes the friction at it
+        self.rate = np.zeros((2, n))
 
     # the rows by name (views of the current state)
     @property
@@ -115,6 +119,7 @@ class SlidingObserver:
                                 diag_gain(theta2, self.n, "theta2_0")])  # fmt: skip
         if np.any(self.theta >= 0):
             raise ValueError("theta1_0 and theta2_0 must be negative (Remark 1 of the paper)")
+        self.rate = np.zeros((2, self.n))
 
     def _estimate_rate(self, q: Array, u: Array, m_p: float, d: Array) -> tuple[Array, Array]:
         """The right-hand side of eq. (11), (2, n), and |S_o|, which drives eqs. (3), (4)."""
@@ -138,6 +143,7 @@ class SlidingObserver:
         and the model's payload/disturbance estimates ``m_p``, ``d``."""
         d = np.zeros(self.disturbance_input.shape[1]) if d is None else d
         x_hat_dot, abs_s = self._estimate_rate(q, u, m_p, d)
+        self.rate = x_hat_dot
         x_hat = self.x_hat + dt * x_hat_dot
         if self.integrator == "semi_implicit" and self.model.friction.any():
             # (H + T F) x̂2⁺ = H (x̂2 + T (x̂2' + H⁻¹ F x̂2)): the friction term at the new velocity

@@ -76,7 +76,7 @@ class PayloadRules:
         above = np.flatnonzero(peak > self.threshold)
         j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-        d.magnitude = float(peak[j])
+        d.take_torque_peak(peak)
         self.reclassified.append(d)
 
     def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:

@@ -197,9 +197,10 @@ def fault_report(
 
     A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
     most distal joint it can load), its ``magnitude`` the peak of its true external torque
-    over the joints (N·m), to compare with the detection's (the residual's peak on the joint it
-    isolated), and its ``loaded_joint`` the most distal joint whose true external torque exceeds
-    that joint's detection threshold (10% of the peak without thresholds): what a residual can
+    over the joints (N·m), to compare with the detection's (the residual's peak over the
+    joints, through its lag), and its ``loaded_joint`` the most distal joint whose true
+    external torque exceeds that joint's detection threshold (10% of the peak without
+    thresholds): what a residual can
     isolate (a force along a joint's axis loads it with nothing); an actuator's magnitude is its
     gain; a sensor's the number of samples it spoils (``mode: nan``) or its offset (rad).
     ``schedule``: (from when, thresholds) pairs in time order, when the thresholds changed over
