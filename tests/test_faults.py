@@ -808,3 +808,34 @@ def test_the_residual_on_eq32_sees_a_contact_on_a_light_joint_with_friction():
     x_before = observer.x_hat.copy()
     observer.step(observer.q_hat + 1e-3, np.zeros(6), 1e-3)
     np.testing.assert_allclose(observer.rate[0], (observer.x_hat[0] - x_before[0]) / 1e-3)
+
+
+def test_a_push_along_the_payload_column_is_a_collision_when_the_mass_moved_less_than_it():
+    """A residual along the payload column is a payload change only if the identified mass
+    has moved the way, and by at least half, of what the residual's peak along the column
+    implied: a grasp's residual is the mass not yet identified; a push's is its force, which a
+    wobbling identified mass (the two-link's, ±0.5 kg) does not follow. A 2 kg push with m̂
+    moving 0.3 kg was a payload change of 0.3 kg."""
+    T, names = 1e-3, ["a", "b", "c"]
+    t = np.arange(0.0, 3.5, T)
+    phi = np.array([1.0, 0.7, 0.3])
+    u = np.ones(3)
+
+    def detect(along, m_hat):
+        d = FaultDetector(joint_names=names, period=T, threshold=0.1)
+        for k, tk in enumerate(t):
+            d.step(tk, along[k] * phi, u, phi, float(m_hat[k]))
+        return d.reclassified, [x for x in [d._last] if x is not None]
+
+    after = t >= 2.0
+    bump = np.where(after & (t < 2.1), np.sin(np.pi * (t - 2.0) / 0.1), 0.0)
+    # the identified mass moves after the opening, not by the push's 2 kg
+    wobble = np.clip((t - 2.05) / 0.25, 0.0, 1.0) * 0.3
+    found, last = detect(2.0 * bump, wobble)
+    assert [d.kind for d in last] == ["collision"] and found == last
+    assert last[0].details["residual_mass"] == pytest.approx(2.0, rel=0.01)
+    # a grasp of 0.8 kg: the residual is what the identifier has not taken yet
+    taken = np.where(after, 0.8 * (1.0 - np.exp(-(t - 2.0) / 0.1)), 0.0)
+    found, last = detect(np.where(after, 0.8, 0.0) - taken, taken)
+    assert found == [] and [d.kind for d in last] == ["payload"]
+    assert last[0].magnitude == pytest.approx(0.8, abs=0.01)

@@ -3,11 +3,13 @@
 joint as a mass at the payload frame does), a mixin of the detector over its state.
 
 A detection whose residual lies along φ_m is a payload change once the identified mass has
-moved (``PAYLOAD_MIN`` kg, ``PAYLOAD_CONFIRM`` s after its onset), else a push along the same
-pattern. A residual leaving the column while the detection lasts (``DEPART`` samples off it)
-is something else; while the detection is young, a step's shape along the column (``STEP_PEAK``,
-``STEP_DECAY``) says the payload change stands. A crossing just after a detection cleared
-re-opens it, unless after a payload change the identifier's columns do not explain it.
+moved (``PAYLOAD_MIN`` kg, ``PAYLOAD_CONFIRM`` s after its onset), the way and by at least
+``PAYLOAD_SHARE`` of the change the residual's peak along the column implied, else a push
+along the same pattern. A residual leaving the column while the detection lasts (``DEPART``
+samples off it) is something else; while the detection is young, a step's shape along the
+column (``STEP_PEAK``, ``STEP_DECAY``) says the payload change stands. A crossing just after a
+detection cleared re-opens it, unless after a payload change the identifier's columns do not
+explain it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,11 @@ from smc_pin.dynamics.interface import Array
 #: kg the identified mass must have moved for a residual along the payload column to be a payload,
 #: PAYLOAD_CONFIRM s after its onset (at least when it clears)
 PAYLOAD_MIN, PAYLOAD_CONFIRM = 0.1, 0.5
+#: share of the mass change the residual's peak along the payload column implies that the
+#: identified mass must have moved by, the same way, for a payload: a grasp's residual is the
+#: mass the identifier has not yet taken (at most the change it then takes), a push's is its
+#: force, which the identified mass gives back when it ends
+PAYLOAD_SHARE = 0.5
 #: samples off the payload column, above threshold, that end a payload detection for a new one
 DEPART = 3
 #: a young payload detection whose residual along the payload column peaked within this many of
@@ -66,10 +73,16 @@ class PayloadRules:
         return True
 
     def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
-        """A payload detection whose identified mass came back is a push along the payload's
-        pattern (a downward force near the tool): a collision, isolated from its peaks."""
+        """A payload detection whose identified mass came back, or moved less than
+        ``PAYLOAD_SHARE`` of what the residual's peak along the column implied (or the other
+        way), is a push along the payload's pattern (a downward force near the tool): a
+        collision, isolated from its peaks."""
         change = self._m_hat - m_before
-        if abs(change) >= PAYLOAD_MIN:
+        implied = d.details.get("residual_mass")  # kg, at r's peak along the column
+        followed = implied is None or (
+            change * implied > 0 and abs(change) >= PAYLOAD_SHARE * abs(implied)
+        )
+        if abs(change) >= PAYLOAD_MIN and followed:
             d.magnitude = float(change)
             return
         assert self.threshold is not None
@@ -86,6 +99,10 @@ class PayloadRules:
             along = _column_part(r, phi_m)
             if along > self._along_peak[0]:
                 self._along_peak = (along, self._now)
+                if self.active is not None:  # the mass change it implies, r·φ_m / |φ_m|² (kg)
+                    self.active.details["residual_mass"] = float(r.dot(phi_m)) / max(
+                        float(phi_m.dot(phi_m)), 1e-300
+                    )
         if ratio.max() > 1.0 and not self._along(r, phi_m):
             self._departing += 1
         else:

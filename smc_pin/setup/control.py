@@ -367,6 +367,11 @@ def build_observer_controller(
     source = cfg.velocity.source
     damping = _guard("detection", lambda: diag_gain(
         cfg.detection.compliant_damping, model.nv, "compliant_damping"))  # fmt: skip
+    # the detection's parts checked under their own section (the construction below is
+    # guarded under the velocity's, whose settings it checks)
+    detector = build_detector(cfg, model, parts.b_d)
+    check = _guard("detection", lambda: build_measurement_check(cfg, model.nv))
+    stiction = _guard("detection", lambda: build_stiction(cfg, model))
     controller_side = _guard(
         "velocity",
         lambda: ObserverController(
@@ -377,15 +382,15 @@ def build_observer_controller(
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
             observer_start=start, p0=parts.p0, residual=residual,
             compensate_residual=cfg.controller.residual_compensation,
-            detector=build_detector(cfg, model, parts.b_d),
+            detector=detector,
             reactions=cfg.detection.reaction.model_dump(),
             compliant_damping=damping,
             accommodate=cfg.detection.accommodate,
             hold_on_collision=cfg.detection.hold_on_collision,
             max_bad_samples=cfg.detection.max_bad_samples,
             max_missed_samples=cfg.detection.max_missed_samples,
-            measurement_check=build_measurement_check(cfg, model.nv),
-            max_blind=cfg.detection.max_blind, stiction=build_stiction(cfg, model),
+            measurement_check=check,
+            max_blind=cfg.detection.max_blind, stiction=stiction,
         ),
     )  # fmt: skip
     warnings = _feedback_warnings(cfg, observer, model.joint_names) + residual_warnings
