@@ -38,7 +38,7 @@ import numpy as np
 
 from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
-from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules
+from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
 from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
@@ -308,15 +308,17 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         kind = "payload" if self._along(r, phi_m) else "collision"
         if kind == "payload" and t < self._quiet_until:
             return None  # the identifier re-converging after a fault, not a new payload
-        self.active = Detection(
-            t=t, kind=kind, joint=None if kind == "payload" else joint,
-            joint_name=None if kind == "payload" else self.joint_names[joint],
-            magnitude=float(np.abs(r).max()),
-        )  # fmt: skip
+        self.active = Detection(t=t, kind=kind, joint=None if kind == "payload" else joint,
+                                joint_name=None if kind == "payload" else self.joint_names[joint],
+                                magnitude=0.0)  # fmt: skip
         self._last = self.active
         self._reopened = None
         self._m_before = self._m_hat
         self._peak = np.abs(r).copy()
+        if kind == "collision":
+            self.active.take_torque_peak(self._peak)
+        elif phi_m is not None:  # kg, until confirmed (then the identified change)
+            self.active.magnitude = self.active.details["residual_mass"] = implied_mass(r, phi_m)
         self._run = 1
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None

@@ -99,10 +99,10 @@ class PayloadRules:
             along = _column_part(r, phi_m)
             if along > self._along_peak[0]:
                 self._along_peak = (along, self._now)
-                if self.active is not None:  # the mass change it implies, r·φ_m / |φ_m|² (kg)
-                    self.active.details["residual_mass"] = float(r.dot(phi_m)) / max(
-                        float(phi_m.dot(phi_m)), 1e-300
-                    )
+                if self.active is not None and self._reopened is None:
+                    # the change the detection's own rise implies (a contact's tail that
+                    # re-opened it is no part of the grasp)
+                    self.active.details["residual_mass"] = implied_mass(r, phi_m)
         if ratio.max() > 1.0 and not self._along(r, phi_m):
             self._departing += 1
         else:
@@ -136,6 +136,12 @@ class PayloadRules:
             return False
         denom = math.sqrt(float(r.dot(r)) * float(phi_m.dot(phi_m)))
         return denom > 0 and abs(float(r.dot(phi_m))) / denom >= self.alignment
+
+
+def implied_mass(r: Array, phi_m: Array) -> float:
+    """r·φ_m / |φ_m|²: the payload mass change r's part along the payload column stands for
+    (kg; the identifier's columns have the residual's sign: a grasp's r is +Δm φ_m)."""
+    return float(r.dot(phi_m)) / max(float(phi_m.dot(phi_m)), 1e-300)
 
 
 def _column_part(r: Array, phi_m: Array) -> float:

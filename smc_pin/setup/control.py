@@ -364,12 +364,9 @@ def build_observer_controller(
         parts.p0, mode=fbo.mode if ic.enabled else "off", tau=fbo.tau
     )
     residual, residual_warnings = build_residual(parts, identifier, observer)
-    source = cfg.velocity.source
     damping = _guard("detection", lambda: diag_gain(
         cfg.detection.compliant_damping, model.nv, "compliant_damping"))  # fmt: skip
-    # the detection's parts checked under their own section (the construction below is
-    # guarded under the velocity's, whose settings it checks)
-    detector = build_detector(cfg, model, parts.b_d)
+    detector = build_detector(cfg, model, parts.b_d)  # (its parts' errors under `detection`)
     check = _guard("detection", lambda: build_measurement_check(cfg, model.nv))
     stiction = _guard("detection", lambda: build_stiction(cfg, model))
     controller_side = _guard(
@@ -378,7 +375,7 @@ def build_observer_controller(
             controller=controller, observer=observer, reference=reference,
             period=cfg.sim.control_dt, torque_limit=parts.plant_model.torque_limit.copy(),
             identifier=identifier, feedback=feedback, observer_feedback=observer_feedback,
-            velocity_source=source,
+            velocity_source=cfg.velocity.source,
             velocity_cutoff_hz=cfg.velocity.cutoff_hz, pairing=ic.pairing,
             observer_start=start, p0=parts.p0, residual=residual,
             compensate_residual=cfg.controller.residual_compensation,
