@@ -200,9 +200,9 @@ def fault_report(
     over the joints (N·m), to compare with the detection's (the residual's peak over the
     joints, through its lag), and its ``loaded_joint`` the most distal joint whose true
     external torque exceeds that joint's detection threshold (10% of the peak without
-    thresholds): what a residual can
-    isolate (a force along a joint's axis loads it with nothing); an actuator's magnitude is its
-    gain; a sensor's the number of samples it spoils (``mode: nan``) or its offset (rad).
+    thresholds): what a residual can isolate (a force along a joint's axis loads it with
+    nothing); an actuator's magnitude is its gain; a sensor's the number of samples it spoils
+    (``mode: nan``) or its offset (rad).
     ``schedule``: (from when, thresholds) pairs in time order, when the thresholds changed over
     the run (learnt again): a collision is judged against those in force at its onset (the
     first pair's before it), ``thresholds`` when there is none.
