@@ -321,6 +321,8 @@ def test_a_quiet_sample_is_one_step_would_pass_over():
     assert d.quiet(0.0, np.array([0.5, -0.9]))
     assert not d.quiet(0.0, np.array([0.5, -1.1]))
     assert not d.quiet(0.0, np.array([np.nan, 0.0]))
+    assert not d.quiet(0.0, np.array([0.0, np.nan]))  # wherever it is
+    assert not d.quiet(0.0, np.array([0.5, np.inf]))
     assert not d.quiet(0.0, np.array([0.5, 0.5, 0.5]))  # not the thresholds' length
 
 

@@ -31,6 +31,7 @@ actuator fault is tested :mod:`~smc_pin.control.actuator_fit`'s, how the thresho
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from typing import Any
 
@@ -143,8 +144,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._learning = self.warmup  # the window the floors are learnt over
         self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
         self._fallback: Array | None = None  # see threshold_in_force
-        #: (threshold, threshold_decoupled, both stacked), for :meth:`_over`
-        self._stacked: tuple[Array | None, Array | None, Array] = (None, None, np.empty(0))
+        #: (threshold, threshold_decoupled, both stacked, as a list), for :meth:`_over`, quiet
+        self._stacked: tuple[Array | None, Array | None, Array, list[float]] = (
+            None, None, np.empty(0), []
+        )  # fmt: skip
         self._floor = np.zeros(self.n)
         self._floor_w = np.zeros(self.n)
         self._isolated = True  # whether the active collision's joint crossed on r
@@ -224,18 +227,26 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         threshold, th_w = self.threshold, self.threshold_decoupled
         if self.active is not None or self._pending or threshold is None:
             return False
-        limits = threshold if th_w is None else self._limits(threshold, th_w)
-        return len(limits) == len(stacked) and _under(stacked, limits)
+        limits = self._stack(threshold, th_w)[3]
+        values = stacked.tolist()
+        # on Python floats, a C-level map (numpy's calls cost more on an arm's few joints); a
+        # NaN or an infinity, wherever it is, is not below its limit: not quiet
+        return len(values) == len(limits) and all(map(operator.le, map(abs, values), limits))
 
     def _limits(self, threshold: Array, th_w: Array | None) -> Array:
-        """The thresholds of r, and of w when set, stacked (once for each pair set: learnt or
-        given, a user may replace them)."""
-        if th_w is None:
-            return threshold
-        stacked = self._stacked
-        if stacked[0] is not threshold or stacked[1] is not th_w:
-            self._stacked = stacked = (threshold, th_w, np.concatenate((threshold, th_w)))
-        return stacked[2]
+        """The thresholds of r, and of w when set, stacked."""
+        return threshold if th_w is None else self._stack(threshold, th_w)[2]
+
+    def _stack(
+        self, threshold: Array, th_w: Array | None
+    ) -> tuple[Array | None, Array | None, Array, list[float]]:
+        """The thresholds of r and w (when set) stacked, as an array and a list: kept, and
+        made again only when either is another array (learnt again or given by a user)."""
+        kept = self._stacked
+        if kept[0] is not threshold or kept[1] is not th_w:
+            both = threshold if th_w is None else np.concatenate((threshold, th_w))
+            self._stacked = kept = (threshold, th_w, both, both.tolist())
+        return kept
 
     def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
         """Whether r, or w, may exceed its threshold on some joint (True on a NaN: the caller

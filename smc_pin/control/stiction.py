@@ -56,7 +56,7 @@ class StictionAllowance:
         loop costs less than the dozen numpy calls of the same arithmetic.)"""
         band = self.band
         speeds = v.tolist()
-        if not self._any and all(not -band < x < band for x in speeds):
+        if not self._any and min(map(abs, speeds)) >= band:  # (a C-level map: no generator)
             return r
         keep, allowance, out = self.keep, self._allowance, r.tolist()
         left = False
