@@ -144,10 +144,8 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._learning = self.warmup  # the window the floors are learnt over
         self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
         self._fallback: Array | None = None  # see threshold_in_force
-        #: (threshold, threshold_decoupled, both stacked, as a list), for :meth:`_over`, quiet
-        self._stacked: tuple[Array | None, Array | None, Array, list[float]] = (
-            None, None, np.empty(0), []
-        )  # fmt: skip
+        #: (threshold, threshold_decoupled, both stacked in a list), for :meth:`_limits`
+        self._stacked: tuple[Array | None, Array | None, list[float]] = (None, None, [])
         self._floor = np.zeros(self.n)
         self._floor_w = np.zeros(self.n)
         self._isolated = True  # whether the active collision's joint crossed on r
@@ -227,33 +225,24 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         threshold, th_w = self.threshold, self.threshold_decoupled
         if self.active is not None or self._pending or threshold is None:
             return False
-        limits = self._stack(threshold, th_w)[3]
-        values = stacked.tolist()
-        # on Python floats, a C-level map (numpy's calls cost more on an arm's few joints); a
-        # NaN or an infinity, wherever it is, is not below its limit: not quiet
-        return len(values) == len(limits) and all(map(operator.le, map(abs, values), limits))
+        values, limits = stacked.tolist(), self._limits(threshold, th_w)
+        return len(values) == len(limits) and _under(values, limits)
 
-    def _limits(self, threshold: Array, th_w: Array | None) -> Array:
-        """The thresholds of r, and of w when set, stacked."""
-        return threshold if th_w is None else self._stack(threshold, th_w)[2]
-
-    def _stack(
-        self, threshold: Array, th_w: Array | None
-    ) -> tuple[Array | None, Array | None, Array, list[float]]:
-        """The thresholds of r and w (when set) stacked, as an array and a list: kept, and
-        made again only when either is another array (learnt again or given by a user)."""
+    def _limits(self, threshold: Array, th_w: Array | None) -> list[float]:
+        """The thresholds of r, and of w when set, stacked in a list: kept, and made again
+        only when either is another array (learnt again, or given by a user)."""
         kept = self._stacked
         if kept[0] is not threshold or kept[1] is not th_w:
             both = threshold if th_w is None else np.concatenate((threshold, th_w))
-            self._stacked = kept = (threshold, th_w, both, both.tolist())
-        return kept
+            self._stacked = kept = (threshold, th_w, both.tolist())
+        return kept[2]
 
     def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
         """Whether r, or w, may exceed its threshold on some joint (True on a NaN: the caller
         tests each joint)."""
         if th_w is None or w is None:
-            return not _under(r, threshold)
-        return not _under(np.concatenate((r, w)), self._limits(threshold, th_w))
+            return not _under(r.tolist(), threshold.tolist())
+        return not _under([*r.tolist(), *w.tolist()], self._limits(threshold, th_w))
 
     def _departed(
         self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
@@ -402,9 +391,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
                                   self._peak.copy()))  # fmt: skip
 
 
-def _under(x: Array, limits: Array) -> bool:
-    """Whether |x| ≤ ``limits`` on every element, as a Python max over the list (numpy's
-    reductions cost several elementwise operations on an arm's few joints). A NaN is not above
-    its limit, as in ``np.abs(x) > limits``; first in x, it makes the answer False (a caller
-    then tests each element)."""
-    return max((np.abs(x) - limits).tolist()) <= 0.0
+def _under(values: list[float], limits: list[float]) -> bool:
+    """Whether |x| ≤ its limit for every x of ``values``, a C-level map on Python floats
+    (numpy's calls cost more on an arm's few joints); a NaN or an infinity is not."""
+    return all(map(operator.le, map(abs, values), limits))
