@@ -16,10 +16,12 @@ detector over its state, decides when to test, classifies and refines.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
 from smc_pin.control.events import Detection
+from smc_pin.control.residual_response import ResidualResponse
 from smc_pin.dynamics.interface import Array
 
 #: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
@@ -36,6 +38,10 @@ HALVES_AGREE = 0.6
 EVIDENCE = 3.0
 #: the largest correction of an accommodated gain at one refinement
 REFIT_STEP = 1.6
+#: s before a detection's opening the fault's onset is sought (the detection's delay, at most)
+ONSET_BACK = 0.04
+#: s of residual before the earliest onset sought that the fits are compared over (its floor)
+ONSET_MARGIN = 0.02
 #: a refinement this close to 1 (a correction of 2% or less) settles the gain
 SETTLED = 0.02
 #: s from its classification an accommodated gain is refined at most with its detection held
@@ -211,6 +217,10 @@ class ActuatorRules:
     _last: Detection | None
     _actuator: Detection | None
     _fit: ActuatorFit
+    period: float
+    #: (r, u) of the last samples, newest last (None: not kept), and the residual's loop
+    torques: deque[tuple[Array, Array, Array | None]] | None
+    residual_response: ResidualResponse | None
     _run: int
     _first: int | None
     _peak: Array
@@ -286,6 +296,9 @@ class ActuatorRules:
             return None
         d.details["rms_last"] = rms
         self._restart_fit()  # the accommodation changed the gain: a new step
+        loop = self._loop_refit(d, j)
+        if loop is not None:  # on the residual's own loop, over the steps of the gain
+            c, explained = loop
         if c is None or explained < ACTUATOR_FIT:
             assert self.threshold is not None
             if rms <= self.hysteresis * self.threshold[j]:
@@ -294,6 +307,23 @@ class ActuatorRules:
         if abs(c) <= SETTLED:
             d.details["settled"] = True
         return float(min(max(1.0 + c, 1.0 / REFIT_STEP), REFIT_STEP))
+
+    def _loop_refit(self, d: Detection, j: int) -> tuple[float, float] | None:
+        """(the correction's c = g / ĝ − 1, R²) of the accommodated gain ĝ fitted on the
+        residual's loop (:meth:`~smc_pin.control.residual_response.ResidualResponse.gain_fit`)
+        over the last ``REFIT`` s, from the onset the first gain found; None without the loop,
+        that onset, or the samples."""
+        kept, response, onset = self.torques, self.residual_response, d.details.get("onset")
+        if kept is None or response is None or onset is None:
+            return None
+        start = max(0, len(kept) - 1 - round((self._now - onset) / self.period))
+        r = np.array([sample[0][j] for sample in kept])
+        u = np.array([sample[1][j] for sample in kept])
+        gains = np.array([1.0 if sample[2] is None else sample[2][j] for sample in kept])
+        fit = response.gain_fit(j, r, u, u / gains, min(self.refit_samples, len(kept)), start)
+        if fit is None:
+            return None
+        return fit[0] / float(gains[-1]) - 1.0, fit[1]
 
     def refining(self, t: float) -> bool:
         """Whether the active detection is an accommodated actuator fault whose gain is still
@@ -307,6 +337,29 @@ class ActuatorRules:
             and t - d.details.get("classified", d.t) < REFINE_MAX
         )  # fmt: skip
 
+    def _gain_from_onset(self, d: Detection, j: int, g: float) -> float:
+        """The gain fitted on the residual's own loop from the fault's onset
+        (:meth:`~smc_pin.control.residual_response.ResidualResponse.onset_fit`, onsets up to
+        ``ONSET_BACK`` s before the detection opened, over the torques and residuals kept in
+        ``torques``), when the detector has that loop and has kept the samples; ``g`` (the
+        first-order fit from the opening) otherwise, or when the fit gives no plausible gain.
+        ``details``: ``g_lag`` (``g``) and ``onset`` (s) when it is used."""
+        kept, response = self.torques, self.residual_response
+        if kept is None or response is None:
+            return g
+        back, margin = round(ONSET_BACK / self.period), round(ONSET_MARGIN / self.period)
+        opened = len(kept) - 1 - round((self._now - d.t) / self.period)  # d.t's index
+        if opened - back - margin < 0:
+            return g  # classified long after its opening: no sample from before its onset
+        r = np.array([sample[0][j] for sample in kept])
+        u = np.array([sample[1][j] for sample in kept])
+        fit = response.onset_fit(j, r, u, range(opened - back, opened + 1))
+        if fit is None or not ACTUATOR_GAINS[0] <= 1.0 + fit[1] <= ACTUATOR_GAINS[1]:
+            return g
+        d.details["g_lag"] = g
+        d.details["onset"] = self._now - (len(kept) - 1 - fit[0]) * self.period
+        return 1.0 + fit[1]
+
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
         window's peak): an actuator fault of joint j delivering g times its command, the
@@ -318,6 +371,7 @@ class ActuatorRules:
         j, g = found
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
         self._actuator = d
+        g = self._gain_from_onset(d, j, g)
         d.magnitude = g
         d.details["peak"] = float(self._peak.max())  # the collision's size, if refuted
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation

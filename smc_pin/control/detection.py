@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -40,6 +41,7 @@ import numpy as np
 from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
+from smc_pin.control.residual_response import ResidualResponse
 from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
@@ -73,6 +75,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         persist: s a residual must last, dominated by one joint and proportional to its torque,
             to be an actuator fault (a collision is over sooner).
         alignment: |cos| between r and the payload column above which a detection is a payload.
+        residual_response: the residual's loop (an observer told r): an actuator's first gain
+            is then fitted on it from the fault's onset, and refined on it, over the (r, u, the
+            gains in force) the caller appends to :attr:`torques` each sample; None: the
+            first-order fits from the opening and from each step of the gain.
         relearn_after: s a collision detection may stay open with learnt thresholds: then it is
             no transient but the floor of a motion the warm-up did not see (a model error): it
             closes, ``details["persistent"]`` set, and the thresholds are learnt again over a
@@ -97,6 +103,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         persist: float = 0.03, alignment: float = 0.9, residual_lag: float = 1.0,
         decoupled: bool = True, disturbance_input: Array | None = None,
         relearn_after: float | None = RELEARN_AFTER,
+        residual_response: ResidualResponse | None = None,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -123,6 +130,11 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
             raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
         self.relearn_after = None if relearn_after is None else float(relearn_after)
         self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
+        self.residual_response = residual_response
+        if residual_response is not None and residual_response.impulse.shape[0] != n:
+            raise ValueError(
+                f"residual_response: {residual_response.impulse.shape[0]} joints, {n} expected"
+            )
         self.decoupled = bool(decoupled) and self.given is None
         self._b_d = (
             np.zeros((n, 0)) if disturbance_input is None
@@ -163,6 +175,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
         self._fit.reset()  # the actuator test's sums over its window
+        response = self.residual_response
+        self.torques: deque[tuple[Array, Array, Array | None]] | None = (
+            None if response is None else deque(maxlen=response.impulse.shape[1])
+        )  # the caller appends each sample's (r, u): see :meth:`_gain_from_onset`
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
         #: detections opened as a payload change and found a collision since the caller last
@@ -243,34 +259,6 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         if th_w is None or w is None:
             return not _under(r.tolist(), threshold.tolist())
         return not _under([*r.tolist(), *w.tolist()], self._limits(threshold, th_w))
-
-    def _departed(
-        self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
-        d: Detection,
-    ) -> Detection | None:  # fmt: skip
-        """The residual left the payload column while a payload detection lasts: a new
-        detection (returned) on a settled payload change, or after one that re-opened (the
-        collision dates from the re-opening); else the same event, a collision. ``shares``:
-        |r| and the larger of |r| and |w| over their thresholds."""
-        ratio, crossed = shares
-        if t - d.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
-            self._close(t, d)
-            return self._open(t, r, u, ratio, phi_m)
-        if self._reopened is not None:
-            # re-opened along the payload column after it had cleared, and off it now: the
-            # payload change had ended, a collision started at the re-opening
-            t_re, d.end_t = self._reopened
-            self.active = None
-            return self._open(t_re, r, u, ratio, phi_m)
-        if self._stepped(d, r, phi_m):  # young, but a step's: a payload change, then a new fault
-            self._close(t, d)
-            return self._open(t, r, u, ratio, phi_m)
-        over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
-        j = int(over[-1]) if over.size else int(np.argmax(ratio))
-        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-        self.reclassified.append(d)
-        self._continue(t, r, u, ratio, crossed, d)
-        return None
 
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault

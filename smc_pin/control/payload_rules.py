@@ -15,6 +15,7 @@ explain it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -57,6 +58,10 @@ class PayloadRules:
     _departing: int
     _along_peak: tuple[float, float]
     _b_d: Array
+    # the detector's own steps (see FaultDetector)
+    _open: Callable[[float, Array, Array, Array, Array | None], Detection | None]
+    _close: Callable[[float, Detection], None]
+    _continue: Callable[[float, Array, Array, Array, Array, Detection], None]
 
     def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
         """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
@@ -91,6 +96,34 @@ class PayloadRules:
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
         d.take_torque_peak(peak)
         self.reclassified.append(d)
+
+    def _departed(
+        self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
+        d: Detection,
+    ) -> Detection | None:  # fmt: skip
+        """The residual left the payload column while a payload detection lasts: a new
+        detection (returned) on a settled payload change, or after one that re-opened (the
+        collision dates from the re-opening); else the same event, a collision. ``shares``:
+        |r| and the larger of |r| and |w| over their thresholds."""
+        ratio, crossed = shares
+        if t - d.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
+            self._close(t, d)
+            return self._open(t, r, u, ratio, phi_m)
+        if self._reopened is not None:
+            # re-opened along the payload column after it had cleared, and off it now: the
+            # payload change had ended, a collision started at the re-opening
+            t_re, d.end_t = self._reopened
+            self.active = None
+            return self._open(t_re, r, u, ratio, phi_m)
+        if self._stepped(d, r, phi_m):  # young, but a step's: a payload change, then a new fault
+            self._close(t, d)
+            return self._open(t, r, u, ratio, phi_m)
+        over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
+        j = int(over[-1]) if over.size else int(np.argmax(ratio))
+        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        self.reclassified.append(d)
+        self._continue(t, r, u, ratio, crossed, d)
+        return None
 
     def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:
         """While a payload detection lasts: the residual above threshold and off the payload

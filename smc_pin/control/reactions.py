@@ -197,7 +197,8 @@ class Reactions(LoopState):
             g = refit
         if self.accommodate:
             self._distrust(active, t)
-            gain = self._gain if self._gain is not None else np.ones(self.n)
+            # a new array (the detector keeps the gains in force with the torques)
+            gain = self._gain.copy() if self._gain is not None else np.ones(self.n)
             before = gain[active.joint]
             gain[active.joint] = min(max(before * g, 0.1), 1.0)
             self._gain, self._special = gain, True
@@ -264,6 +265,7 @@ class Reactions(LoopState):
         assert active.joint is not None
         self._trust_again()
         if self._gain is not None:
+            self._gain = self._gain.copy()  # (not in place: see _accommodation)
             self._gain[active.joint] /= active.details.get("applied", 1.0)
         for key in ("refuted", "accommodated", "applied"):
             active.details.pop(key, None)

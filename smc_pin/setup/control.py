@@ -25,11 +25,9 @@ from smc_pin.control import (
     TanhSMC,
 )
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
-from smc_pin.control.detection import FaultDetector
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identifier import TorqueBalance
-from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import (
     MomentumIdentifier,
     MomentumRegression,
@@ -38,10 +36,10 @@ from smc_pin.control.momentum import (
     residual_loop_damping,
 )
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
-from smc_pin.control.stiction import StictionAllowance
-from smc_pin.dynamics.interface import Array, DynamicsModel, dry_friction_of
+from smc_pin.dynamics.interface import Array, DynamicsModel
 from smc_pin.errors import ConfigError
 from smc_pin.setup.common import Parts, _guard, _vector
+from smc_pin.setup.detection import build_detector, build_measurement_check, build_stiction
 from smc_pin.setup.schema import Config
 
 
@@ -269,60 +267,6 @@ def _feedback_warnings(cfg: Config, observer: SlidingObserver, names: list[str])
         f"on joint {names[j]!r}; the observer fed with its own estimate is a "
         "third-order loop that is stable only for tau > 1/gamma1 (expect chattering)"
     ]
-
-
-def _residual_lag(cfg: Config) -> float:
-    """The momentum residual's first-order factor per sample, 1 − e^{−K_O T}: what the detector
-    and the stiction allowance follow r's lag with."""
-    return 1.0 - math.exp(-cfg.identifier.residual_gain * cfg.sim.control_dt)
-
-
-def build_detector(
-    cfg: Config, model: DynamicsModel, b_d: Array | None = None
-) -> FaultDetector | None:
-    """The fault detector on the momentum residual (``detection``), None when off."""
-    dc = cfg.detection
-    if not dc.enabled:
-        return None
-    return _guard(
-        "detection",
-        lambda: FaultDetector(
-            joint_names=model.joint_names, period=cfg.sim.control_dt,
-            threshold=dc.threshold, warmup=(dc.warmup[0], dc.warmup[1]), factor=dc.factor,
-            min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
-            alignment=dc.alignment, decoupled=dc.decoupled, disturbance_input=b_d,
-            residual_lag=_residual_lag(cfg), relearn_after=dc.relearn_after,
-        ),
-    )  # fmt: skip
-
-
-def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | None:
-    """The dry friction a reversal may leave in the residual (``detection.stiction_band``),
-    None when detection is off, the band null or the model has no dry friction."""
-    dc = cfg.detection
-    dry = dry_friction_of(model)
-    if not dc.enabled or dc.stiction_band is None or dry is None:
-        return None
-    return StictionAllowance(
-        dry, band=dc.stiction_band,
-        residual_lag=_residual_lag(cfg),
-    )  # fmt: skip
-
-
-def build_measurement_check(cfg: Config, n: int) -> MeasurementCheck | None:
-    """Frozen and jumping measurements and locked joints (``detection.freeze_distance``,
-    ``detection.jump``, ``detection.lock_distance``), armed after the warm-up; None when
-    detection is off or all are null."""
-    dc = cfg.detection
-    if not dc.enabled or (
-        dc.freeze_distance is None and dc.jump is None and dc.lock_distance is None
-    ):
-        return None
-    return MeasurementCheck(
-        n, freeze_distance=dc.freeze_distance, jump=dc.jump,
-        max_jump_samples=dc.max_bad_samples, start=dc.warmup[1],
-        lock_distance=dc.lock_distance,
-    )  # fmt: skip
 
 
 def build_events(parts: Parts) -> PayloadChangeDetector | None:
