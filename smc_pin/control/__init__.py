@@ -21,6 +21,7 @@ from smc_pin.control.identifier import EstimateFilter, ProjectedIdentifier, Torq
 from smc_pin.control.momentum import MomentumIdentifier, MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.observer_controller import ObserverController, ObserverStart
+from smc_pin.control.residual_response import ResidualResponse
 from smc_pin.control.slotine_li import SlotineLi
 from smc_pin.control.stiction import StictionAllowance
 from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference, VelocitySource
@@ -47,6 +48,7 @@ __all__ = [
     "ObserverStart",
     "ProjectedIdentifier",
     "Reference",
+    "ResidualResponse",
     "SignSMC",
     "SlidingModeController",
     "SlidingObserver",
