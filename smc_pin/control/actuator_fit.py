@@ -316,10 +316,8 @@ class ActuatorRules:
         kept, response, onset = self.torques, self.residual_response, d.details.get("onset")
         if kept is None or response is None or onset is None:
             return None
-        start = max(0, len(kept) - 1 - round((self._now - onset) / self.period))
-        r = np.array([sample[0][j] for sample in kept])
-        u = np.array([sample[1][j] for sample in kept])
-        gains = np.array([1.0 if sample[2] is None else sample[2][j] for sample in kept])
+        start = max(0, self._kept_index(onset))
+        r, u, gains = self._kept_samples(j)
         fit = response.gain_fit(j, r, u, u / gains, min(self.refit_samples, len(kept)), start)
         if fit is None:
             return None
@@ -347,18 +345,32 @@ class ActuatorRules:
         kept, response = self.torques, self.residual_response
         if kept is None or response is None:
             return g
-        back, margin = round(ONSET_BACK / self.period), round(ONSET_MARGIN / self.period)
-        opened = len(kept) - 1 - round((self._now - d.t) / self.period)  # d.t's index
-        if opened - back - margin < 0:
+        opened, back = self._kept_index(d.t), round(ONSET_BACK / self.period)
+        first = opened - back - round(ONSET_MARGIN / self.period)  # the span compared over
+        if first < 0:
             return g  # classified long after its opening: no sample from before its onset
-        r = np.array([sample[0][j] for sample in kept])
-        u = np.array([sample[1][j] for sample in kept])
-        fit = response.onset_fit(j, r, u, range(opened - back, opened + 1))
+        r, u, _ = self._kept_samples(j)
+        candidates = range(opened - back - first, opened - first + 1)
+        fit = response.onset_fit(j, r[first:], u[first:], candidates)
         if fit is None or not ACTUATOR_GAINS[0] <= 1.0 + fit[1] <= ACTUATOR_GAINS[1]:
             return g
         d.details["g_lag"] = g
-        d.details["onset"] = self._now - (len(kept) - 1 - fit[0]) * self.period
+        d.details["onset"] = self._now - (len(kept) - 1 - first - fit[0]) * self.period
         return 1.0 + fit[1]
+
+    def _kept_index(self, t: float) -> int:
+        """The index in ``torques`` of the sample at ``t`` (negative: before the first kept)."""
+        assert self.torques is not None
+        return len(self.torques) - 1 - round((self._now - t) / self.period)
+
+    def _kept_samples(self, j: int) -> tuple[Array, Array, Array]:
+        """Joint ``j``'s residual, torque and gain in force over the kept samples."""
+        assert self.torques is not None
+        kept = self.torques
+        r = np.array([sample[0][j] for sample in kept])
+        u = np.array([sample[1][j] for sample in kept])
+        gains = np.array([1.0 if sample[2] is None else sample[2][j] for sample in kept])
+        return r, u, gains
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the
