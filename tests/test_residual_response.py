@@ -80,3 +80,19 @@ def test_a_lost_actuator_on_a_light_wrist_joint_is_identified_from_its_onset():
     d = next(d for d in setup.controller.detections if d.kind == "actuator")
     assert abs(d.details["onset"] - 5.0) <= 2e-3
     assert abs(d.details["g_lag"] - 0.5) > abs(event["magnitude_estimate"] - 0.5)
+
+
+def test_the_fits_read_only_the_samples_since_the_last_gap():
+    """A sample ridden through is not kept: the samples before it, a period apart from none of
+    the later ones, are left out (the fits take one sample a period)."""
+    from smc_pin.control.detection import FaultDetector
+
+    detector = FaultDetector(joint_names=["a", "b"], period=T, residual_response=_ur5_loop(200))
+    assert detector.torques is not None
+    steps = [k for k in range(100) if not 40 <= k < 45]  # five samples ridden through
+    for k in steps:
+        detector.torques.append((k * T, np.array([k, 0.0]), np.array([1.0, 2.0]), None))
+    r, u, gains, t_last = detector._kept_samples(0)
+    assert list(r) == list(range(45, 100)) and np.all(u == 1.0) and np.all(gains == 1.0)
+    assert t_last == pytest.approx(99 * T)
+    assert detector._kept_index(60 * T, len(r), t_last) == 15

@@ -42,6 +42,8 @@ REFIT_STEP = 1.6
 ONSET_BACK = 0.04
 #: s of residual before the earliest onset sought that the fits are compared over (its floor)
 ONSET_MARGIN = 0.02
+#: s after which the residual's loop has forgotten a torque (its slowest pole: 33 /s on the UR5)
+LOOP_MEMORY = 0.1
 #: a refinement this close to 1 (a correction of 2% or less) settles the gain
 SETTLED = 0.02
 #: s from its classification an accommodated gain is refined at most with its detection held
@@ -218,8 +220,9 @@ class ActuatorRules:
     _actuator: Detection | None
     _fit: ActuatorFit
     period: float
-    #: (r, u) of the last samples, newest last (None: not kept), and the residual's loop
-    torques: deque[tuple[Array, Array, Array | None]] | None
+    #: (t, r, u, the gains in force) of the last samples, newest last (None: not kept), and the
+    #: residual's loop
+    torques: deque[tuple[float, Array, Array, Array | None]] | None
     residual_response: ResidualResponse | None
     _run: int
     _first: int | None
@@ -316,9 +319,13 @@ class ActuatorRules:
         kept, response, onset = self.torques, self.residual_response, d.details.get("onset")
         if kept is None or response is None or onset is None:
             return None
-        start = max(0, self._kept_index(onset))
-        r, u, gains = self._kept_samples(j)
-        fit = response.gain_fit(j, r, u, u / gains, min(self.refit_samples, len(kept)), start)
+        r, u, gains, t_last = self._kept_samples(j)
+        start, rows = self._kept_index(onset, len(r), t_last), self.refit_samples
+        if start < 0:  # the onset before the samples kept: they must outlast the loop's memory
+            if len(r) < rows + round(LOOP_MEMORY / self.period):
+                return None
+            start = 0
+        fit = response.gain_fit(j, r, u, u / gains, min(rows, len(r)), start)
         if fit is None:
             return None
         return fit[0] / float(gains[-1]) - 1.0, fit[1]
@@ -345,32 +352,38 @@ class ActuatorRules:
         kept, response = self.torques, self.residual_response
         if kept is None or response is None:
             return g
-        opened, back = self._kept_index(d.t), round(ONSET_BACK / self.period)
+        r, u, _, t_last = self._kept_samples(j)
+        opened, back = self._kept_index(d.t, len(r), t_last), round(ONSET_BACK / self.period)
         first = opened - back - round(ONSET_MARGIN / self.period)  # the span compared over
         if first < 0:
-            return g  # classified long after its opening: no sample from before its onset
-        r, u, _ = self._kept_samples(j)
+            return g  # classified long after its opening, or a gap since: no sample before
         candidates = range(opened - back - first, opened - first + 1)
         fit = response.onset_fit(j, r[first:], u[first:], candidates)
         if fit is None or not ACTUATOR_GAINS[0] <= 1.0 + fit[1] <= ACTUATOR_GAINS[1]:
             return g
         d.details["g_lag"] = g
-        d.details["onset"] = self._now - (len(kept) - 1 - first - fit[0]) * self.period
+        d.details["onset"] = t_last - (len(r) - 1 - first - fit[0]) * self.period
         return 1.0 + fit[1]
 
-    def _kept_index(self, t: float) -> int:
-        """The index in ``torques`` of the sample at ``t`` (negative: before the first kept)."""
-        assert self.torques is not None
-        return len(self.torques) - 1 - round((self._now - t) / self.period)
+    def _kept_index(self, t: float, m: int, t_last: float) -> int:
+        """The index of the sample at ``t`` among ``m`` kept ones, the last at ``t_last``
+        (negative: before the first)."""
+        return m - 1 - round((t_last - t) / self.period)
 
-    def _kept_samples(self, j: int) -> tuple[Array, Array, Array]:
-        """Joint ``j``'s residual, torque and gain in force over the kept samples."""
+    def _kept_samples(self, j: int) -> tuple[Array, Array, Array, float]:
+        """Joint ``j``'s residual, torque and gain in force over the samples kept since the
+        last gap (a sample ridden through or skipped is not kept, and the fits take one sample
+        a period), and the last one's time."""
         assert self.torques is not None
-        kept = self.torques
-        r = np.array([sample[0][j] for sample in kept])
-        u = np.array([sample[1][j] for sample in kept])
-        gains = np.array([1.0 if sample[2] is None else sample[2][j] for sample in kept])
-        return r, u, gains
+        kept = list(self.torques)
+        times = np.array([sample[0] for sample in kept])
+        gaps = np.flatnonzero(np.diff(times) > 1.5 * self.period)
+        if gaps.size:
+            kept = kept[int(gaps[-1]) + 1 :]
+        r = np.array([sample[1][j] for sample in kept])
+        u = np.array([sample[2][j] for sample in kept])
+        gains = np.array([1.0 if sample[3] is None else sample[3][j] for sample in kept])
+        return r, u, gains, float(times[-1])
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the

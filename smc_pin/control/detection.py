@@ -76,8 +76,8 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
             to be an actuator fault (a collision is over sooner).
         alignment: |cos| between r and the payload column above which a detection is a payload.
         residual_response: the residual's loop (an observer told r): an actuator's first gain
-            is then fitted on it from the fault's onset, and refined on it, over the (r, u, the
-            gains in force) the caller appends to :attr:`torques` each sample; None: the
+            is then fitted on it from the fault's onset, and refined on it, over the (t, r, u,
+            the gains in force) the caller appends to :attr:`torques` each sample; None: the
             first-order fits from the opening and from each step of the gain.
         relearn_after: s a collision detection may stay open with learnt thresholds: then it is
             no transient but the floor of a motion the warm-up did not see (a model error): it
@@ -176,7 +176,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._run = 0  # samples of the active detection
         self._fit.reset()  # the actuator test's sums over its window
         response = self.residual_response
-        self.torques: deque[tuple[Array, Array, Array | None]] | None = (
+        self.torques: deque[tuple[float, Array, Array, Array | None]] | None = (
             None if response is None else deque(maxlen=response.impulse.shape[1])
         )  # the caller appends each sample's (r, u): see :meth:`_gain_from_onset`
         self._hold_until = -math.inf

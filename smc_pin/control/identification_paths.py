@@ -85,8 +85,9 @@ class IdentificationPaths(Reactions):
         self.residual_torque = r = self.residual.step(q, v, u, p_res, friction_velocity)
         if self.detector is not None:
             kept = self.detector.torques
-            if kept is not None:  # what an actuator's gain is fitted on from its onset
-                kept.append((r, u, self._gain))  # (the gains in force: never changed in place)
+            if kept is not None:  # what an actuator's gain is fitted on from its onset, at the
+                # sample's time on the schedule (the gains in force: never changed in place)
+                kept.append((self.t0 + self.k * self.period, r, u, self._gain))
             seen = r
             if self._stiction is not None:
                 # what a reversal's dry friction may leave is no fault, once the thresholds are
