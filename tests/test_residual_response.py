@@ -92,7 +92,7 @@ def test_the_fits_read_only_the_samples_since_the_last_gap():
     steps = [k for k in range(100) if not 40 <= k < 45]  # five samples ridden through
     for k in steps:
         detector.torques.append((k * T, np.array([k, 0.0]), np.array([1.0, 2.0]), None))
-    r, u, gains, t_last = detector._kept_samples(0)
+    r, u, gains, t_last = detector.torques.tail(0)
     assert list(r) == list(range(45, 100)) and np.all(u == 1.0) and np.all(gains == 1.0)
     assert t_last == pytest.approx(99 * T)
-    assert detector._kept_index(60 * T, len(r), t_last) == 15
+    assert detector.torques.index(60 * T, len(r), t_last) == 15

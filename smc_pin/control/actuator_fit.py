@@ -16,12 +16,11 @@ detector over its state, decides when to test, classifies and refines.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from smc_pin.control.events import Detection
-from smc_pin.control.residual_response import ResidualResponse
+from smc_pin.control.residual_response import KeptSamples, ResidualResponse
 from smc_pin.dynamics.interface import Array
 
 #: the share of a joint's residual energy that (g − 1) u_j must explain for an actuator fault
@@ -220,9 +219,9 @@ class ActuatorRules:
     _actuator: Detection | None
     _fit: ActuatorFit
     period: float
-    #: (t, r, u, the gains in force) of the last samples, newest last (None: not kept), and the
-    #: residual's loop
-    torques: deque[tuple[float, Array, Array, Array | None]] | None
+    #: the last samples an actuator's gain is fitted over (None: not kept), and the residual's
+    #: loop
+    torques: KeptSamples | None
     residual_response: ResidualResponse | None
     _run: int
     _first: int | None
@@ -317,10 +316,10 @@ class ActuatorRules:
         over the last ``REFIT`` s, from the onset the first gain found; None without the loop,
         that onset, or the samples."""
         kept, response, onset = self.torques, self.residual_response, d.details.get("onset")
-        if kept is None or response is None or onset is None:
+        if not kept or response is None or onset is None:
             return None
-        r, u, gains, t_last = self._kept_samples(j)
-        start, rows = self._kept_index(onset, len(r), t_last), self.refit_samples
+        r, u, gains, t_last = kept.tail(j)
+        start, rows = kept.index(onset, len(r), t_last), self.refit_samples
         if start < 0:  # the onset before the samples kept: they must outlast the loop's memory
             if len(r) < rows + round(LOOP_MEMORY / self.period):
                 return None
@@ -350,10 +349,10 @@ class ActuatorRules:
         first-order fit from the opening) otherwise, or when the fit gives no plausible gain.
         ``details``: ``g_lag`` (``g``) and ``onset`` (s) when it is used."""
         kept, response = self.torques, self.residual_response
-        if kept is None or response is None:
+        if not kept or response is None:  # (None, or nothing kept: a caller's own loop)
             return g
-        r, u, _, t_last = self._kept_samples(j)
-        opened, back = self._kept_index(d.t, len(r), t_last), round(ONSET_BACK / self.period)
+        r, u, _, t_last = kept.tail(j)
+        opened, back = kept.index(d.t, len(r), t_last), round(ONSET_BACK / self.period)
         first = opened - back - round(ONSET_MARGIN / self.period)  # the span compared over
         if first < 0:
             return g  # classified long after its opening, or a gap since: no sample before
@@ -364,26 +363,6 @@ class ActuatorRules:
         d.details["g_lag"] = g
         d.details["onset"] = t_last - (len(r) - 1 - first - fit[0]) * self.period
         return 1.0 + fit[1]
-
-    def _kept_index(self, t: float, m: int, t_last: float) -> int:
-        """The index of the sample at ``t`` among ``m`` kept ones, the last at ``t_last``
-        (negative: before the first)."""
-        return m - 1 - round((t_last - t) / self.period)
-
-    def _kept_samples(self, j: int) -> tuple[Array, Array, Array, float]:
-        """Joint ``j``'s residual, torque and gain in force over the samples kept since the
-        last gap (a sample ridden through or skipped is not kept, and the fits take one sample
-        a period), and the last one's time."""
-        assert self.torques is not None
-        kept = list(self.torques)
-        times = np.array([sample[0] for sample in kept])
-        gaps = np.flatnonzero(np.diff(times) > 1.5 * self.period)
-        if gaps.size:
-            kept = kept[int(gaps[-1]) + 1 :]
-        r = np.array([sample[1][j] for sample in kept])
-        u = np.array([sample[2][j] for sample in kept])
-        gains = np.array([1.0 if sample[3] is None else sample[3][j] for sample in kept])
-        return r, u, gains, float(times[-1])
 
     def _classify_actuator(self, d: Detection, size: Array) -> None:
         """The actuator test (:meth:`ActuatorFit.classify`, ``size`` the residual now or the

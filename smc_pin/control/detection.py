@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import operator
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -41,7 +40,7 @@ import numpy as np
 from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
-from smc_pin.control.residual_response import ResidualResponse
+from smc_pin.control.residual_response import KeptSamples, ResidualResponse
 from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
@@ -176,9 +175,9 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._run = 0  # samples of the active detection
         self._fit.reset()  # the actuator test's sums over its window
         response = self.residual_response
-        self.torques: deque[tuple[float, Array, Array, Array | None]] | None = (
-            None if response is None else deque(maxlen=response.impulse.shape[1])
-        )  # the caller appends each sample's (r, u): see :meth:`_gain_from_onset`
+        self.torques: KeptSamples | None = (
+            None if response is None else KeptSamples(response.impulse.shape[1], self.period)
+        )  # the caller appends each sample's (t, r, u, gains): see :meth:`_gain_from_onset`
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
         #: detections opened as a payload change and found a collision since the caller last
@@ -257,7 +256,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         """Whether r, or w, may exceed its threshold on some joint (True on a NaN: the caller
         tests each joint)."""
         if th_w is None or w is None:
-            return not _under(r.tolist(), threshold.tolist())
+            return not _under(r.tolist(), self._limits(threshold, None))
         return not _under([*r.tolist(), *w.tolist()], self._limits(threshold, th_w))
 
     def withdraw_since(self, t0: float) -> Detection | None:

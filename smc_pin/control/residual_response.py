@@ -19,6 +19,8 @@ a candidate included (r is at its floor there).
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from smc_pin.dynamics.interface import Array
@@ -61,10 +63,13 @@ class ResidualResponse:
             rows.append(h)
         return cls(np.array(rows))
 
-    def respond(self, joint: int, u: Array) -> Array:
-        """The residual of joint ``joint`` that the torque ``u`` (from its first sample on,
-        none before) would leave: ū[k] = Σ h[m] u[k − m] (u no longer than the response)."""
-        return np.convolve(u, self.impulse[joint])[: len(u)]
+    def respond(self, joint: int, u: Array, start: int = 0) -> Array:
+        """The residual of joint ``joint`` that the torque ``u`` from its sample ``start`` on
+        (none before) would leave, over all of u's samples: ū[k] = Σ h[m] u[k − m] (zero before
+        ``start``; u no longer than the response)."""
+        out = np.zeros(len(u))
+        out[start:] = np.convolve(u[start:], self.impulse[joint])[: len(u) - start]
+        return out
 
     def onset_fit(
         self, joint: int, r: Array, u: Array, candidates: range
@@ -82,8 +87,7 @@ class ResidualResponse:
         best: tuple[float, int, float] | None = None
         rr = float(r @ r)
         for s in candidates:
-            ubar = np.zeros(m)
-            ubar[s:] = self.respond(joint, u[s:])
+            ubar = self.respond(joint, u, s)
             uu = float(ubar @ ubar)
             if uu > 0:
                 ru = float(r @ ubar)
@@ -105,15 +109,45 @@ class ResidualResponse:
         m = len(r)
         if m > self.impulse.shape[1] or not 0 < rows <= m - start:
             return None
-        ubar, sbar = np.zeros(m), np.zeros(m)
-        ubar[start:], sbar[start:] = (
-            self.respond(joint, u[start:]),
-            self.respond(joint, sent[start:]),
-        )
-        y, x = (r + ubar)[m - rows :], sbar[m - rows :]
+        y = (r + self.respond(joint, u, start))[m - rows :]
+        x = self.respond(joint, sent, start)[m - rows :]
         xx, rr = float(x @ x), float(r[m - rows :] @ r[m - rows :])
         if not (xx > 0 and rr > 0):
             return None
         g = float(y @ x) / xx
         miss = y - g * x
         return g, 1.0 - float(miss @ miss) / rr
+
+
+class KeptSamples:
+    """The last ``length`` samples of (t, r, u, the gains in force) a detector fits an actuator's
+    gain over, newest last: ``append((t, r, u, gains))`` each sample (t on the control schedule;
+    ``gains`` None for none, never changed in place once appended). A sample ridden through or
+    skipped is not appended: :meth:`tail` reads only those since the last such gap (the fits take
+    one sample a period)."""
+
+    def __init__(self, length: int, period: float) -> None:
+        self.period = float(period)
+        self._samples: deque[tuple[float, Array, Array, Array | None]] = deque(maxlen=length)
+        self.append = self._samples.append  # (bound once: called every sample)
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    def tail(self, joint: int) -> tuple[Array, Array, Array, float]:
+        """``joint``'s residual, torque and gain in force over the samples since the last gap,
+        and the last one's time."""
+        kept = list(self._samples)
+        times = np.array([sample[0] for sample in kept])
+        gaps = np.flatnonzero(np.diff(times) > 1.5 * self.period)
+        if gaps.size:
+            kept = kept[int(gaps[-1]) + 1 :]
+        r = np.array([sample[1][joint] for sample in kept])
+        u = np.array([sample[2][joint] for sample in kept])
+        gains = np.array([1.0 if sample[3] is None else sample[3][joint] for sample in kept])
+        return r, u, gains, float(times[-1])
+
+    def index(self, t: float, m: int, t_last: float) -> int:
+        """The index of the sample at ``t`` among ``m`` read by :meth:`tail`, the last at
+        ``t_last`` (negative: before the first)."""
+        return m - 1 - round((t_last - t) / self.period)
