@@ -58,3 +58,5 @@ metrics:
   after: 2.0           # metrics over t >= 2 s (the transient excluded)
 detection:
   enabled: true   # collisions, actuator faults and bad samples, from the momentum residual (docs: Faults)
+  warmup: [1.5, 2.5]   # the thresholds learnt after the start-up transient (the paper's slow
+                       # observer: over [0.5, 1.5] s its decay set them 4x higher on joint 1)

@@ -356,6 +356,17 @@ def test_unknown_robot_name_lists_close_matches():
         load_robot("ur55")
 
 
+def test_a_folder_named_as_a_shipped_robot_does_not_hide_it(tmp_path, monkeypatch):
+    # a results folder called ``ur5`` in the working folder: ``ur5`` is still the shipped arm
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ur5").mkdir()
+    (tmp_path / "two_link").mkdir()
+    assert load_robot("ur5").nv == 6
+    assert load_robot("two_link").nv == 2
+    with pytest.raises(RobotLoadError, match="is a folder, not a URDF file"):
+        load_robot("./ur5")
+
+
 def test_unknown_payload_frame_lists_frames():
     with pytest.raises(FrameError, match=r"no frame 'tool1'.*tool0"):
         load_robot("ur5", payload_frame="tool1")

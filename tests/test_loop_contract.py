@@ -280,7 +280,7 @@ def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, faul
 def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_across_a_reset():
     oc = _oc()
     T = oc.period
-    t = np.arange(0, 1.7, T)
+    t = np.arange(0, 2.7, T)  # past the warm-up (the check is armed at its end)
     q = np.column_stack([0.3 * np.sin(t), 0.2 * np.sin(2 * t)])
     oc.reset(q[0])
     for k in range(len(t) - 5):

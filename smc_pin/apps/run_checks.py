@@ -36,6 +36,7 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
     decoupled = detector.threshold_decoupled if detector is not None else None
     report["thresholds_decoupled"] = None if decoupled is None else decoupled.tolist()
     report["relearnt"] = relearnt
+    report["standouts"] = detector.standouts if detector is not None else []
     #: s, from when the (first) thresholds act: the warm-up's end, or the start when given
     report["thresholds_from"] = (
         detector.warmup[1] if detector is not None and detector.given is None else None
@@ -106,6 +107,16 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
             f"open at {e['t']:.3f} s: no transient (a contact held that long, or the residual's "
             "floor on a motion the warm-up did not see: a model error; calibrate the model, "
             f"widen detection.warmup or set detection.relearn_after); {again}"
+        )
+    for e in faults.get("standouts", []):
+        out.append(
+            f"detection: over the thresholds' learning window [{e['window'][0]:.3f}, "
+            f"{e['window'][1]:.3f}] s the residual on {e['joint']} peaked at {e['peak']:.3g} N·m "
+            f"in [{e['t'][0]:.3f}, {e['t'][1]:.3f}] s, {e['ratio']:.3g} times its peak over the "
+            "rest of the window: something a fault-free, settled floor does not have (a contact, "
+            "a payload change, a start-up transient) set its threshold to "
+            f"{e['threshold']:.3g} N·m where the rest gives {e['threshold_rest']:.3g}; move "
+            "detection.warmup to a settled, fault-free span or give detection.threshold"
         )
     if faults["false_alarms"]:
         first = faults["false_alarm_detections"][0]

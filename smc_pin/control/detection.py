@@ -41,7 +41,7 @@ from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
-from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
+from smc_pin.control.thresholds import RELEARN_AFTER, SEGMENTS, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
 __all__ = ["DETECTION_KINDS", "Detection", "DetectionKind", "FaultDetector"]
@@ -159,6 +159,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._stacked: tuple[Array | None, Array | None, list[float]] = (None, None, [])
         self._floor = np.zeros(self.n)
         self._floor_w = np.zeros(self.n)
+        self._peaks = np.zeros((SEGMENTS, self.n))  # |r| per part of the learning window
+        #: each learning window's part that stood out of the rest (see
+        #: :mod:`~smc_pin.control.thresholds`): a transient the window should not have seen
+        self.standouts: list[dict[str, Any]] = []
         self._isolated = True  # whether the active collision's joint crossed on r
         self._first: int | None = None  # see _open
         self.active: Detection | None = None
@@ -191,12 +195,15 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
 
     def step(
         self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0,
-        w: Array | None = None,
+        w: Array | None = None, allowed: Array | None = None,
     ) -> Detection | None:  # fmt: skip
         """One sample of the residual ``r``, the torque ``u`` it was measured under, the
         payload column ``phi_m``, the identified payload mass ``m_hat`` and the decoupled
         residual ``w`` (used when ``decoupled``); returns a detection that starts now, if any
         (the active one is updated in place and closed when the residuals clear).
+        ``allowed``: r less what a reversal's dry friction may leave
+        (:class:`~smc_pin.control.stiction.StictionAllowance`), read while the thresholds are
+        learnt (by the check of the window: a reversal is no transient).
 
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
@@ -207,7 +214,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         self._m_hat, self._now = m_hat, t
         threshold = self.threshold
         if threshold is None:
-            self._learn(t, r, w)
+            self._learn(t, r, w, allowed)
             return None
         th_w = self.threshold_decoupled
         if self.active is None and not self._pending and not self._over(r, w, threshold, th_w):

@@ -88,14 +88,14 @@ class IdentificationPaths(Reactions):
             if kept is not None:  # what an actuator's gain is fitted on from its onset, at the
                 # sample's time on the schedule (the gains in force: never changed in place)
                 kept.append((self.t0 + self.k * self.period, r, u, self._gain))
-            seen = r
+            seen, allowed = r, None
             if self._stiction is not None:
                 # what a reversal's dry friction may leave is no fault, once the thresholds are
                 # set (they are learnt on the residual itself, its floor at reversals included)
                 allowed = self._stiction.step(v, r)
                 if self.detector.armed:
                     seen = allowed
-            self._detect(t, q, seen, u, float(p_res[0]))
+            self._detect(t, q, seen, u, float(p_res[0]), allowed)
             if self._fed_before is not None:
                 self._hold_estimate(t)
         return r

@@ -136,9 +136,13 @@ class Reactions(LoopState):
         u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
         return u, gain * u
 
-    def _detect(self, t: float, q: Array, r: Array, u_prev: Array, m_hat: float) -> None:
+    def _detect(
+        self, t: float, q: Array, r: Array, u_prev: Array, m_hat: float,
+        allowed: Array | None = None,
+    ) -> None:  # fmt: skip
         """The detector's sample, ``m_hat`` the payload mass the residual ``r`` was measured
-        against (the fed one: held through a collision, a payload change is confirmed on it): a
+        against (the fed one: held through a collision, a payload change is confirmed on it;
+        ``allowed``: r less the stiction allowance, while the thresholds are learnt): a
         new detection is recorded and reacted to; an actuator fault is accommodated as soon as
         it is classified (its gain divides the joint's command)."""
         detector, decoupler = self.detector, self._decoupler
@@ -155,7 +159,7 @@ class Reactions(LoopState):
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
             return
         w = stacked[self.n :] if stacked is not r else None
-        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w)
+        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w, allowed)
         if detector.reclassified:  # a payload detection found a collision
             found, detector.reclassified = detector.reclassified, []
             for d in found:

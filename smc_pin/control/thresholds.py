@@ -5,10 +5,20 @@ collision detection has stayed open ``relearn_after`` s (no transient: a contact
 or the floor of a motion the warm-up did not see, a model error) or a sensor's lasting offset was
 taken as measured (the model then runs at a posture off by it), never below what they were.
 A mixin of the detector over its state.
+
+A learning window is trusted to be fault-free and settled; whether it was is checked at its
+end: cut into ``SEGMENTS`` equal parts, a part whose peak on some joint exceeds ``factor`` times
+that joint's peak over the parts not next to it (it alone would have crossed the thresholds the
+rest of the window gives) *stands out*: a contact, a payload change or a start-up transient the
+window should not have seen, which set the thresholds that high. It is recorded in
+:attr:`standouts` (the thresholds are still learnt on the whole window: a floor that peaks at one
+phase of the motion cannot be told from a fault by its size, and thresholds below it would raise
+false alarms on every later pass).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -19,6 +29,8 @@ from smc_pin.dynamics.interface import Array
 #: s a collision detection may last before it is taken for the floor of a model the warm-up did
 #: not see (the default of ``relearn_after``): no contact of the kind detected lasts that long
 RELEARN_AFTER = 2.0
+#: parts a learning window is cut into to find a peak that stands out of the rest of it
+SEGMENTS = 10
 
 
 class ThresholdLearning:
@@ -34,6 +46,8 @@ class ThresholdLearning:
     threshold_decoupled: Array | None
     given: Array | None
     relearnt: list[dict[str, Any]]
+    standouts: list[dict[str, Any]]
+    _peaks: Array
     _learning: tuple[float, float]
     _before: tuple[Array, Array | None] | None
     _fallback: Array | None
@@ -62,15 +76,19 @@ class ThresholdLearning:
         th_w = e["threshold_decoupled"]
         return np.asarray(e["threshold"]), None if th_w is None else np.asarray(th_w)
 
-    def _learn(self, t: float, r: Array, w: Array | None) -> None:
+    def _learn(self, t: float, r: Array, w: Array | None, allowed: Array | None = None) -> None:
         """The warm-up (or a window of its length after a persistent detection): the floors of
         r (and w) per joint, the thresholds set at its end (after a persistent detection, never
-        below what they were)."""
+        below what they were). ``allowed``: r less what a reversal's dry friction may leave
+        (the stiction allowance's), which the check for a part that stands out reads."""
         start, end = self._learning
         if t >= start:
-            np.maximum(self._floor, np.abs(r), out=self._floor)
+            a = np.abs(r)
+            np.maximum(self._floor, a, out=self._floor)
             if w is not None and self.decoupled:
                 np.maximum(self._floor_w, np.abs(w), out=self._floor_w)
+            part = self._peaks[min(int((t - start) * SEGMENTS / (end - start)), SEGMENTS - 1)]
+            np.maximum(part, a if allowed is None else np.abs(allowed), out=part)
         if t < end:
             return
         threshold = np.maximum(self.factor * self._floor, self.min_threshold)
@@ -92,6 +110,40 @@ class ThresholdLearning:
                 raised_by=float(raised[j]),
             )
         self.threshold, self.threshold_decoupled = threshold, th_w
+        self._check_window(start, end, threshold)
+
+    def _check_window(self, start: float, end: float, threshold: Array) -> None:
+        """The part of the window just learnt over that stands out most (see the module),
+        recorded in :attr:`standouts`: ``window`` (s), ``t`` (its parts, s: with those next to
+        it above the same bar), ``joint``, their ``peak`` and the ``rest``'s (N·m: the parts
+        not next to the one that stood out most), their ``ratio``, the ``threshold`` learnt and
+        the one the ``rest`` gives (``threshold_rest``)."""
+        peaks, self._peaks = self._peaks, np.zeros_like(self._peaks)
+        worst: tuple[float, int, int, float] | None = None  # (ratio, part, joint, rest)
+        for i in range(SEGMENTS):
+            rest = np.delete(peaks, range(max(0, i - 1), min(SEGMENTS, i + 2)), axis=0).max(0)
+            over = (peaks[i] > self.factor * rest) & (peaks[i] >= self.min_threshold)
+            for k in np.flatnonzero(over).tolist():
+                ratio = float(peaks[i, k] / rest[k]) if rest[k] > 0 else math.inf
+                if worst is None or ratio > worst[0]:
+                    worst = (ratio, i, k, float(rest[k]))
+        if worst is None:
+            return
+        ratio, i, j, rest_j = worst
+        # the parts around it above the same bar: one transient over several parts
+        first, last = i, i
+        while first > 0 and peaks[first - 1, j] > self.factor * rest_j:
+            first -= 1
+        while last < SEGMENTS - 1 and peaks[last + 1, j] > self.factor * rest_j:
+            last += 1
+        peak = float(peaks[first : last + 1, j].max())
+        part = (end - start) / SEGMENTS
+        self.standouts.append({
+            "window": [start, end], "t": [start + first * part, start + (last + 1) * part],
+            "joint": self.joint_names[j], "peak": peak, "rest": rest_j,
+            "ratio": peak / rest_j if rest_j > 0 else ratio, "threshold": float(threshold[j]),
+            "threshold_rest": max(self.factor * rest_j, self.min_threshold),
+        })  # fmt: skip
 
     def _relearn(self, t: float, d: Detection) -> None:
         """After the collision detection ``d`` closed at ``t``, open ``relearn_after`` s (no
@@ -139,3 +191,4 @@ class ThresholdLearning:
             self.relearnt[-1]["never_below"] = never_below[0].tolist()
         self.threshold = self.threshold_decoupled = None
         self._floor, self._floor_w = np.zeros(self.n), np.zeros(self.n)
+        self._peaks = np.zeros((SEGMENTS, self.n))

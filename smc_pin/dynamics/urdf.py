@@ -263,12 +263,16 @@ def _read_source(
         path = Path(text).expanduser()
     except RuntimeError:  # "~nobody": no such user's home; the name as written
         path = Path(text)
-    if text.lower().replace("-", "_") == "two_link" and not path.exists():
+    if text.lower().replace("-", "_") == "two_link" and not path.is_file():
         # imported here: yourdfpy imports trimesh (0.4 s), which only the paper's arm needs
         from smc_pin.dynamics.two_link import two_link_urdf
 
         return "two_link", two_link_urdf(), None, dirs
-    if path.suffix.lower() in {".urdf", ".xml"} or path.exists() or "/" in text:
+    # a shipped robot's bare name is that robot, even where a folder of that name exists (a
+    # results folder called ``ur5``, say); a file of that name is the file
+    if path.suffix.lower() in {".urdf", ".xml"} or path.is_file() or "/" in text:
+        if path.is_dir():
+            raise RobotLoadError(f"{path} is a folder, not a URDF file")
         if not path.is_file():
             raise RobotLoadError(f"URDF file not found: {path}")
         try:

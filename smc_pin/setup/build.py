@@ -22,6 +22,7 @@ from smc_pin.dynamics.robot import RobotModel
 from smc_pin.errors import ConfigError
 from smc_pin.setup.common import Parts, _resolve_path, _vector
 from smc_pin.setup.control import build_events, build_observer_controller, parameter_bounds
+from smc_pin.setup.detection import warmup_warnings
 from smc_pin.setup.loading import apply_overrides, load_config, parse_config
 from smc_pin.setup.plants import build_plant
 from smc_pin.setup.references import build_reference, check_reference, payload_from_reference
@@ -164,7 +165,7 @@ def build(cfg: Config, base_dir: Path) -> Setup:
         events=build_events(parts),
         faults=build_faults(cfg, robot),
         settings=settings, q0=q0, dq0=dq0, resolved=resolved,
-        warnings=parts.warnings + warnings + plant_warnings,
+        warnings=parts.warnings + warnings + plant_warnings + warmup_warnings(cfg),
         notes=list(robot.notes),
     )  # fmt: skip
 

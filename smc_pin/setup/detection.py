@@ -75,6 +75,27 @@ def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | Non
     )  # fmt: skip
 
 
+def warmup_warnings(cfg: Config) -> list[str]:
+    """The injected faults (``plant.faults``) that act within the thresholds' warm-up
+    (``detection.warmup``, with learnt thresholds): its floor is learnt on them (the thresholds
+    come out too high for the rest of the run) and nothing is detected before it ends."""
+    dc = cfg.detection
+    if not dc.enabled or dc.threshold is not None:
+        return []
+    start, end = dc.warmup
+    out = []
+    for i, fc in enumerate(cfg.plant.faults or []):
+        until = math.inf if fc.duration is None else fc.t + fc.duration
+        if fc.t < end and until > start:
+            out.append(
+                f"plant.faults[{i}]: the {fc.kind} fault at t = {fc.t:g} s acts within "
+                f"detection.warmup [{start:g}, {end:g}] s: the thresholds are learnt on it (too "
+                f"high for the rest of the run) and nothing is detected before {end:g} s; inject "
+                "it after the warm-up, or give detection.threshold"
+            )
+    return out
+
+
 def build_measurement_check(cfg: Config, n: int) -> MeasurementCheck | None:
     """Frozen and jumping measurements and locked joints (``detection.freeze_distance``,
     ``detection.jump``, ``detection.lock_distance``), armed after the warm-up; None when

@@ -96,7 +96,9 @@ class DetectionConfig(_Section):
     """N·m, one per joint or one for all; null: ``factor`` times the residual's floor over
     ``warmup``."""
     warmup: list[float] = Field(default_factory=lambda: [0.5, 1.5], min_length=2, max_length=2)
-    """s, [start, end] of the fault-free window the thresholds are learnt over."""
+    """s, [start, end] of the fault-free, settled window the thresholds are learnt over (a
+    part of it that stands out of the rest, a transient it should not have seen, is reported:
+    ``faults.standouts``)."""
     factor: float = Field(4.0, gt=1, le=1000)
     """The threshold's margin over the warm-up floor."""
     min_threshold: float = Field(0.05, ge=0)
