@@ -403,3 +403,35 @@ def test_a_lock_withdraws_what_it_caused_and_spares_another_joints_actuator_faul
         oc._withdraw_since(0.9, "a locked joint", True, 1)  # joint 2 found locked
         assert (d not in oc.detections) == withdrawn, (kind, joint)
         assert (d.details.get("withdrawn") == "a locked joint") == withdrawn
+
+
+def test_a_loop_on_a_robots_clock_learns_its_thresholds_after_its_own_start():
+    """A robot's loop whose clock reads 12345.678 s at its first sample: the reference, the
+    warm-up and the measurement check's arming are timed from then (before, all three were
+    taken as absolute times: the reference was met mid-motion, the thresholds were set from
+    the first 30 samples at their minimum, and every later sample could cross them); the same
+    samples on either clock give the same torques and thresholds."""
+    T = 1e-3
+    t = np.arange(0, 2.8, T)
+    ref = _oc()
+    ref.reset([0.0, 0.0])
+    # the arm on its reference, a little off (unsaturated torques that depend on it)
+    q = np.array([ref.reference_at(k)[0] for k in range(len(t))]) + 1e-3 * np.sin(5 * t)[:, None]
+    runs = []
+    for t0 in (0.0, 12345.678):
+        oc = _oc()
+        oc.reset(q[0], t0=t0)
+        assert oc.detector is not None and oc._measurement is not None
+        u, armed_at = [], None
+        for k in range(len(t)):
+            u.append(oc.update(t0 + k * T, q[k]))
+            if armed_at is None and oc.detector.armed:
+                armed_at = k
+        assert oc._measurement.start == pytest.approx(t0 + oc.detector.warmup[1])
+        runs.append((np.array(u), oc.detector.threshold, armed_at))
+    (u0, th0, k0), (u1, th1, k1) = runs
+    assert k0 == k1 == round(2.5 / T)  # two_link.yaml's warm-up ends at 2.5 s
+    np.testing.assert_allclose(th1, th0, rtol=1e-6)
+    # past the start-up transient, not saturated: the torque says what the loop read
+    assert np.all(np.abs(u0[1000:]) < 0.9 * oc.torque_limit)
+    np.testing.assert_allclose(u1, u0, rtol=1e-6, atol=1e-9)

@@ -67,7 +67,9 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         period: the control period T (s).
         threshold: N·m per joint (or one for all); None: learnt as ``factor`` times the
             residual's largest magnitude over the warm-up window, and at least ``min_threshold``.
-        warmup: (start, end) s of the fault-free window the thresholds are learnt over.
+        warmup: (start, end) s of the fault-free window the thresholds are learnt over, after
+            the loop's start (:meth:`reset`'s ``t0``: a loop on a robot's clock starts where it
+            starts).
         factor: the margin over the warm-up floor.
         min_threshold: N·m, the smallest threshold learnt.
         hysteresis: a detection clears when every residual is below this share of its threshold.
@@ -141,8 +143,9 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         )  # fmt: skip
         self.reset()
 
-    def reset(self) -> None:
-        """Back to learning the floor (or to the given thresholds), nothing detected."""
+    def reset(self, t0: float = 0.0) -> None:
+        """Back to learning the floor (or to the given thresholds), nothing detected; the loop
+        starts at ``t0`` (s: the warm-up is from ``t0 + warmup[0]`` to ``t0 + warmup[1]``)."""
         self.threshold: Array | None = None if self.given is None else self.given.copy()
         #: N·m per joint on the decoupled residual w (None: not used)
         self.threshold_decoupled: Array | None = None
@@ -152,7 +155,9 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         #: on r after (``threshold_after``), with the joint raised most and by what factor
         #: (``raised_most``, ``raised_by``)
         self.relearnt: list[dict[str, Any]] = []
-        self._learning = self.warmup  # the window the floors are learnt over
+        self.t0 = float(t0)
+        #: the window the floors are learnt over (on the loop's clock)
+        self._learning = (self.t0 + self.warmup[0], self.t0 + self.warmup[1])
         self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
         self._fallback: Array | None = None  # see threshold_in_force
         #: (threshold, threshold_decoupled, both stacked in a list), for :meth:`_limits`

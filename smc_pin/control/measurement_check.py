@@ -88,12 +88,15 @@ class MeasurementCheck:
         self.freeze_distance = freeze_distance
         self.jump = jump
         self.max_jump_samples = int(max_jump_samples)
-        self.start = float(start)  # s: armed from then on (past the observer's own transient)
+        #: s after the loop's start it is armed from (past the observer's own transient)
+        self.arm_after = float(start)
         self._jump2 = jump * jump if jump is not None else math.inf
         self.reset(np.zeros(n), np.zeros(n))
 
-    def reset(self, q: Array, y: Array) -> None:
-        """Start over at the measurement ``q`` with the reference at ``y``."""
+    def reset(self, q: Array, y: Array, t0: float = 0.0) -> None:
+        """Start over at the measurement ``q`` with the reference at ``y``, the loop starting
+        at ``t0`` (s; armed from ``t0 + start``)."""
+        self.start = float(t0) + self.arm_after  # s: armed from then on
         self._last = np.array(q, dtype=np.float64)
         self._y = np.array(y, dtype=np.float64)
         self._travel = np.zeros(self.n)

@@ -4,8 +4,9 @@ Each control sample t_k = t0 + k T, from the measured position q(t_k) alone:
 
 1. the velocity the controller uses: the observer's x̂2[k] (the paper), a filtered finite
    difference of q, or a velocity the caller measured (``velocity_source="measured"``);
-2. the controller's torque û (eq. 18 and its family) from q, that velocity, the reference at t_k
-   and the fed-back estimate [m̂_p, d̂]; η advances (eq. 15); the torque is saturated,
+2. the controller's torque û (eq. 18 and its family) from q, that velocity, the reference at
+   k T (timed from the loop's start, whatever the robot's clock read then) and the fed-back
+   estimate [m̂_p, d̂]; η advances (eq. 15); the torque is saturated,
    ``|u_i| ≤ u_max,i``;
 3. the observer advances one period with q and the applied torque (eqs. 3, 4, 11);
 4. the identifier solves eq. (32) with the acceleration paired as ``pairing`` says (see
@@ -84,7 +85,8 @@ class ObserverController(LoopContract, IdentificationPaths):
     Args:
         controller: any :class:`Controller` (its model is the robot's nominal model).
         observer: the sliding observer, on the same model.
-        reference: the reference y_r(t), sampled at t0 + k T.
+        reference: the reference y_r(t), sampled at k T: its time is the loop's since
+            :meth:`reset`'s ``t0`` (a robot's clock may read anything at the first sample).
         period: the sampling period T (s).
         torque_limit: u_max per joint (inf for none).
         identifier: None for no identification (the estimate stays at ``p0``).
@@ -364,7 +366,9 @@ class ObserverController(LoopContract, IdentificationPaths):
     # -- the loop --------------------------------------------------------------------------------
     def reset(self, q0: Sequence[float] | Array, t0: float = 0.0) -> None:
         """Initial state: x̂1(0) = q0 unless ``observer_start.q_hat`` says otherwise, x̂2(0), Θ,
-        η(0), p̂(0); the next :meth:`update` is at ``t0``."""
+        η(0), p̂(0); the next :meth:`update` is at ``t0`` (s, on the loop's clock: a robot's
+        own; the reference, the detection's warm-up and the measurement check are timed from
+        it)."""
         q0 = diag_gain(q0, self.n, "q0")
         start = self.observer_start
         q_hat0 = q0 if start.q_hat is None else start.q_hat
@@ -388,7 +392,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         if self.events is not None:
             self.events.reset()
         if self.detector is not None:
-            self.detector.reset()
+            self.detector.reset(self.t0)
         if self._decoupler is not None:
             self._decoupler.reset()
         if self._stiction is not None:
@@ -397,17 +401,18 @@ class ObserverController(LoopContract, IdentificationPaths):
             self._fed_before.clear()
         self._held, self._held_until = False, -1
         if self._measurement is not None:
-            self._measurement.reset(q0, self.reference_at(0)[0])
+            self._measurement.reset(q0, self.reference_at(0)[0], self.t0)
         self._refresh_estimates()
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:
-        """y_r, ẏ_r, ÿ_r at t0 + k T (evaluated ahead in vectorised blocks)."""
+        """y_r, ẏ_r, ÿ_r at sample k, k T after the loop's start (evaluated ahead in
+        vectorised blocks)."""
         i = k - self._ref_first
         y, dy, ddy = self._ref
         if not 0 <= i < len(y):
             self._ref_first = first = k - k % REFERENCE_BLOCK
             t: Array = (
-                self.t0 + np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
+                np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
             )
             self._ref = y, dy, ddy = self.reference.sample(t)
             self._ref_len = len(y)
