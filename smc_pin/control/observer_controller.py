@@ -411,9 +411,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         y, dy, ddy = self._ref
         if not 0 <= i < len(y):
             self._ref_first = first = k - k % REFERENCE_BLOCK
-            t: Array = (
-                np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
-            )
+            t: Array = np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
             self._ref = y, dy, ddy = self.reference.sample(t)
             self._ref_len = len(y)
             i = k - first
