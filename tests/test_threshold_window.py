@@ -81,5 +81,9 @@ def test_a_fault_injected_in_the_warm_up_is_said_at_set_up_and_after_the_run():
     assert any("peaked at" in w for w in s["warnings"])
     setup = load_setup(REPO / "configs" / "ur5_faults.yaml", [*over, "plant.faults=[]"])
     assert not [w for w in setup.warnings if "detection.warmup" in w]
+    late = load_setup(REPO / "configs" / "ur5_faults.yaml", ["detection.warmup=[5, 12]"])
+    (said, *faults) = [w for w in late.warnings if "detection.warmup" in w]
+    assert said.startswith("detection.warmup: [5, 12] s does not end before sim.duration = 10 s")
+    assert [w.split(":")[0] for w in faults] == ["plant.faults[1]", "plant.faults[2]"]
     _, s = run(setup)
     assert s["faults"]["standouts"] == []

@@ -76,14 +76,22 @@ def build_stiction(cfg: Config, model: DynamicsModel) -> StictionAllowance | Non
 
 
 def warmup_warnings(cfg: Config) -> list[str]:
-    """The injected faults (``plant.faults``) that act within the thresholds' warm-up
-    (``detection.warmup``, with learnt thresholds): its floor is learnt on them (the thresholds
-    come out too high for the rest of the run) and nothing is detected before it ends."""
+    """A warm-up (``detection.warmup``, with learnt thresholds) that does not end within the
+    run, and the injected faults (``plant.faults``) that act within it: its floor is learnt on
+    them (the thresholds come out too high for the rest of the run) and nothing is detected
+    before it ends."""
     dc = cfg.detection
     if not dc.enabled or dc.threshold is not None:
         return []
     start, end = dc.warmup
     out = []
+    if end >= cfg.sim.duration:
+        out.append(
+            f"detection.warmup: [{start:g}, {end:g}] s does not end before sim.duration = "
+            f"{cfg.sim.duration:g} s: the thresholds are never learnt, and nothing but a bad "
+            "sample is detected in this run; end the warm-up earlier, or give "
+            "detection.threshold"
+        )
     for i, fc in enumerate(cfg.plant.faults or []):
         until = math.inf if fc.duration is None else fc.t + fc.duration
         if fc.t < end and until > start:
