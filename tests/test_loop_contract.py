@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -35,6 +36,9 @@ def test_a_wrong_length_names_the_joints():
         oc.update(0.0, [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="not an array of numbers"):
         oc.update(0.0, ["a", "b"])
+    for t in (math.nan, math.inf):  # a clock that failed: said, not a conversion error
+        with pytest.raises(ValueError, match=r"t must be a finite time \(s\), got (nan|inf)"):
+            oc.update(t, [0.0, 0.0])
 
 
 def test_a_jittered_timestamp_is_its_sample():

@@ -61,6 +61,8 @@ class LoopContract(Reactions):
         samples missed since the last call (counted in ``missed_samples``)."""
         if math.isnan(self.t0):
             raise ValueError("ObserverController.update before reset(q0): the state is not set")
+        if not math.isfinite(t):
+            raise ValueError(f"update: t must be a finite time (s), got {t!r}")
         T = self.period
         j = round((t - self.t0) / T)
         if abs(t - (self.t0 + j * T)) > self._t_tol:
