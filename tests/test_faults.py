@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from smc_pin import ConfigError, load_robot
+from smc_pin import ConfigError, ObserverController, load_robot
 from smc_pin.apps.run import run
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.decoupled import DecoupledResidual
@@ -841,3 +841,13 @@ def test_a_push_along_the_payload_column_is_a_collision_when_the_mass_moved_less
     found, last = detect(np.where(after, 0.8, 0.0) - taken, taken)
     assert found == [] and [d.kind for d in last] == ["payload"]
     assert last[0].magnitude == pytest.approx(0.8, abs=0.01)
+
+
+def test_the_estimate_is_not_held_where_the_joints_do_not_outnumber_the_unknowns():
+    """The two-link's identifier explains any torque with [m_p, d]: a payload drop taken for a
+    contact was held unidentified there (see also test_momentum's events on the two-link)."""
+    two = ObserverController.from_config(REPO / "configs" / "two_link.yaml")
+    ur5 = ObserverController.from_config(REPO / "configs" / "ur5.yaml")
+    assert two.detector is not None and ur5.detector is not None
+    assert two.n == two.n_p and two._fed_before is None
+    assert ur5.n > ur5.n_p and ur5._fed_before is not None

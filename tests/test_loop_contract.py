@@ -439,3 +439,18 @@ def test_a_loop_on_a_robots_clock_learns_its_thresholds_after_its_own_start():
     # past the start-up transient, not saturated: the torque says what the loop read
     assert np.all(np.abs(u0[1000:]) < 0.9 * oc.torque_limit)
     np.testing.assert_allclose(u1, u0, rtol=1e-6, atol=1e-9)
+
+
+def test_a_nan_applied_torque_is_replaced_by_the_torque_returned_and_counted():
+    """A measured torque's glitch (NaN, inf on a joint): the observer and the identifier are
+    told the torque returned on that joint instead (before: NaN torques for good)."""
+    plain, glitch = _oc(), _oc()
+    for k in range(200):
+        q = [0.001 * k, -0.002 * k]
+        bad = [math.nan, math.nan] if k in (50, 51) else [math.inf, 0.0] if k == 80 else None
+        u, v = plain.update(k * 1e-3, q), glitch.update(k * 1e-3, q, applied_torque=bad)
+        assert np.all(np.isfinite(v))
+        if k < 80:  # wholly replaced: the torque returned, as if none was given
+            np.testing.assert_array_equal(u, v)
+    assert glitch.bad_torque_samples == 3 and plain.bad_torque_samples == 0
+    assert np.all(np.isfinite(glitch.q_hat)) and np.all(np.isfinite(glitch.p_hat))

@@ -56,6 +56,14 @@ class LoopContract(Reactions):
             )
         return arr
 
+    def _applied(self, applied_torque: Array, acting: Array) -> Array:
+        """The torque a caller says acts over the period, a NaN or infinite joint's replaced by
+        the one returned (a measured torque's glitch would poison the observer for good)."""
+        if math.isfinite(applied_torque.dot(applied_torque)):
+            return applied_torque
+        self.bad_torque_samples += 1
+        return np.where(np.isfinite(applied_torque), applied_torque, acting)
+
     def _off_schedule(self, t: float) -> int:
         """The sample a call at ``t`` is: −1 for the last one again, else k after bridging the
         samples missed since the last call (counted in ``missed_samples``)."""

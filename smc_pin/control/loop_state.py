@@ -40,8 +40,8 @@ class LoopState:
         "residual_torque", "_momentum", "_momentum_path", "_residual_after", "_after_observer",
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
         "on_detection", "compliant_damping", "detections", "missed_samples", "repeated_samples",
-        "bad_samples",
-        "_bad_run", "_sensor_detection", "_dt_velocity", "mode", "stopped", "_hold", "_gain",
+        "bad_samples", "bad_torque_samples", "_bad_run", "_sensor_detection", "_dt_velocity",
+        "mode", "stopped", "_hold", "_gain",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
         "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin", "_untrusted",
@@ -122,6 +122,7 @@ class LoopState:
     missed_samples: int
     repeated_samples: int
     bad_samples: int
+    bad_torque_samples: int
     _bad_run: int
     _sensor_detection: Detection | None
     _dt_velocity: float

@@ -119,7 +119,9 @@ class ObserverController(LoopContract, IdentificationPaths):
             the residual use is held at its value 30 ms before the detection opened (before
             now, when that crossing came more than 0.15 s after the opening): the identifier
             does not take a contact for a payload or a disturbance, and the residual shows the
-            contact whole.
+            contact whole. Not where the joints do not outnumber the unknowns [m_p, d] (the
+            two-link): there the identifier explains any torque, and a payload change taken
+            for a contact was held unidentified.
         on_detection: called with each new :class:`~smc_pin.control.detection.Detection`,
             and again with it when its kind changes (a payload detection found a collision, a
             collision found an actuator fault, an actuator fault refuted).
@@ -217,9 +219,9 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.detector, self.accommodate, self.on_detection = detector, accommodate, on_detection
         self._fed_before = (
             deque(maxlen=max(1, int(round(HOLD_HISTORY / self.period))))
-            if detector is not None and hold_on_collision
+            if detector is not None and hold_on_collision and (identifier is None or n > n_p)
             else None
-        )
+        )  # (not where the joints do not outnumber the unknowns: see hold_on_collision)
         self._held, self._held_until = False, -1
         self._decoupler = (
             DecoupledResidual(residual.regression.model)
@@ -281,6 +283,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         if self._history is not None:  # a replay never reaches back before the reset
             self._history.clear()
         self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
+        self.bad_torque_samples = 0  # an applied_torque NaN or infinite on some joint
         self._sensor_detection: Detection | None = None
         self._settle_k = 0
         self._dt_velocity = self.period
@@ -434,7 +437,8 @@ class ObserverController(LoopContract, IdentificationPaths):
         n joints. ``velocity``: the measured velocity, required with
         ``velocity_source="measured"`` and ignored otherwise. ``applied_torque``: the torque that
         acts over this period when it is not the one returned (a known actuation delay, or a
-        measured torque); the observer and the identifier use it.
+        measured torque); the observer and the identifier use it (a NaN or infinite value on a
+        joint is replaced by the torque returned there, counted in ``bad_torque_samples``).
 
         What a real loop does is part of the contract: a ``t`` within ``time_tolerance`` periods
         of the next sample is that sample; a repeated ``t`` gets the torque already computed; a
@@ -490,7 +494,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         p_obs = self.observer_feedback.value
         u_cmd, u, acting = self._command(q, v_c, y_r, dy_r, ddy_r, self.feedback.value, r)
         self.u_cmd, self.u, self.velocity = u_cmd, u, v_c
-        applied = acting if applied_torque is None else applied_torque
+        applied = acting if applied_torque is None else self._applied(applied_torque, acting)
 
         # the observer is told the torque r estimates, as it is told d̂: r then integrates the
         # observer's correction (an extended state), which removes the observer's lag on what

@@ -132,7 +132,9 @@ class DetectionConfig(_Section):
     30 ms before the detection opened (before now, when that crossing came more than 0.15 s
     after the opening): the identifier does not take the contact for a payload or a
     disturbance (which spread it over every joint and fooled the isolation), and the residual
-    shows it whole."""
+    shows it whole. Not where the joints do not outnumber the unknowns [m_p, d] (the two-link:
+    its identifier explains any torque, and a payload change taken for a contact was held
+    unidentified)."""
     accommodate: bool = True
     """Compensate an actuator's identified gain, within the torque limits."""
     max_bad_samples: int = Field(10, ge=0, le=100000)
