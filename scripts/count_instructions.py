@@ -7,8 +7,8 @@
 executes, whatever else the machine does). For each shipped config (exact model, no noise
 beyond the config's own), the measured positions of a closed-loop run are recorded once; then
 the controller alone is replayed on them in a fresh process under ``valgrind --tool=callgrind``,
-``2000`` and ``2000 + samples`` samples, detection on and off: the difference over ``samples`` is
-the control sample's count from t = 2 s on (past the thresholds' warm-up), set-up and imports
+``3000`` and ``3000 + samples`` samples, detection on and off: the difference over ``samples`` is
+the control sample's count from t = 3 s on (past the thresholds' warm-up), set-up and imports
 cancelled out. The replayed torques are the same
 with detection on and off (no fault, no reaction). Instructions are a proxy for time, not a
 time: a numpy call on a few joints costs several thousand of them whatever its arithmetic.
@@ -36,8 +36,9 @@ sys.path.insert(0, str(REPO))
 from smc_pin.apps.bench import _config_setup  # noqa: E402
 
 #: samples replayed before the counted ones (both runs make them: they cancel out); past the
-#: shipped configs' warm-up (thresholds learnt over [0.5, 1.5] s at 1 kHz)
-FIRST = 2000
+#: shipped configs' warm-up (thresholds learnt over [0.5, 1.5] s at 1 kHz, the two-link's over
+#: [1.5, 2.5] s)
+FIRST = 3000
 
 
 def record(robot: str, samples: int, out: Path) -> None:

@@ -33,6 +33,8 @@ from smc_pin.sim.plants import PLANTS
 from smc_pin.sim.simulation import ClosedLoop
 
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+#: samples run untimed before the timed ones (the observer's and the identifier's start)
+WARMUP = 500
 
 
 def _loop(setup: Setup) -> ClosedLoop:
@@ -42,9 +44,12 @@ def _loop(setup: Setup) -> ClosedLoop:
 # longer than ~60 lines: the timed region and its figures side by side, so that what is timed is
 # what is printed
 def bench_setup(
-    setup: Setup, steps: int = 3000, warmup: int = 500, block: int = 250, rewarm: int = 3
-) -> dict[str, float | str]:
-    """Time ``steps`` samples of a built setup after ``warmup`` samples.
+    setup: Setup, steps: int = 3000, warmup: int | None = None, block: int = 250,
+    rewarm: int = 3,
+) -> dict[str, float | str]:  # fmt: skip
+    """Time ``steps`` samples of a built setup after ``warmup`` samples (None: ``WARMUP``, and
+    past the end of the fault detection's warm-up: its samples take another path than the
+    loop's steady state, learning the thresholds).
 
     The floor is timed in a tight loop over the same states, in blocks of ``block`` samples that
     alternate with the loop's, so that both see the same machine (these VMs are noisy). The
@@ -53,6 +58,7 @@ def bench_setup(
     (measured: 77 µs against a 47 µs median on the Panda).
     """
     counting = 50
+    warmup = _untimed(setup) if warmup is None else warmup
     blocks = -(-steps // max(block - rewarm, 1))
     total = steps + blocks * rewarm
     setup.settings.duration = (warmup + counting + total) * setup.settings.control_dt
@@ -149,6 +155,15 @@ def _timed_blocks(
             floor_control[i], floor_plant[i] = floor.time_ns(
                 log["q"][k], log["dq_hat"][k], log["ddq_ref"][k], log["u"][k]
             )
+
+
+def _untimed(setup: Setup) -> int:
+    """The samples before the timed ones: ``WARMUP``, or past the detection's warm-up (its
+    thresholds learnt) and ``WARMUP`` more."""
+    detector = setup.controller.detector
+    if detector is None or detector.given is not None:
+        return WARMUP
+    return int(round(detector.warmup[1] / setup.settings.control_dt)) + WARMUP
 
 
 def _config_setup(name: str, overrides: list[str]) -> Setup:
