@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from smc_pin.control.actuator_bias import BiasRules
 from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
@@ -59,7 +60,7 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
+class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -189,9 +190,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         )  # the caller appends each sample's (t, r, u, gains): see :meth:`_gain_from_onset`
         self._hold_until = -math.inf
         self._actuator: Detection | None = None  # the last actuator fault classified
-        #: detections opened as a payload change and found a collision since the caller last
-        #: emptied this (it reacts to them as to a new collision)
+        #: detections whose kind changed since the caller last emptied this (a payload change
+        #: found a collision, a collision an actuator's bias): it reacts as to a new one
         self.reclassified: list[Detection] = []
+        self._phi: Array | None = None  # the payload column at the last sample stepped
 
     @property
     def armed(self) -> bool:
@@ -216,7 +218,7 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
         that push, unless its part along the column rose and fell as a step's
         (``STEP_PEAK``, ``STEP_DECAY``): then a payload change, and the departure a new
         detection."""
-        self._m_hat, self._now = m_hat, t
+        self._m_hat, self._now, self._phi = m_hat, t, phi_m
         threshold = self.threshold
         if threshold is None:
             self._learn(t, r, w, allowed)
@@ -360,9 +362,10 @@ class FaultDetector(PayloadRules, ActuatorRules, ThresholdLearning):
             d.kind == "collision" and self.relearn_after is not None and self.given is None
             and t - d.t >= self.relearn_after
         ):  # fmt: skip
-            d.details["persistent"] = True  # no transient: the floor is learnt again
             self._close(t, d)
-            self._relearn(t, d)
+            if not self._actuator_bias(t, d):  # (an actuator's bias: identified, closed)
+                d.details["persistent"] = True  # no transient: the floor is learnt again
+                self._relearn(t, d)
 
     @property
     def settling(self) -> bool:

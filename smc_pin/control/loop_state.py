@@ -41,7 +41,7 @@ class LoopState:
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
         "on_detection", "compliant_damping", "detections", "missed_samples", "repeated_samples",
         "bad_samples", "bad_torque_samples", "_bad_run", "_sensor_detection", "_dt_velocity",
-        "mode", "stopped", "_hold", "_gain",
+        "mode", "stopped", "_hold", "_gain", "_bias",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
         "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin", "_untrusted",
@@ -137,6 +137,8 @@ class LoopState:
     #: released locked joints blending back to their reference: (joint, from t, for s, from q)
     _rejoin: list[tuple[int, float, float, float]]
     _gain: Array | None
+    #: N·m per joint the actuators add to their command (identified biases), None: none
+    _bias: Array | None
     _special: bool
 
     def reference_at(self, k: int) -> tuple[Array, Array, Array]:  # pragma: no cover

@@ -292,6 +292,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._pinned: Array | None = None
         self._rejoin: list[tuple[int, float, float, float]] = []
         self._gain: Array | None = None
+        self._bias: Array | None = None
         self._untrusted: Mask | None = None
         self._special = False  # a reaction or an accommodation is active
 

@@ -54,6 +54,12 @@ class Reactions(LoopState):
         with it again (the same object, its new kind) and its kind's reaction applies."""
         if self.on_detection is not None:
             self.on_detection(d)
+        if "bias" in d.details and self.accommodate and d.joint is not None:
+            # an actuator's bias (a collision that did not clear): compensated, and the model
+            # told the actuator adds it (the identifier and the residual re-converge)
+            bias = np.zeros(self.n) if self._bias is None else self._bias.copy()
+            bias[d.joint] += float(d.details["bias"])
+            self._bias, self._special = bias, True
         self._react(d.kind, self.observer.q_hat)
 
     def _react(self, kind: str, q: Array) -> None:
@@ -128,13 +134,15 @@ class Reactions(LoopState):
             return self._zeros.copy(), self._zeros.copy()
         if mode == "compliant":  # gravity and payload compensation (and the damping asked)
             u_cmd = self.controller.model.gravity(q, float(p_ctrl[0])) - self.compliant_damping * v
-        gain = self._gain
+        gain, bias = self._gain, self._bias
+        if bias is not None:  # an actuator adding b to its command: ask for u − b
+            u_cmd = u_cmd - bias
         if gain is None:
             u = saturate(u_cmd, self.torque_limit, self._neg_limit)
-            return u, u
+            return u, u if bias is None else u + bias
         # an actuator delivering g times its command: ask for u/g, within the limits
         u = saturate(u_cmd / gain, self.torque_limit, self._neg_limit)
-        return u, gain * u
+        return u, gain * u if bias is None else gain * u + bias
 
     def _detect(
         self, t: float, q: Array, r: Array, u_prev: Array, m_hat: float,

@@ -201,7 +201,8 @@ def fault_report(
     joints, through its lag), and its ``loaded_joint`` the most distal joint whose true
     external torque exceeds that joint's detection threshold (10% of the peak without
     thresholds): what a residual can isolate (a force along a joint's axis loads it with
-    nothing); an actuator's magnitude is its gain; a sensor's the number of samples it spoils
+    nothing); an actuator's magnitude is its gain (with a ``bias``, N·m, its ``bias_estimate``
+    when matched); a sensor's the number of samples it spoils
     (``mode: nan``) or its offset (rad).
     ``schedule``: (from when, thresholds) pairs in time order, when the thresholds changed over
     the run (learnt again): a collision is judged against those in force at its onset (the
@@ -219,13 +220,7 @@ def fault_report(
         else:
             truth = _truth(f, log, joint_names, t_end)
         event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
-        match = None
-        for i, d in enumerate(detections):
-            if i in used or d.kind not in _MATCHES[f.kind]:
-                continue
-            if f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
-                match = i
-                break
+        match = _match(f, detections, used, t_end)
         if match is None:
             event.update(detected_t=None, detected_kind=None, detected_joint=None,
                          magnitude_estimate=None, delay=None)  # fmt: skip
@@ -233,7 +228,8 @@ def fault_report(
             used.add(match)
             d = detections[match]
             event.update(detected_t=d.t, detected_kind=d.kind, detected_joint=d.joint_name,
-                         magnitude_estimate=d.magnitude, delay=d.t - f.t)  # fmt: skip
+                         magnitude_estimate=d.magnitude, delay=d.t - f.t,
+                         **_bias_estimate(event, d))  # fmt: skip
         events.append(event)
     false = [d.as_dict() for i, d in enumerate(detections)
              if i not in used and d.kind in ("collision", "actuator", "sensor")]  # fmt: skip
@@ -278,12 +274,32 @@ def _collision_truth(
     }  # fmt: skip
 
 
+def _match(f: Fault, detections: Sequence[Any], used: set[int], t_end: float) -> int | None:
+    """The first detection not ``used`` of a kind compatible with ``f``'s, from its start to
+    ``MATCH_WINDOW`` s after its end (its index), or None."""
+    for i, d in enumerate(detections):
+        if i not in used and d.kind in _MATCHES[f.kind]:
+            if f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
+                return i
+    return None
+
+
+def _bias_estimate(event: dict[str, Any], d: Any) -> dict[str, Any]:
+    """An injected bias's estimate (its detection's ``details["bias"]``), when it has one."""
+    return {"bias_estimate": d.details.get("bias")} if "bias" in event else {}
+
+
 def _truth(
     f: Fault, log: dict[str, Array], joint_names: Sequence[str], t_end: float
 ) -> dict[str, Any]:
     """An actuator's or a sensor's joint (by name) and magnitude."""
     if isinstance(f, ActuatorFault):
-        return {"joint": joint_names[f.joint], "magnitude": 0.0 if f.locked else f.gain}
+        truth: dict[str, Any] = {
+            "joint": joint_names[f.joint], "magnitude": 0.0 if f.locked else f.gain,
+        }  # fmt: skip
+        if f.bias and not f.locked:
+            truth["bias"] = f.bias  # N·m, matched with the detection's details["bias"]
+        return truth
     assert isinstance(f, SensorFault)
     if f.mode == "offset":
         return {"joint": joint_names[f.joint], "magnitude": f.value}
