@@ -52,8 +52,9 @@ def constant_on_one_joint(
     scale = 1.0 / threshold
     y = mean * scale
     best: tuple[float, int, float] | None = None
+    eye = np.eye(n)
     for j in range(n):
-        a = np.column_stack([np.eye(n)[:, j], columns]) * scale[:, None]
+        a = np.column_stack([eye[:, j], columns]) * scale[:, None]
         x, *_ = np.linalg.lstsq(a, y, rcond=None)
         left = float(np.sum((y - a @ x) ** 2))
         if best is None or left < best[0]:

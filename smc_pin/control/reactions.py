@@ -168,7 +168,7 @@ class Reactions(LoopState):
             return
         w = stacked[self.n :] if stacked is not r else None
         new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w, allowed)
-        if detector.reclassified:  # a payload detection found a collision
+        if detector.reclassified:  # a payload detection a collision, a collision a bias
             found, detector.reclassified = detector.reclassified, []
             for d in found:
                 self._reclassified(d)

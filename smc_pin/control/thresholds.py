@@ -118,7 +118,7 @@ class ThresholdLearning:
         it above the same bar), ``joint``, their ``peak`` and the ``rest``'s (N·m: the parts
         not next to the one that stood out most), their ``ratio``, the ``threshold`` learnt and
         the one the ``rest`` gives (``threshold_rest``)."""
-        peaks, self._peaks = self._peaks, np.zeros_like(self._peaks)
+        peaks = self._peaks  # (zeroed where a window starts: reset, relearn)
         worst: tuple[float, int, int, float] | None = None  # (ratio, part, joint, rest)
         for i in range(SEGMENTS):
             rest = np.delete(peaks, range(max(0, i - 1), min(SEGMENTS, i + 2)), axis=0).max(0)
