@@ -19,6 +19,7 @@ Needs valgrind (Debian: ``apt-get install valgrind``). It prints its figures; it
 from __future__ import annotations
 
 import argparse
+import compileall
 import gc
 import os
 import re
@@ -70,8 +71,11 @@ def counted(robot: str, detection: str, samples: int, positions: Path) -> tuple[
     """valgrind's instruction count of a replay of ``samples`` samples, and what it printed."""
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable,
            __file__, "--replay", robot, detection, str(samples), str(positions)]  # fmt: skip
-    # one string hash for every process: dict and set layouts (and their cost) the same
-    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    # one string hash for every process: dict and set layouts (and their cost) the same; one
+    # BLAS thread (OpenBLAS's idle threads spin, and valgrind counts their instructions: the
+    # same replay measured 10 k instructions per sample apart without this)
+    env = {**os.environ, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1",
+           "OMP_NUM_THREADS": "1"}  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     found = re.search(r"Collected : (\d+)", out.stderr)
     if found is None:
@@ -94,6 +98,9 @@ def main() -> None:
     if args.samples < 1:
         sys.exit(f"--samples: at least 1, got {args.samples}")
     print(f"{'robot':10s} {'on':>10s} {'off':>10s} {'on/off':>7s}   (instructions per sample)")
+    # every module compiled first: a replay under valgrind that compiles a changed module (and
+    # writes its .pyc) counts the compiling in its run, not in the other's
+    compileall.compile_dir(str(REPO / "smc_pin"), quiet=1)
     with tempfile.TemporaryDirectory() as tmp:
         for robot in [r for r in args.robots.split(",") if r]:
             positions = Path(tmp) / f"{robot}.npy"

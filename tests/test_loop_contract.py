@@ -211,6 +211,85 @@ def test_the_measurement_check_tells_a_locked_joint_from_a_lagging_or_frozen_one
     assert frozen and 2.0 <= frozen[0] < 2.01 and not check.locked[2]
 
 
+def test_the_measurement_checks_common_sample_gives_what_its_full_step_gives():
+    """The check's short path for the common sample (no lock test due, nothing reported, no
+    joint gapped, locked, repeating or jumping) against its full step at every sample, on a
+    motion with every event: noise, a NaN, a glitch, a lasting offset, a
+    freeze, a lock and its release. The same masks, modes, reports and state, sample by
+    sample."""
+    from smc_pin.control.measurement_check import NON_FINITE, MeasurementCheck
+
+    T, n = 1e-3, 3
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 3.0, T)
+    y = np.column_stack([0.5 * np.sin(2.0 * t), 0.5 * np.sin(2.5 * t), 0.4 * np.sin(1.5 * t)])
+    q = y + 1e-5 * rng.standard_normal(y.shape)
+    held = y[np.searchsorted(t, 0.8), 0]  # locked at 0.8 s (its noise going on), released at 1.4
+    q[:, 0] = np.where(t < 0.8, y[:, 0], held + np.where(t < 1.4, 0.0, 0.3 * (t - 1.4) ** 2))
+    q[:, 0] += 1e-5 * rng.standard_normal(len(t))
+    q[[650, 660, 661], 2] = q[[649, 659, 660], 2]  # repeated once, and twice (a coarse count)
+    q[1200, 1] = np.nan
+    q[1500, 2] += 0.05  # a glitch
+    q[1700:, 1] += 0.03  # a lasting offset
+    q[2200:2300, 2] = q[2200, 2]  # frozen 0.1 s
+
+    class FullStep(MeasurementCheck):
+        """The full step at every sample (the oracle)."""
+
+        def step(self, t, q, y):  # type: ignore[no-untyped-def]
+            d = q - self._base
+            e = d - self._rate * self._gap
+            if not math.isfinite(e.dot(e)):
+                return None, NON_FINITE
+            out = self._full_step(t, q, y, d, e, float(e.dot(e)))
+            self.changed = any(
+                x is not None for x in (self.released, self.offset, self.still, self.unlocked)
+            )
+            return out
+
+    checks = [MeasurementCheck(n, max_jump_samples=3, start=0.5),
+              FullStep(n, max_jump_samples=3, start=0.5)]  # fmt: skip
+    for check in checks:
+        check.reset(q[0], y[0])
+    seen, reports = set(), set()
+    for k, tk in enumerate(t):
+        out = [check.step(tk, q[k], y[k]) for check in checks]
+        for (bad, mode), (bad_full, mode_full) in [out]:
+            assert mode == mode_full, (tk, mode, mode_full)
+            assert (bad is None) == (bad_full is None) and (
+                bad is None or np.array_equal(bad, bad_full)
+            ), tk
+            seen.add(mode)
+        for check in checks:
+            if out[0][1] == NON_FINITE:
+                check.skip()
+            if check.still is not None:
+                check.lock(check.still, tk)
+        a, b = checks
+        for name in ("released", "offset", "still", "unlocked"):
+            x, z = getattr(a, name), getattr(b, name)
+            assert (x is None) == (z is None) and (x is None or np.array_equal(x, z)), (tk, name)
+            if x is not None:
+                reports.add(name)
+        for name in (
+            "_base",
+            "_rate",
+            "_gap",
+            "_last",
+            "_y",
+            "_travel",
+            "_repeats",
+            "frozen",
+            "_jumps",
+            "stopped_at",
+            "stopped_t",
+            "locked",
+        ):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (tk, name)
+    assert {"", NON_FINITE, "jump", "freeze"} <= seen, seen
+    assert reports == {"released", "offset", "still", "unlocked"}, reports
+
+
 def test_a_locked_joint_that_moves_again_is_unlocked_at_that_sample():
     """Locked, a joint stays within its noise (never unlocked); released, it is unlocked at the
     first sample a quarter of lock_distance from where it stopped, and tested for a lock again."""
@@ -289,12 +368,15 @@ def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_acros
     oc.reset(q[0])
     for k in range(len(t) - 5):
         oc.update(t[k], q[k])
-    assert len(oc._history) == 1  # nothing repeats: the last sample alone is kept
+    # nothing repeats: the last sample alone is kept (outside the deque)
+    assert len(oc._history) == 0 and oc._last_step is not None
+    assert oc._last_step[2] is not None and np.array_equal(oc._last_step[2], q[len(t) - 6])
     for k in range(len(t) - 5, len(t)):
         oc.update(t[k], [q[-6, 0], q[k, 1]])  # the first joint frozen 5 samples (not found yet)
     assert len(oc._history) == 6  # the sample before the first repeat, and the 5 repeats
+    assert np.array_equal(oc._history[0][2], q[len(t) - 6])  # (the sample before)
     oc.reset(q[0])
-    assert len(oc._history) == 0
+    assert len(oc._history) == 0 and oc._last_step is None
 
 
 @pytest.mark.slow  # full 10 s runs

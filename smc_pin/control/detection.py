@@ -254,8 +254,14 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         threshold, th_w = self.threshold, self.threshold_decoupled
         if self.active is not None or self._pending or threshold is None:
             return False
-        values, limits = stacked.tolist(), self._limits(threshold, th_w)
-        return len(values) == len(limits) and _under(values, limits)
+        kept = self._stacked  # (_limits, inline: the common sample's)
+        limits = (
+            kept[2] if kept[0] is threshold and kept[1] is th_w
+            else self._limits(threshold, th_w)
+        )  # fmt: skip
+        values = stacked.tolist()
+        # (_under, inline)
+        return len(values) == len(limits) and all(map(operator.le, map(abs, values), limits))
 
     def _limits(self, threshold: Array, th_w: Array | None) -> list[float]:
         """The thresholds of r, and of w when set, stacked in a list: kept, and made again

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from smc_pin.control.detection import Detection
-from smc_pin.control.measurement_check import Mask, MeasurementCheck
+from smc_pin.control.measurement_check import NON_FINITE, Mask, MeasurementCheck
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
 
@@ -126,17 +126,30 @@ class LoopContract(Reactions):
         value repeats no replay can need more than this sample (the only one kept)."""
         history = self._history
         assert history is not None and self._measurement is not None
-        if history and not self._measurement.repeating:
-            history.clear()
+        if not self._measurement.repeating:  # the common sample: kept alone, outside the deque
+            if history:
+                history.clear()
+            self._last_step = entry
+            return
+        if not history and self._last_step is not None:
+            history.append(self._last_step)  # the sample before the first repeated value
         history.append(entry)
 
-    def _check_measurement(self, t: float, q: Array, y_r: Array) -> Array | None:
-        """The measurement with its frozen or jumping joints made NaN (to ride through), or
-        None when it is good (``y_r``: the reference at this sample); a joint whose fault ended
-        re-anchors the observer (x̂1 = q)."""
+    def _checked(self, t: float, q: Array, y_r: Array, bad: Mask | None, mode: str) -> Array | None:
+        """After the measurement check's step on ``q`` gave ``bad`` and ``mode`` (``update``
+        makes it): the measurement with its frozen or jumping joints made NaN (to ride
+        through), or None when it is good (``y_r``: the reference at this sample), ``q`` itself
+        when it is not finite (``_measurement_mode`` says which: the check tests that); a joint
+        whose fault ended re-anchors the observer (x̂1 = q); a joint still or unlocked is acted
+        on."""
         check = self._measurement
         assert check is not None
-        bad, mode = check.step(t, q, y_r)
+        if bad is None:
+            if mode == NON_FINITE:  # (the check's test of q's finiteness: see update)
+                self._measurement_mode = mode
+                return q
+            if not check.changed:  # good, nothing else to act on
+                return None
         if check.still is not None:
             self._lock(t, check, check.still)
         if check.unlocked is not None:
@@ -247,18 +260,18 @@ class LoopContract(Reactions):
                 never_below=self.detector.thresholds_before("locked"),
             )
 
-    def _ride_through(self, t: float, q: Array, mode: str = "non-finite") -> Array:
+    def _ride_through(self, t: float, q: Array, mode: str = NON_FINITE) -> Array:
         """A bad measurement (non-finite, or NaN where a joint is frozen or jumps): a sensor
         fault. The observer predicts the bad joints (the good ones still measured), the torque
         is held; after ``max_bad_samples`` in a row the ``sensor`` reaction applies, and the
         controller acts on the prediction (a lasting fault is not flown on one torque)."""
         self.bad_samples += 1
         self._bad_run += 1
-        if mode == "non-finite" and self._measurement is not None:
+        if mode == NON_FINITE and self._measurement is not None:
             self._measurement.skip()  # (the check did not see this sample)
         if self._bad_run == 1:
             onset = self._onset(t, mode)
-            if mode != "non-finite":
+            if mode != NON_FINITE:
                 self._withdraw_since(onset)
                 self._replay_from(t, onset, ~np.isfinite(q))
             bad = np.flatnonzero(~np.isfinite(q))

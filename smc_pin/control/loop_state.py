@@ -43,7 +43,8 @@ class LoopState:
         "bad_samples", "bad_torque_samples", "_bad_run", "_sensor_detection", "_dt_velocity",
         "mode", "stopped", "_hold", "_gain", "_bias",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
-        "_measurement_mode", "_settle_k", "_history", "_max_blind_samples", "_decoupler",
+        "_measurement_mode", "_settle_k", "_history", "_last_step", "_max_blind_samples",
+        "_decoupler",
         "_fed_before", "_held", "_held_until", "_stiction", "_pinned", "_rejoin", "_untrusted",
     )  # fmt: skip
 
@@ -69,8 +70,11 @@ class LoopState:
     _max_blind_samples: int
     #: per sample, what the observer's step took: (x̂, Θ before it, q, u, p̂ fed, r), while
     #: some joint's value repeats (a freeze's replay reaches back to the sample before its
-    #: first repeat), else the last sample's alone
+    #: first repeat), else empty
     _history: deque[tuple[Array, Array, Array, Array, Array, Array]] | None
+    #: the last sample's entry while no value repeats (outside the deque: its clear and append
+    #: are the common sample's cost); the deque's first when a value starts repeating
+    _last_step: tuple[Array, Array, Array, Array, Array, Array] | None
     # settings
     period: float
     n: int

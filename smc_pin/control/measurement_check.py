@@ -47,6 +47,8 @@ LOCK_DISTANCE = 4e-3
 #: reversal while its reference moves on (2 sqrt(2 · band / acceleration): 50-75 ms for the
 #: shipped references with a quarter of lock_distance as the band)
 LOCK_STILL = 0.15
+#: the mode :meth:`MeasurementCheck.step` gives a sample that is not finite
+NON_FINITE = "non-finite"
 #: s after a lock during which no other joint is taken for locked: the lock's jolt may stall
 #: the rest of the arm for a moment (its joints saturated, still while their references move)
 LOCK_SETTLE = 1.0
@@ -64,7 +66,8 @@ class MeasurementCheck:
     ``still``, the joints found still at this sample as a locked joint is (or None; ``locked``:
     those taken for locked, ``stopped_at`` and ``stopped_t``: where and since when each joint
     has stayed still), and ``unlocked``, the locked joints that moved at this sample (or None:
-    released, no longer ``locked``).
+    released, no longer ``locked``); ``changed``: whether any of ``released``, ``offset``,
+    ``still`` and ``unlocked`` is set.
     """
 
     def __init__(
@@ -111,6 +114,8 @@ class MeasurementCheck:
         self._gapped = False  # some gap above one sample
         self.released: Mask | None = None
         self.offset: Mask | None = None
+        #: whether the last step set ``released``, ``offset``, ``still`` or ``unlocked``
+        self.changed = False
         self.onset = 0.0
         #: some joint's value repeating (bit for bit, the reference moving or not): a freeze may
         #: be found later, reaching back to its first repeat
@@ -149,7 +154,43 @@ class MeasurementCheck:
 
     def step(self, t: float, q: Array, y: Array) -> tuple[Mask | None, str]:
         """The joints whose sample ``q`` at ``t`` is bad (None: all good) and why (``freeze``
-        or ``jump``, of the first bad one), given the reference ``y`` at this sample."""
+        or ``jump``, of the first bad one), given the reference ``y`` at this sample. A ``q``
+        that is not finite on some joint (NaN, an infinity, or so large that its square
+        overflows) is ``non-finite`` (no mask: the caller tells the joints) and not taken: the
+        state is left as it was, the last sample's ``released`` and the like included (the
+        caller rides through it and calls :meth:`skip`)."""
+        d = q - self._base  # the change since the last good value
+        if self._gapped:
+            e = d - self._rate * self._gap
+        else:  # the common case: the last sample was good on every joint
+            e = d - self._rate
+        distance2 = e.dot(e)  # (the base and the rate are finite: a test of q's finiteness too)
+        if not math.isfinite(distance2):
+            return None, NON_FINITE
+        if (
+            self._until_lock_test > 1 and distance2 <= self._jump2
+            and not (self.changed or self._gapped or self.repeating or self._jumping
+                     or self._any_locked)
+            and 0.0 not in d.tolist()
+        ):  # fmt: skip
+            # the common sample: no lock test due, nothing reported at the last one, no joint
+            # gapped, locked, repeating or jumping, every value changed and none near a jump
+            # (what the full step below would find, in fewer operations)
+            self._until_lock_test -= 1
+            self._y, self._last, self._rate, self._base = y, q, d, q
+            return None, ""
+        result = self._full_step(t, q, y, d, e, distance2)
+        self.changed = not (
+            self.released is None and self.offset is None and self.still is None
+            and self.unlocked is None
+        )  # fmt: skip
+        return result
+
+    def _full_step(
+        self, t: float, q: Array, y: Array, d: Array, e: Array, distance2: float
+    ) -> tuple[Mask | None, str]:
+        """:meth:`step` past the test of finiteness, ``d`` the change since the last good value,
+        ``e`` the distance from the extrapolation, ``distance2`` its squared norm."""
         self.released = self.offset = self.still = self.unlocked = None
         y_prev, self._y = self._y, y
         if self._any_locked:
@@ -159,18 +200,13 @@ class MeasurementCheck:
             self._until_lock_test = self.lock_every
             if t >= self.start and self.lock_distance is not None:
                 self._lock_step(t, q, y)
-        d = q - self._base  # the change since the last good value
-        if self._gapped:
-            e = d - self._rate * self._gap
-        else:  # the common case: the last sample was good on every joint
-            e = d - self._rate
         armed = t >= self.start
         # every value changed (d has no zero: a list's test, cheaper than numpy's reduction on a
         # few joints) and none is near a jump
         repeats = (
             armed and self.freeze_distance is not None and (self.repeating or 0.0 in d.tolist())
         )
-        near = armed and self.jump is not None and (self._jumping or e.dot(e) > self._jump2)
+        near = armed and self.jump is not None and (self._jumping or distance2 > self._jump2)
         if not (repeats or near):
             if self._gapped:
                 self._take(q, d, None)
@@ -230,15 +266,16 @@ class MeasurementCheck:
         ``LOCK_STILL`` s while their reference moved ``lock_distance`` away (from its value
         then, and from the joint) are ``still`` (a frozen one is the sensor's, not a lock; none
         within ``LOCK_SETTLE`` of a lock)."""
-        moved = np.abs(q - self.stopped_at) > self._lock_band
-        if moved.any():
+        moved = abs(q - self.stopped_at) > self._lock_band
+        # (the tests of a few joints as lists: numpy's reductions cost more than the work)
+        if True in moved.tolist():
             self._stop_at(moved, t, q, y)
         if t < self._no_lock_until:
             return
         # still long enough (a joint that moved has stopped_t = t: not one); the common test
         # ends here, the rest only for such a joint
         long = (t - self.stopped_t) >= LOCK_STILL
-        if not long.any():
+        if True not in long.tolist():
             return
         distance = self.lock_distance if self.lock_distance is not None else math.inf
         away = (np.abs(y - self._stopped_y) >= distance) & (np.abs(y - self.stopped_at) >= distance)
@@ -267,9 +304,9 @@ class MeasurementCheck:
     def _stop_at(self, joints: Mask, t: float, q: Array, y: Array) -> None:
         """``joints`` stopped now, where they are, their reference at ``y`` (in place: the
         arrays are the check's own)."""
-        np.copyto(self.stopped_at, q, where=joints)
-        np.copyto(self._stopped_y, y, where=joints)
-        np.copyto(self.stopped_t, t, where=joints)
+        np.putmask(self.stopped_at, joints, q)
+        np.putmask(self._stopped_y, joints, y)
+        np.putmask(self.stopped_t, joints, t)
 
     def _jump_step(self, away: Array) -> Mask | None:
         """The joints away from the prediction (returned, or None); a lasting one released

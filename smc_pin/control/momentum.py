@@ -307,6 +307,13 @@ class MomentumResidual:
         self._viscous = friction if friction.any() else None
         self._dry = dry_friction_of(model)
         self._dry_vs = dry_friction_velocity_of(model)
+        # r ← (1 − β) r + β (e + F̂ (v_f − v)) as [β I, β F̂, −β F̂, (1 − β) I] [e; v_f; v; r]
+        # (with a friction velocity and viscous friction)
+        n, beta = model.nv, self.beta
+        self._blend = None if self._viscous is None else np.hstack([
+            beta * np.eye(n), np.diag(beta * self._viscous), np.diag(-beta * self._viscous),
+            (1.0 - beta) * np.eye(n),
+        ])  # fmt: skip
 
     def reset(self) -> None:
         if self._own is not None:
@@ -334,15 +341,17 @@ class MomentumResidual:
         if self._own is not None:
             self._own.step(q, v, u_prev)
         if reg.valid:
-            # r + β (e − r) in place on e (a new array: a returned r keeps its value), the same
-            # operations in the same order
             e = reg.error(p_hat, self.disturbance_input)
-            if friction_velocity is not None:  # F̂ (v_f − v) + dry(v_f) − dry(v)
-                if self._viscous is not None:
-                    e += self._viscous * (friction_velocity - v)
+            if friction_velocity is not None:  # e + F̂ (v_f − v) + dry(v_f) − dry(v)
                 if self._dry is not None:
                     e += dry_friction_torque(self._dry, friction_velocity, self._dry_vs)
                     e -= dry_friction_torque(self._dry, v, self._dry_vs)
+                if self._blend is not None:
+                    # the viscous term and the lag in one product (fewer numpy calls than the
+                    # four element-wise operations on a few joints)
+                    self.r = self._blend.dot(np.concatenate((e, friction_velocity, v, self.r)))
+                    return self.r
+            # r + β (e − r) in place on e (a new array: a returned r keeps its value)
             e -= self.r
             e *= self.beta
             e += self.r

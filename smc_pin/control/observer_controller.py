@@ -282,6 +282,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.detections = []
         if self._history is not None:  # a replay never reaches back before the reset
             self._history.clear()
+        self._last_step = None
         self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
         self.bad_torque_samples = 0  # an applied_torque NaN or infinite on some joint
         self._sensor_detection: Detection | None = None
@@ -464,9 +465,10 @@ class ObserverController(LoopContract, IdentificationPaths):
             velocity = self._as_joints(velocity, "velocity")
         if applied_torque is not None:
             applied_torque = self._as_joints(applied_torque, "applied_torque")
-        if not math.isfinite(q.dot(q)) or (
-            velocity is not None and not np.isfinite(velocity).all()
-        ):
+        measurement = self._measurement
+        if (velocity is not None and not np.isfinite(velocity).all()) or (
+            measurement is None and not math.isfinite(q.dot(q))
+        ):  # (with a measurement check, the check's own test of q says whether it is finite)
             return self._ride_through(t, q)
         i = k - self._ref_first
         if 0 <= i < self._ref_len:  # the block in hand (reference_at, without the call)
@@ -474,10 +476,12 @@ class ObserverController(LoopContract, IdentificationPaths):
             y_r, dy_r, ddy_r = y[i], dy[i], ddy[i]
         else:
             y_r, dy_r, ddy_r = self.reference_at(k)
-        if self._measurement is not None:
-            bad = self._check_measurement(t, q, y_r)
-            if bad is not None:
-                return self._ride_through(t, bad, self._measurement_mode)
+        if measurement is not None:
+            bad, mode = measurement.step(t, q, y_r)
+            if bad is not None or mode or measurement.changed:  # (the common sample: none)
+                q_bad = self._checked(t, q, y_r, bad, mode)
+                if q_bad is not None:
+                    return self._ride_through(t, q_bad, self._measurement_mode)
         if self._bad_run:
             self._end_bad_run(t)
         observer = self.observer
@@ -502,7 +506,11 @@ class ObserverController(LoopContract, IdentificationPaths):
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
         u_obs = applied + r if self.compensate_residual else applied
         if self._history is not None:
-            self._remember((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
+            entry = (observer.x_hat, observer.theta, q, u_obs, p_obs, r)
+            if measurement is not None and not measurement.repeating and not self._history:
+                self._last_step = entry  # (_remember's common sample, inline)
+            else:
+                self._remember(entry)
         observer.step(q, u_obs, T, p_obs[0], p_obs[1:])
         if self._pinned is not None:
             self._pin_observer(q)

@@ -141,7 +141,8 @@ def identification_figure(
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.55 / height, top=top, hspace=0.15)
     axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True))
     labels = ["payload m_p (kg)"] + [f"disturbance d{j + 1} (N·m)" for j in range(k)]
-    events = t[log["payload_event"]] if "payload_event" in log else t[:0]
+    # (the event column is a boolean mask, typed as the log's float arrays)
+    events = t[np.asarray(log["payload_event"], dtype=bool)] if "payload_event" in log else t[:0]
     for j, ax in enumerate(axes[: 1 + k]):
         _plot(ax, t, log["p_hat"][:, j], color="C0", lw=0.8, label="estimate")
         _plot(ax, t, log["p_fb"][:, j], color="C1", lw=1.2, label="fed back to the controller")

@@ -148,8 +148,8 @@ class DetectionConfig(_Section):
     frozen sensor (keep it above a few encoder counts: five of a 14-bit encoder); null: not
     checked."""
     jump: float | None = Field(0.01, gt=0)
-    """rad: a joint this far from the observer's prediction is a jumping sensor; null: not
-    checked."""
+    """rad: a joint this far from its own extrapolation (the last good value plus the last good
+    change per sample; no model, no observer) is a jumping sensor; null: not checked."""
     lock_distance: float | None = Field(LOCK_DISTANCE, gt=0)
     """rad: a joint that stays within a quarter of this of where it stopped (its encoder's
     noise going on, not repeating bit for bit: that is ``freeze_distance``'s frozen sensor)
