@@ -144,6 +144,10 @@ def actuators(workers: int) -> list[dict[str, Any]]:
                 "diverged": r["diverged"],
                 "detected_kind": e["detected_kind"],
                 "delay": e["delay"],
+                # from the fault to its classification (and accommodation)
+                "classified_delay": (
+                    None if e["classified_t"] is None else e["classified_t"] - e["t"]
+                ),
                 "gain": e["magnitude_estimate"] if e["detected_kind"] == "actuator" else None,
                 "tracking_ratio": (
                     r["tracking_max"] / clean[r["config"]]

@@ -38,7 +38,8 @@ class Detection:
     (the peak of the identified external joint torque r over the joints; per joint in
     ``details["torque_peak"]``), the gain g for an actuator, kg for a payload
     (the change of m̂_p the residual implies, when the detector knows it), and for a sensor the
-    number of bad samples; ``end_t``: when it cleared (None while it lasts).
+    number of bad samples; ``end_t``: when it cleared (None while it lasts);
+    :attr:`classified_t`: when it took its kind.
     """
 
     t: float
@@ -48,6 +49,13 @@ class Detection:
     magnitude: float
     end_t: float | None = None
     details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def classified_t(self) -> float:
+        """When the detection took the kind it has now (s): ``t`` unless it changed since (a
+        collision classified an actuator fault or an actuator's bias, a payload change found a
+        collision, an actuator fault refuted): its reaction and accommodation date from then."""
+        return float(self.details.get("classified", self.t))
 
     def take_torque_peak(self, peak: Array) -> None:
         """A collision's identified external torque: the residual's peak per joint over the
@@ -59,7 +67,7 @@ class Detection:
     def as_dict(self) -> dict[str, Any]:
         return {
             "t": self.t, "kind": self.kind, "joint": self.joint, "joint_name": self.joint_name,
-            "magnitude": self.magnitude, "end_t": self.end_t,
+            "magnitude": self.magnitude, "end_t": self.end_t, "classified_t": self.classified_t,
         }  # fmt: skip
 
 

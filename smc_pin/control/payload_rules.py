@@ -94,6 +94,7 @@ class PayloadRules:
         above = np.flatnonzero(peak > self.threshold)
         j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        d.details["classified"] = self._now
         d.take_torque_peak(peak)
         self.reclassified.append(d)
 
@@ -121,6 +122,7 @@ class PayloadRules:
         over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
         j = int(over[-1]) if over.size else int(np.argmax(ratio))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        d.details["classified"] = t
         self.reclassified.append(d)
         self._continue(t, r, u, ratio, crossed, d)
         return None

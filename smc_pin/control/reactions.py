@@ -282,5 +282,6 @@ class Reactions(LoopState):
         for key in ("refuted", "accommodated", "applied"):
             active.details.pop(key, None)
         active.details["undone"] = True
+        active.details["classified"] = self.t0 + self.k * self.period  # (the sample's time)
         active.kind, active.magnitude = "collision", active.details["peak"]
         self._reclassified(active)

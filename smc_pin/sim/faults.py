@@ -223,12 +223,13 @@ def fault_report(
         match = _match(f, detections, used, t_end)
         if match is None:
             event.update(detected_t=None, detected_kind=None, detected_joint=None,
-                         magnitude_estimate=None, delay=None)  # fmt: skip
+                         magnitude_estimate=None, delay=None, classified_t=None)  # fmt: skip
         else:
             used.add(match)
             d = detections[match]
             event.update(detected_t=d.t, detected_kind=d.kind, detected_joint=d.joint_name,
                          magnitude_estimate=d.magnitude, delay=d.t - f.t,
+                         classified_t=d.classified_t,
                          **_bias_estimate(event, d))  # fmt: skip
         events.append(event)
     false = [d.as_dict() for i, d in enumerate(detections)
