@@ -374,6 +374,37 @@ def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():
     assert classify(60.0 + 0.5 * np.sin(100.0 * t)) is None
 
 
+def test_a_loss_on_a_torque_that_hardly_varies_is_classified_over_the_whole_detection():
+    """A wrist's torque that drifts from −2.6 to −1 N·m over a second: over each 30 ms window a
+    loss of gain and a constant force explain r alike (the window test declines), over the
+    whole detection the torque's change tells them apart: an actuator fault, classified while
+    the detection lasts (``details["whole"]``), its gain within 10%. A constant force on the
+    same torque is never taken for one."""
+    T, names = 1e-3, ["j0", "j1"]
+    beta = 1 - np.exp(-150 * T)
+    t = np.arange(0, 3.5, T)
+    # (no joint 1 loaded: a wrist alone; its floor is the noise)
+    u0 = np.where(t < 2.0, -2.6, -2.6 + 1.6 * (t - 2.0))
+
+    def run(extra):
+        rng = np.random.default_rng(8)
+        d = FaultDetector(joint_names=names, period=T, residual_lag=beta, relearn_after=None)
+        x = np.zeros(2)
+        for k, tk in enumerate(t):
+            u = np.array([u0[k], 1.0])
+            x = x + beta * (np.array([extra(tk, u0[k]), 0.0]) - x)
+            d.step(tk, x + 0.05 * rng.standard_normal(2), u)
+        return d
+
+    lossy = run(lambda tk, u: -0.5 * u if tk >= 2.0 else 0.0)
+    fault = lossy._last
+    assert fault is not None and fault.kind == "actuator" and fault.joint == 0
+    assert fault.details.get("whole") and 2.3 < fault.classified_t < 3.0, fault.classified_t
+    assert fault.magnitude == pytest.approx(0.5, abs=0.05)
+    pushed = run(lambda tk, u: 1.3 if tk >= 2.0 else 0.0)  # the same size, constant
+    assert pushed._last is not None and pushed._last.kind == "collision"
+
+
 def _accommodated(c_after):
     """A detector that classified joint 0's residual r_0 = −0.1 u_0 (g = 0.9) as an actuator
     fault, then saw r_0 = c_after u_0 for 0.25 s (as after the accommodation): what

@@ -218,6 +218,9 @@ class ActuatorRules:
     _last: Detection | None
     _actuator: Detection | None
     _fit: ActuatorFit
+    _whole: ActuatorFit
+    _whole_marks: list[tuple[int, Array, Array, Array]]
+    _early_peak: Array | None
     period: float
     #: the last samples an actuator's gain is fitted over (None: not kept), and the residual's
     #: loop
@@ -247,17 +250,22 @@ class ActuatorRules:
         self._run = 0
         self._peak = np.zeros(self.n)
         self._fit.restart()
+        self._whole.restart()
+        self._whole_marks = []
+        self._early_peak = None
 
     def _actuator_window(self, d: Detection, r: Array) -> None:
         """The actuator test of a collision detection: ``persist`` after r crossed, and again
         over each ``persist`` window once it has lasted ``LASTING``."""
-        fit = self._fit
+        fit, whole = self._fit, self._whole
         fit.track_peak(r)
+        whole.track_peak(r)
         run, p, first = self._run, self.persist_samples, self._first
         if first is not None and run <= first:
             if run == first - p + p // 2:
                 fit.snapshot_half()
             if run == first:
+                self._early_peak = fit.half_peak  # who dominated early (the whole test's)
                 self._classify_actuator(d, np.abs(r))
             return
         if run < self.lasting_samples or d.details.get("undone"):
@@ -268,8 +276,13 @@ class ActuatorRules:
                 self._classify_actuator(d, fit.win_peak)
                 if d.kind != "collision":
                     return
+                self._classify_whole(d)
+                if d.kind != "collision":
+                    return
             # a new window: the sums restart (the lagged torque runs on)
             fit.new_window(r)
+            self._whole_marks.append((whole.count, whole.ru.copy(), whole.uu.copy(),
+                                      whole.win_peak.copy()))  # fmt: skip
         elif w == p // 2:
             fit.snapshot_half()
 
@@ -370,15 +383,37 @@ class ActuatorRules:
         detection re-classified and its fit restarted for the accommodation."""
         assert self.threshold is not None
         found = self._fit.classify(self.threshold, size)
-        if found is None:
+        if found is not None:
+            self._take_actuator(d, *found, self._fit.rms(found[0]))
+
+    def _classify_whole(self, d: Detection) -> None:
+        """The actuator test over the whole detection since r crossed (its halves split at the
+        window's end nearest its middle): a joint's torque that hardly varies over one window
+        (a wrist's, 2.6 N·m for a second) makes a loss of gain and a constant force alike
+        there; over the whole detection its change tells them apart."""
+        whole, marks = self._whole, self._whole_marks
+        if not marks or self.threshold is None:
             return
-        j, g = found
+        count, ru, uu, _ = min(marks, key=lambda m: abs(2 * m[0] - whole.count))
+        if not 0 < count < whole.count or self._early_peak is None:
+            return
+        # the halves split there; the joint that dominates is the one that did early (later
+        # the loop's own response spreads a fault over the arm)
+        whole.half, whole.half_peak = (ru, uu), self._early_peak
+        found = whole.classify(self.threshold, whole.win_peak)
+        if found is not None:
+            d.details["whole"] = True  # classified over the whole detection
+            self._take_actuator(d, *found, whole.rms(found[0]))
+
+    def _take_actuator(self, d: Detection, j: int, g: float, rms: float) -> None:
+        """Joint ``j``'s actuator delivering ``g`` times its command (the fit's residual RMS
+        ``rms``): the detection re-classified and its fit restarted for the accommodation."""
         d.kind, d.joint, d.joint_name = "actuator", j, self.joint_names[j]
         self._actuator = d
         g = self._gain_from_onset(d, j, g)
         d.magnitude = g
         d.details["peak"] = float(self._peak.max())  # the collision's size, if refuted
         d.details["c"] = g - 1.0  # r_j / u_j before the accommodation
-        d.details["rms"] = self._fit.rms(j)  # the residual's size before it
+        d.details["rms"] = rms  # the residual's size before it
         d.details["classified"] = self._now
         self._restart_fit()  # the accommodation changed the gain: a new step

@@ -132,6 +132,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
             raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
         self.relearn_after = None if relearn_after is None else float(relearn_after)
         self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
+        self._whole = ActuatorFit(n, self.residual_lag)  # the same since r crossed
         self.residual_response = residual_response
         if residual_response is not None and residual_response.impulse.shape[0] != n:
             raise ValueError(
@@ -184,6 +185,10 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._peak = np.zeros(self.n)
         self._run = 0  # samples of the active detection
         self._fit.reset()  # the actuator test's sums over its window
+        self._whole.reset()  # ... and over the whole detection since r crossed
+        #: (samples, Σ r ū, Σ ū², |r|'s peak) of the whole detection's sums at each window's end
+        self._whole_marks: list[tuple[int, Array, Array, Array]] = []
+        self._early_peak: Array | None = None  # |r|'s peak at the first actuator test
         response = self.residual_response
         self.torques: KeptSamples | None = (
             None if response is None else KeptSamples(response.impulse.shape[1], self.period)
@@ -330,6 +335,9 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
         self._fit.start(r, u)
+        self._whole.start(r, u)
+        self._whole_marks = []
+        self._early_peak = None
         self._departing = 0
         self._along_peak = (0.0, t)
         return self.active
@@ -340,6 +348,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
         self._fit.add(r, u)
+        self._whole.add(r, u)
         if d.kind == "collision" and d.joint is not None:
             above = np.flatnonzero(ratio > 1.0)
             if not self._isolated and above.size:
@@ -348,6 +357,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
                 d.joint_name = self.joint_names[d.joint]
                 self._isolated = True
                 self._fit.rebase(r)
+                self._whole.rebase(r)
+                self._whole_marks = []
                 self._first = self._run + self.persist_samples - 1
             elif self._run <= self.isolation_samples:
                 if above.size and above[-1] > d.joint:
