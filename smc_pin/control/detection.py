@@ -23,7 +23,7 @@ joint over a warm-up window (or is given thresholds) and then:
 - **identifies** the external torque (the residual at its peak, N·m) or the actuator's gain g.
 
 The rules about the payload column are :mod:`~smc_pin.control.payload_rules`'s, when and how an
-actuator fault is tested :mod:`~smc_pin.control.actuator_fit`'s, how the thresholds are learnt
+actuator fault is tested :mod:`~smc_pin.control.actuator_rules`'s, how the thresholds are learnt
 (and learnt again after a detection that cannot clear) :mod:`~smc_pin.control.thresholds`'s
 (mixins of the detector); a :class:`Detection` is defined in :mod:`~smc_pin.control.events`.
 """
@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from smc_pin.control.actuator_bias import BiasRules
-from smc_pin.control.actuator_fit import ActuatorFit, ActuatorRules
+from smc_pin.control.actuator_fit import ActuatorFit
+from smc_pin.control.actuator_rules import ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
@@ -50,8 +51,8 @@ __all__ = ["DETECTION_KINDS", "Detection", "DetectionKind", "FaultDetector"]
 #: s after a detection's onset over which a more distal joint crossing moves its isolation
 ISOLATION = 0.05
 #: s after which a collision detection still open is no transient: its residual is tested for an
-#: actuator fault again, over each ``persist`` window (the first test, ``persist`` after the
-#: onset, may have come before the faulty joint's own residual crossed)
+#: actuator fault again, over each ``persist`` window and over the whole detection (the first
+#: test, ``persist`` after the onset, may have come before the faulty joint's residual crossed)
 LASTING = 0.3
 #: s between refinements of an accommodated actuator's gain
 REFIT = 0.2
@@ -131,8 +132,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if relearn_after is not None and not relearn_after > 0:
             raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
         self.relearn_after = None if relearn_after is None else float(relearn_after)
-        self._fit = ActuatorFit(n, self.residual_lag)  # checks the lag
-        self._whole = ActuatorFit(n, self.residual_lag)  # the same since r crossed
+        # the actuator test's sums over each window (its check of the lag), and since r crossed
+        self._fit, self._whole = ActuatorFit(n, self.residual_lag), ActuatorFit(n, residual_lag)
         self.residual_response = residual_response
         if residual_response is not None and residual_response.impulse.shape[0] != n:
             raise ValueError(
@@ -182,13 +183,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._last: Detection | None = None
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
         self._reopened: tuple[float, float | None] | None = None
-        self._peak = np.zeros(self.n)
-        self._run = 0  # samples of the active detection
-        self._fit.reset()  # the actuator test's sums over its window
-        self._whole.reset()  # ... and over the whole detection since r crossed
-        #: (samples, Σ r ū, Σ ū², |r|'s peak) of the whole detection's sums at each window's end
-        self._whole_marks: list[tuple[int, Array, Array, Array]] = []
-        self._early_peak: Array | None = None  # |r|'s peak at the first actuator test
+        self._peak, self._run = np.zeros(self.n), 0  # |r|'s peak, samples of the active detection
+        self._reset_fits()  # the actuator test's sums
         response = self.residual_response
         self.torques: KeptSamples | None = (
             None if response is None else KeptSamples(response.impulse.shape[1], self.period)
@@ -259,13 +255,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         threshold, th_w = self.threshold, self.threshold_decoupled
         if self.active is not None or self._pending or threshold is None:
             return False
-        kept = self._stacked  # (_limits, inline: the common sample's)
-        limits = (
-            kept[2] if kept[0] is threshold and kept[1] is th_w
-            else self._limits(threshold, th_w)
-        )  # fmt: skip
-        values = stacked.tolist()
-        # (_under, inline)
+        values, limits = stacked.tolist(), self._limits(threshold, th_w)
         return len(values) == len(limits) and all(map(operator.le, map(abs, values), limits))
 
     def _limits(self, threshold: Array, th_w: Array | None) -> list[float]:
@@ -334,10 +324,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._run = 1
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
-        self._fit.start(r, u)
-        self._whole.start(r, u)
-        self._whole_marks = []
-        self._early_peak = None
+        self._start_fits(r, u)
         self._departing = 0
         self._along_peak = (0.0, t)
         return self.active
@@ -347,8 +334,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
     ) -> None:
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
-        self._fit.add(r, u)
-        self._whole.add(r, u)
+        self._add_fits(r, u)
         if d.kind == "collision" and d.joint is not None:
             above = np.flatnonzero(ratio > 1.0)
             if not self._isolated and above.size:
@@ -356,9 +342,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
                 d.joint = int(above[-1])
                 d.joint_name = self.joint_names[d.joint]
                 self._isolated = True
-                self._fit.rebase(r)
-                self._whole.rebase(r)
-                self._whole_marks = []
+                self._rebase_fits(r)
                 self._first = self._run + self.persist_samples - 1
             elif self._run <= self.isolation_samples:
                 if above.size and above[-1] > d.joint:
