@@ -714,6 +714,32 @@ def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():
     assert threshold_schedule([]) == []
 
 
+def test_a_fault_detected_as_another_kind_is_detected_and_misclassified_not_a_false_alarm():
+    """An actuator's loss on joint 1 detected at once but classified a collision: the event is
+    detected (``detected_kind`` says as what), not missed with a false alarm beside it; a
+    detection of its own kind is preferred; one on another joint is a false alarm."""
+    from smc_pin.control.events import Detection
+    from smc_pin.sim.faults import fault_report
+
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    names = robot.joint_names
+    faults = FaultInjector([ActuatorFault(t=5.0, joint=0, gain=0.5)], robot)
+    t = np.arange(0.0, 6.0, 1e-3)
+    log = {"t": t, "tau_ext": np.zeros((len(t), 2))}
+
+    def hit(when, kind, joint):
+        return Detection(t=when, kind=kind, joint=joint, joint_name=names[joint], magnitude=1.0)
+
+    report = fault_report(faults, [hit(5.017, "collision", 0)], log, names)
+    (event,) = report["events"]
+    assert (event["detected_kind"], event["detected_joint"]) == ("collision", names[0])
+    assert event["delay"] == pytest.approx(0.017) and report["false_alarms"] == 0
+    report = fault_report(faults, [hit(5.01, "collision", 0), hit(5.2, "actuator", 0)], log, names)
+    assert report["events"][0]["detected_kind"] == "actuator" and report["false_alarms"] == 1
+    report = fault_report(faults, [hit(5.017, "collision", 1)], log, names)
+    assert report["events"][0]["detected_t"] is None and report["false_alarms"] == 1
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_on_detection_is_called_again_when_a_detection_changes_kind():
     """A user's callback sees each detection when it opens and again when its kind changes:

@@ -177,6 +177,8 @@ class FaultInjector:
 #: s after an injected fault ends within which a detection still counts as its own
 MATCH_WINDOW = 0.5
 _MATCHES = {"collision": ("collision",), "actuator": ("actuator",), "sensor": ("sensor",)}
+#: the detection kinds of a fault (a payload change is the identifier's: never a fault's match)
+FAULT_KINDS = ("collision", "actuator", "sensor")
 
 
 def _end(f: Fault, t_end: float) -> float:
@@ -190,10 +192,11 @@ def fault_report(
     schedule: Sequence[tuple[float, Sequence[float]]] = (),
 ) -> dict[str, Any]:  # fmt: skip
     """``summary.json``'s ``faults``: one event per injected fault, with the detection that
-    matches it (the first of a compatible kind from its start to ``MATCH_WINDOW`` s after its end;
-    ``detected_*`` null when missed), and ``false_alarms``: the detections of kind collision,
-    actuator or sensor that match no injected fault (payload detections are the identifier's:
-    ``payload_events``).
+    matches it (the first from its start to ``MATCH_WINDOW`` s after its end of its own kind,
+    else, for a fault none matched so, of another fault's kind on its joint, any joint for a
+    collision: detected and misclassified, ``detected_kind`` says as what; ``detected_*`` null
+    when missed), and ``false_alarms``: the detections of kind collision, actuator or sensor that
+    match no injected fault (payload detections are the identifier's: ``payload_events``).
 
     A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
     most distal joint it can load), its ``magnitude`` the peak of its true external torque
@@ -213,19 +216,28 @@ def fault_report(
     used: set[int] = set()
     link_joint = faults.link_joints() if faults is not None else {}
     events = []
-    for f in sorted(faults.faults if faults is not None else [], key=lambda f: f.t):
+    injected = sorted(faults.faults if faults is not None else [], key=lambda f: f.t)
+    # each fault's detection: of its own kind first, then (for the faults left) of another
+    # fault's kind, on its joint when it has one: detected, misclassified (not a false alarm)
+    matches: dict[int, int | None] = {}
+    for own in (True, False):
+        for k, f in enumerate(injected):
+            if matches.get(k) is None:
+                found = matches[k] = _match(f, detections, used, t_end, own)
+                if found is not None:
+                    used.add(found)
+    for k, f in enumerate(injected):
         if isinstance(f, CollisionFault):
             level = _in_force(schedule, f.t) if schedule else thresholds
             truth = _collision_truth(f, log, joint_names, link_joint, level)
         else:
             truth = _truth(f, log, joint_names, t_end)
         event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
-        match = _match(f, detections, used, t_end)
+        match = matches[k]
         if match is None:
             event.update(detected_t=None, detected_kind=None, detected_joint=None,
                          magnitude_estimate=None, delay=None, classified_t=None)  # fmt: skip
         else:
-            used.add(match)
             d = detections[match]
             event.update(detected_t=d.t, detected_kind=d.kind, detected_joint=d.joint_name,
                          magnitude_estimate=d.magnitude, delay=d.t - f.t,
@@ -275,13 +287,20 @@ def _collision_truth(
     }  # fmt: skip
 
 
-def _match(f: Fault, detections: Sequence[Any], used: set[int], t_end: float) -> int | None:
-    """The first detection not ``used`` of a kind compatible with ``f``'s, from its start to
-    ``MATCH_WINDOW`` s after its end (its index), or None."""
+def _match(
+    f: Fault, detections: Sequence[Any], used: set[int], t_end: float, own: bool = True
+) -> int | None:
+    """The first detection not ``used`` from ``f``'s start to ``MATCH_WINDOW`` s after its end
+    (its index), or None: of ``f``'s kind (``own``), else of another fault's kind on ``f``'s
+    joint (any joint for a collision, whose link loads several)."""
+    joint = getattr(f, "joint", None)
     for i, d in enumerate(detections):
-        if i not in used and d.kind in _MATCHES[f.kind]:
-            if f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
-                return i
+        if i in used or not f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
+            continue
+        if d.kind in _MATCHES[f.kind] if own else (
+            d.kind in FAULT_KINDS and (joint is None or d.joint == joint)
+        ):  # fmt: skip
+            return i
     return None
 
 
