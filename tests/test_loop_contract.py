@@ -360,6 +360,23 @@ def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, faul
         assert [e["cause"] for e in s["faults"]["relearnt"]] == ["offset"]
 
 
+def test_missed_samples_on_a_fast_joint_are_no_jump():
+    """A joint at 3 rad/s, 5 samples missed (the most bridged by default): the next
+    measurement is 15 mrad from the last, beyond ``detection.jump`` (10 mrad), and its
+    travel is the joint's, not a sensor's: nothing is ridden through, nothing detected (before:
+    ten samples ridden through as a jumping sensor)."""
+    oc = _oc()
+    T = oc.period
+    t = np.arange(0.0, 3.0, T)  # past the warm-up: the check is armed
+    q = np.column_stack([0.3 + 3.0 * t, 0.2 * np.sin(2 * t)])
+    oc.reset(q[0])
+    for k, tk in enumerate(t):
+        if not 2800 <= k < 2805:
+            oc.update(tk, q[k])
+    assert oc.missed_samples == 5 and oc.bad_samples == 0
+    assert [d.kind for d in oc.detections if d.kind == "sensor"] == []
+
+
 def test_the_steps_a_freeze_replays_are_kept_while_a_value_repeats_and_not_across_a_reset():
     oc = _oc()
     T = oc.period

@@ -94,7 +94,11 @@ class LoopContract(Reactions):
     def _predict(self) -> None:
         """One sample without a measurement: the observer propagates with the torque held
         (its own x̂1 as the measurement, so it integrates its model); the identification
-        restarts at the next measured sample."""
+        restarts at the next measured sample, and the measurement check's extrapolation runs one
+        sample on (else the next measurement, a few samples' travel from the last, would be a
+        jump: 5 missed samples at 2.5 rad/s are 0.0125 rad)."""
+        if self._measurement is not None:
+            self._measurement.skip()
         self._propagate(self.observer.q_hat)
 
     def _propagate(self, q_used: Array) -> None:
