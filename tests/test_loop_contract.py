@@ -241,6 +241,8 @@ def test_the_measurement_checks_common_sample_gives_what_its_full_step_gives():
             e = d - self._rate * self._gap
             if not math.isfinite(e.dot(e)):
                 return None, NON_FINITE
+            if self.freeze_limit is None:
+                self._read_count(t, d)
             out = self._full_step(t, q, y, d, e, float(e.dot(e)))
             self.changed = any(
                 x is not None for x in (self.released, self.offset, self.still, self.unlocked)
@@ -272,6 +274,7 @@ def test_the_measurement_checks_common_sample_gives_what_its_full_step_gives():
             if x is not None:
                 reports.add(name)
         for name in (
+            "count",
             "_base",
             "_rate",
             "_gap",
@@ -288,6 +291,36 @@ def test_the_measurement_checks_common_sample_gives_what_its_full_step_gives():
             assert np.array_equal(getattr(a, name), getattr(b, name)), (tk, name)
     assert {"", NON_FINITE, "jump", "freeze"} <= seen, seen
     assert reports == {"released", "offset", "still", "unlocked"}, reports
+
+
+def test_the_measurement_check_reads_a_coarse_encoders_count_before_it_is_armed():
+    """A 12-bit encoder (1.534 mrad a count): a slow joint that sticks for 55 ms sits on one
+    count while its reference moves 2.8 mrad on, more than the default 2 mrad (a freeze, before)
+    and less than two counts. The check reads the count before it is armed (the smallest change)
+    and asks a repeat to outlast ``FREEZE_COUNTS`` counts of travel: no freeze on the slow
+    joint; a frozen one found still."""
+    from smc_pin.control.measurement_check import FREEZE_COUNTS, MeasurementCheck
+
+    T, count = 1e-3, 2 * np.pi / 4096
+    t = np.arange(0.0, 6.0, T)
+    y = np.column_stack([0.05 * np.sin(1.5 * t), 0.5 * np.sin(2.0 * t)])
+    q = np.round(y / count) * count
+    stuck = (t >= 1.53) & (t < 1.585)  # (0.05 rad/s there)
+    q[stuck, 0] = q[np.searchsorted(t, 1.53), 0]
+    assert 2.5e-3 < abs(y[stuck, 0][-1] - y[stuck, 0][0]) < 2 * count
+    q[t >= 5.0, 1] = q[np.searchsorted(t, 5.0), 1]  # the fast joint frozen from 5 s
+    check = MeasurementCheck(2, start=0.5)
+    check.reset(q[0] + 1e-4, y[0])  # (the reset's q is no measurement: not a count)
+    freezes = []
+    for k, tk in enumerate(t):
+        bad, mode = check.step(tk, q[k], y[k])
+        if mode == "freeze":
+            freezes.append((round(tk, 3), np.flatnonzero(bad).tolist()))
+    np.testing.assert_allclose(check.count, count, rtol=1e-6)
+    assert check.freeze_limit is not None
+    np.testing.assert_allclose(check.freeze_limit, FREEZE_COUNTS * count)
+    assert freezes and all(j == [1] for _, j in freezes), freezes  # never the slow joint
+    assert 5.0 <= freezes[0][0] <= 5.0 + 0.02
 
 
 def test_a_locked_joint_that_moves_again_is_unlocked_at_that_sample():

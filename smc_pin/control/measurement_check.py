@@ -7,8 +7,10 @@ through it). Two more a real encoder chain gives are finite:
   ``freeze_distance`` rad (a stalled bus, a driver that resends its last frame). An encoder
   at rest repeats legitimately, and a coarse one repeats between counts while it moves slowly:
   ``freeze_distance`` must exceed a few counts (the default 2e-3 rad is five counts of a 14-bit
-  encoder, 3.8e-4 rad; raise it for a coarser one). A joint frozen while its reference rests
-  cannot be told from one at rest.
+  encoder, 3.8e-4 rad). Before the check is armed it reads each joint's smallest change, its
+  encoder's count when the encoder is quantized, and from then on a repeat must outlast
+  ``FREEZE_COUNTS`` (5) counts of travel where that is more than ``freeze_distance`` (a 12-bit
+  encoder: 7.7 mrad). A joint frozen while its reference rests cannot be told from one at rest.
 - **jumping**: a joint's value is more than ``jump`` rad from its own extrapolation, the last
   good value plus the last good rate (a glitch, a lost count burst, an offset). Between two
   samples that extrapolation errs by the acceleration times T² (1e-3 rad at 1000 rad/s² and
@@ -49,6 +51,9 @@ LOCK_DISTANCE = 4e-3
 LOCK_STILL = 0.15
 #: the mode :meth:`MeasurementCheck.step` gives a sample that is not finite
 NON_FINITE = "non-finite"
+#: the encoder counts of the reference's travel a joint's repeated value must outlast to be
+#: frozen, at least (its count read before the check is armed: the smallest change it made)
+FREEZE_COUNTS = 5
 #: s after a lock during which no other joint is taken for locked: the lock's jolt may stall
 #: the rest of the arm for a moment (its joints saturated, still while their references move)
 LOCK_SETTLE = 1.0
@@ -123,6 +128,13 @@ class MeasurementCheck:
         self._jumping = False  # some joint jumping
         # the lock test: where each joint stopped (last moved by a quarter of lock_distance),
         # when, and where its reference was then
+        #: rad per joint: the smallest change of its value seen before the check is armed (an
+        #: encoder's count, when it is quantized; inf for none), and the travel a repeat must
+        #: outlast to be frozen from then on: ``freeze_distance``, or ``FREEZE_COUNTS`` counts
+        #: when that is more (None before the check is armed)
+        self.count = np.full(self.n, math.inf)
+        self.freeze_limit: Array | None = None
+        self._first = True  # no measurement taken yet (the reset's q is the caller's, not one)
         self.stopped_at = np.array(q, dtype=np.float64)
         self.stopped_t = np.zeros(self.n)
         self._stopped_y = np.array(y, dtype=np.float64)
@@ -167,6 +179,8 @@ class MeasurementCheck:
         distance2 = e.dot(e)  # (the base and the rate are finite: a test of q's finiteness too)
         if not math.isfinite(distance2):
             return None, NON_FINITE
+        if self.freeze_limit is None:  # (not armed yet: the encoder's count is read)
+            self._read_count(t, d)
         if (
             self._until_lock_test > 1 and distance2 <= self._jump2
             and not (self.changed or self._gapped or self.repeating or self._jumping
@@ -185,6 +199,22 @@ class MeasurementCheck:
             and self.unlocked is None
         )  # fmt: skip
         return result
+
+    def _read_count(self, t: float, d: Array) -> None:
+        """Before the check is armed, each joint's smallest change (its encoder's count); at
+        arming, the freeze limit it gives (a coarse encoder repeats between counts while its
+        joint moves slowly: a 12-bit one's count is 1.5 mrad, and 2 mrad of reference travel
+        took a slow joint's repeats at a reversal for a frozen sensor)."""
+        if t < self.start:
+            if self._first:  # (the change from the reset's q is no encoder's)
+                self._first = False
+                return
+            change = abs(d)
+            np.minimum(self.count, np.where(change > 0.0, change, math.inf), out=self.count)
+            return
+        base = self.freeze_distance if self.freeze_distance is not None else math.inf
+        counts = np.where(np.isfinite(self.count), FREEZE_COUNTS * self.count, 0.0)
+        self.freeze_limit = np.maximum(base, counts)
 
     def _full_step(
         self, t: float, q: Array, y: Array, d: Array, e: Array, distance2: float
@@ -250,7 +280,7 @@ class MeasurementCheck:
         self._repeats = np.where(same, self._repeats + 1, 0)
         self._travel = np.where(same, self._travel + moved, 0.0)
         was = self.frozen
-        distance = self.freeze_distance if self.freeze_distance is not None else math.inf
+        distance = self.freeze_limit if self.freeze_limit is not None else math.inf
         self.frozen = same & (was | (self._travel > distance))
         ended = was & ~same
         if ended.any():

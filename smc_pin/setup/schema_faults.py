@@ -145,8 +145,9 @@ class DetectionConfig(_Section):
     controller stops: zero torque, the run ends with its results."""
     freeze_distance: float | None = Field(2e-3, gt=0)
     """rad: a joint whose value repeats bit for bit while its reference travels this far is a
-    frozen sensor (keep it above a few encoder counts: five of a 14-bit encoder); null: not
-    checked."""
+    frozen sensor, or five of its encoder's counts when that is more (the count read from the
+    measurements before the check is armed, at ``warmup``'s end: a 12-bit encoder's five are
+    7.7 mrad); null: not checked."""
     jump: float | None = Field(0.01, gt=0)
     """rad: a joint this far from its own extrapolation (the last good value plus the last good
     change per sample; no model, no observer) is a jumping sensor; null: not checked."""
