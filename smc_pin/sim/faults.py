@@ -213,19 +213,10 @@ def fault_report(
     """
     t = log["t"]
     t_end = float(t[-1]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0) if len(t) else 0.0
-    used: set[int] = set()
     link_joint = faults.link_joints() if faults is not None else {}
     events = []
     injected = sorted(faults.faults if faults is not None else [], key=lambda f: f.t)
-    # each fault's detection: of its own kind first, then (for the faults left) of another
-    # fault's kind, on its joint when it has one: detected, misclassified (not a false alarm)
-    matches: dict[int, int | None] = {}
-    for own in (True, False):
-        for k, f in enumerate(injected):
-            if matches.get(k) is None:
-                found = matches[k] = _match(f, detections, used, t_end, own)
-                if found is not None:
-                    used.add(found)
+    matches, used = _matches(injected, detections, t_end)
     for k, f in enumerate(injected):
         if isinstance(f, CollisionFault):
             level = _in_force(schedule, f.t) if schedule else thresholds
@@ -285,6 +276,23 @@ def _collision_truth(
         "joint": joint, "magnitude": float(peak.max()),
         "loaded_joint": joint_names[int(loaded[-1])] if loaded.size else None,
     }  # fmt: skip
+
+
+def _matches(
+    injected: Sequence[Fault], detections: Sequence[Any], t_end: float
+) -> tuple[dict[int, int | None], set[int]]:
+    """Each injected fault's detection (by their indices), and the detections so used: of the
+    fault's own kind first, then, for the faults left, of another fault's kind on its joint
+    (detected, misclassified: not a false alarm)."""
+    matches: dict[int, int | None] = {}
+    used: set[int] = set()
+    for own in (True, False):
+        for k, f in enumerate(injected):
+            if matches.get(k) is None:
+                found = matches[k] = _match(f, detections, used, t_end, own)
+                if found is not None:
+                    used.add(found)
+    return matches, used
 
 
 def _match(
