@@ -132,8 +132,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if relearn_after is not None and not relearn_after > 0:
             raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
         self.relearn_after = None if relearn_after is None else float(relearn_after)
-        # the actuator test's sums over each window (its check of the lag), and since r crossed
-        self._fit, self._whole = ActuatorFit(n, self.residual_lag), ActuatorFit(n, residual_lag)
+        self._fit = ActuatorFit(n, self.residual_lag)  # over each window (checks the lag)
+        self._whole = ActuatorFit(n, self.residual_lag)  # over the whole detection
         self.residual_response = residual_response
         if residual_response is not None and residual_response.impulse.shape[0] != n:
             raise ValueError(
@@ -256,7 +256,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if self.active is not None or self._pending or threshold is None:
             return False
         values, limits = stacked.tolist(), self._limits(threshold, th_w)
-        return len(values) == len(limits) and all(map(operator.le, map(abs, values), limits))
+        return len(values) == len(limits) and _under(values, limits)
 
     def _limits(self, threshold: Array, th_w: Array | None) -> list[float]:
         """The thresholds of r, and of w when set, stacked in a list: kept, and made again

@@ -97,10 +97,7 @@ class IdentificationPaths(Reactions):
                     seen = allowed
             self._detect(t, q, seen, u, float(p_res[0]), allowed)
             if self._fed_before is not None:
-                if self.detector.active is not None or self._held:
-                    self._hold_estimate(t)
-                else:  # (_hold_estimate's common sample, inline: nothing held or to hold)
-                    self._held_until = -1
+                self._hold_estimate(t)
         return r
 
     def _hold_estimate(self, t: float) -> None:
@@ -114,7 +111,7 @@ class IdentificationPaths(Reactions):
         meanwhile would take the contact in, and be restored later)."""
         assert self.detector is not None and self._fed_before is not None
         active = self.detector.active
-        if active is None and not self._held:  # nothing held or to hold
+        if active is None and not self._held:  # the common sample: nothing held or to hold
             self._held_until = -1
             return
         # from r's crossing (the restore reaches back before the opening): an actuator's loss

@@ -148,12 +148,9 @@ class LoopContract(Reactions):
         on."""
         check = self._measurement
         assert check is not None
-        if bad is None:
-            if mode == NON_FINITE:  # (the check's test of q's finiteness: see update)
-                self._measurement_mode = mode
-                return q
-            if not check.changed:  # good, nothing else to act on
-                return None
+        if bad is None and mode == NON_FINITE:  # (the check's test of q's finiteness)
+            self._measurement_mode = mode
+            return q
         if check.still is not None:
             self._lock(t, check, check.still)
         if check.unlocked is not None:

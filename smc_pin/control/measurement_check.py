@@ -126,8 +126,6 @@ class MeasurementCheck:
         #: be found later, reaching back to its first repeat
         self.repeating = False
         self._jumping = False  # some joint jumping
-        # the lock test: where each joint stopped (last moved by a quarter of lock_distance),
-        # when, and where its reference was then
         #: rad per joint: the smallest change of its value seen before the check is armed (an
         #: encoder's count, when it is quantized; inf for none), and the travel a repeat must
         #: outlast to be frozen from then on: ``freeze_distance``, or ``FREEZE_COUNTS`` counts
@@ -135,6 +133,8 @@ class MeasurementCheck:
         self.count = np.full(self.n, math.inf)
         self.freeze_limit: Array | None = None
         self._first = True  # no measurement taken yet (the reset's q is the caller's, not one)
+        # the lock test: where each joint stopped (last moved by a quarter of lock_distance),
+        # when, and where its reference was then
         self.stopped_at = np.array(q, dtype=np.float64)
         self.stopped_t = np.zeros(self.n)
         self._stopped_y = np.array(y, dtype=np.float64)

@@ -506,11 +506,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         # its model misses; the loop s³ + Γ1 s² + Γ2 s + K_O Γ2 is stable for K_O < Γ1
         u_obs = applied + r if self.compensate_residual else applied
         if self._history is not None:
-            entry = (observer.x_hat, observer.theta, q, u_obs, p_obs, r)
-            if measurement is not None and not measurement.repeating and not self._history:
-                self._last_step = entry  # (_remember's common sample, inline)
-            else:
-                self._remember(entry)
+            self._remember((observer.x_hat, observer.theta, q, u_obs, p_obs, r))
         observer.step(q, u_obs, T, p_obs[0], p_obs[1:])
         if self._pinned is not None:
             self._pin_observer(q)

@@ -236,7 +236,7 @@ def fault_report(
                          **_bias_estimate(event, d))  # fmt: skip
         events.append(event)
     false = [d.as_dict() for i, d in enumerate(detections)
-             if i not in used and d.kind in ("collision", "actuator", "sensor")]  # fmt: skip
+             if i not in used and d.kind in FAULT_KINDS]  # fmt: skip
     return {
         "events": events,
         "false_alarms": len(false),
