@@ -95,6 +95,33 @@ def test_too_many_bad_samples_apply_the_sensor_reaction():
     for k in range(5, 5 + oc.max_bad_samples + 2):
         oc.update(k * 1e-3, [np.nan, np.nan])
     assert oc.mode == "hold" and oc._hold is not None
+    # recorded once, at the sample it took effect (the 11th bad one), with its cause
+    bad_sample = 5 + oc.max_bad_samples
+    assert oc.reactions_applied == [
+        {"t": pytest.approx(bad_sample * 1e-3), "kind": "sensor", "mode": "hold"}
+    ]
+    oc.reset([0.0, 0.0])
+    assert oc.reactions_applied == []
+
+
+def test_a_reaction_that_took_effect_is_in_the_summary_and_warned(tmp_path):
+    """A run whose sensor reaction froze the reference says so (its tracking is the hold's)."""
+    setup = load_setup(
+        CONFIG,
+        [
+            "sim.duration=3.0",
+            "plant.faults=[{kind: sensor, t: 2.7, joint: joint2, mode: nan, duration: 0.02}]",
+        ],
+    )
+    _, summary = run(setup)
+    reactions = summary["faults"]["reactions"]
+    assert [(r["kind"], r["mode"]) for r in reactions] == [("sensor", "hold")]
+    assert reactions[0]["t"] == pytest.approx(2.7 + 1e-3 * setup.controller.max_bad_samples)
+    assert any("reaction 'hold' took effect at t = 2.710 s" in w for w in summary["warnings"])
+    setup = load_setup(CONFIG, ["sim.duration=3.0"])
+    _, summary = run(setup)
+    assert summary["faults"]["reactions"] == []
+    assert not any("took effect" in w for w in summary["warnings"])
 
 
 def _tracking_max(setup, log):

@@ -41,6 +41,7 @@ def fault_block(setup: Setup, result: SimulationResult) -> dict[str, Any] | None
     report["thresholds_from"] = (
         detector.warmup[1] if detector is not None and detector.given is None else None
     )
+    report["reactions"] = [dict(r) for r in oc.reactions_applied]
     report["bad_samples"] = oc.bad_samples
     report["missed_samples"] = oc.missed_samples
     gains = oc.actuator_gains
@@ -118,6 +119,7 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
             f"{e['threshold']:.3g} N·m where the rest gives {e['threshold_rest']:.3g}; move "
             "detection.warmup to a settled, fault-free span or give detection.threshold"
         )
+    out += [reaction_warning(r) for r in faults.get("reactions", []) if r["mode"] != "stop"]
     if faults["false_alarms"]:
         first = faults["false_alarm_detections"][0]
         out.append(
@@ -126,6 +128,24 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
             "detection.threshold)"
         )
     return out
+
+
+#: what each reaction does to the arm, for its warning
+_REACTION_EFFECT = {
+    "hold": "the reference frozen where the arm was",
+    "compliant": "gravity and payload compensation only",
+}
+
+
+def reaction_warning(reaction: dict[str, Any]) -> str:
+    """The warning of a reaction that took effect (``hold`` or ``compliant``; a ``stop`` ends the
+    run and says so): from then on the arm does not follow its reference."""
+    return (
+        f"detection: the reaction '{reaction['mode']}' took effect at t = {reaction['t']:.3f} s "
+        f"(a {reaction['kind']} detection): {_REACTION_EFFECT[str(reaction['mode'])]} from then "
+        "on, to the run's end; the tracking metrics over that span measure the reaction, not "
+        f"the controller (detection.reaction.{reaction['kind']}: none to keep tracking)"
+    )
 
 
 def _raised(relearnt: dict[str, Any]) -> str:

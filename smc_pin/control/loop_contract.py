@@ -290,6 +290,7 @@ class LoopContract(Reactions):
         if self._bad_run == self._max_blind_samples + 1 and not self.stopped:
             # blind too long: a prediction does not hold a light joint for seconds (measured: a
             # Panda wrist frozen for good spun off by 126 rad); the run ends with zero torque
+            self._applied_reaction("sensor", "stop")
             self.mode, self._special, self.stopped = "stop", True, True
             if self._sensor_detection is not None:
                 self._sensor_detection.details["stopped"] = t

@@ -41,7 +41,7 @@ class LoopState:
         "max_missed_samples", "max_bad_samples", "detector", "reactions", "accommodate",
         "on_detection", "compliant_damping", "detections", "missed_samples", "repeated_samples",
         "bad_samples", "bad_torque_samples", "_bad_run", "_sensor_detection", "_dt_velocity",
-        "mode", "stopped", "_hold", "_gain", "_bias",
+        "mode", "stopped", "reactions_applied", "_hold", "_gain", "_bias",
         "_special", "_shape", "_zeros", "_applied_prev", "event", "_measurement",
         "_measurement_mode", "_settle_k", "_history", "_last_step", "_max_blind_samples",
         "_decoupler",
@@ -132,6 +132,9 @@ class LoopState:
     _dt_velocity: float
     mode: str
     stopped: bool
+    #: the reactions that took effect, in order: ``{"t", "kind", "mode"}`` (the sample's time,
+    #: the detection kind that caused it, the reaction); a blind stop's kind is ``sensor``
+    reactions_applied: list[dict[str, float | str]]
     _hold: Array | None
     #: per joint, where a locked joint is held (NaN: free); None: none locked
     _pinned: Array | None

@@ -289,6 +289,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._settle_k = 0
         self._dt_velocity = self.period
         self.mode, self.stopped = "normal", False
+        self.reactions_applied = []
         self._hold: Array | None = None
         self._pinned: Array | None = None
         self._rejoin: list[tuple[int, float, float, float]] = []

@@ -67,12 +67,21 @@ class Reactions(LoopState):
         mode = self.reactions.get(kind, "none")
         if mode == "none":
             return
+        self._applied_reaction(kind, mode)
         self.mode = mode
         self._special = True
         if mode == "hold" and self._hold is None:
             self._hold = np.array(q, dtype=np.float64)
         if mode == "stop":
             self.stopped = True
+
+    def _applied_reaction(self, kind: str, mode: str) -> None:
+        """Record the reaction ``mode`` taking effect now on a detection of ``kind`` (not again
+        while it is the one in force): after it the arm no longer follows its reference, and a
+        run's tracking metrics measure the reaction, not the controller."""
+        if mode != self.mode:
+            t = self.t0 + self.k * self.period  # (the sample's time on the schedule)
+            self.reactions_applied.append({"t": t, "kind": kind, "mode": mode})
 
     # (the arguments are one sample's whole input: one call per sample)
     def _command(
