@@ -908,3 +908,28 @@ def test_the_estimate_is_not_held_where_the_joints_do_not_outnumber_the_unknowns
     assert two.detector is not None and ur5.detector is not None
     assert two.n == two.n_p and two._fed_before is None
     assert ur5.n > ur5.n_p and ur5._fed_before is not None
+
+
+def test_a_loss_first_read_as_a_payload_change_is_tested_for_an_actuator_fault(tmp_path):
+    """The UR10's `shoulder_lift` at 50% (an `smc-pin init` config, a robot no shipped config
+    uses): its residual first lies along the payload column (a payload detection), and leaves it
+    young (a collision). That departure skipped the first actuator test, and with it the test
+    over the whole detection: the loss was never classified, the identifier took it for a 10 kg
+    payload once the estimate's hold ended, and the arm diverged 0.68 s after the fault. Now
+    tested from the departure: an actuator fault on its joint, its gain, no divergence."""
+    from smc_pin.apps.init import starter_config
+
+    config = tmp_path / "ur10.yaml"
+    config.write_text(starter_config("ur10"))
+    fault = [{"kind": "actuator", "t": 5.0, "joint": "shoulder_lift_joint", "gain": 0.5}]
+    setup = load_setup(
+        config, ["sim.duration=6.0", f"plant.faults={json.dumps(fault)}", "viz.html=false"]
+    )
+    result, summary = run(setup)
+    assert not result.diverged
+    (event,) = summary["faults"]["events"]
+    assert event["detected_kind"] == "actuator"
+    assert event["detected_joint"] == "shoulder_lift_joint"
+    assert event["classified_t"] - 5.0 <= 0.2
+    assert abs(event["magnitude_estimate"] - 0.5) <= 0.05
+    assert summary["faults"]["false_alarms"] == 0

@@ -58,10 +58,14 @@ class PayloadRules:
     _departing: int
     _along_peak: tuple[float, float]
     _b_d: Array
+    _run: int
+    _first: int | None
+    persist_samples: int
     # the detector's own steps (see FaultDetector)
     _open: Callable[[float, Array, Array, Array, Array | None], Detection | None]
     _close: Callable[[float, Detection], None]
     _continue: Callable[[float, Array, Array, Array, Array, Detection], None]
+    _rebase_fits: Callable[[Array], None]
 
     def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
         """A crossing within ``REFRACTORY`` of the last detection's end is that fault's tail:
@@ -124,6 +128,11 @@ class PayloadRules:
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
         d.details["classified"] = t
         self.reclassified.append(d)
+        if over.size and (self._first is None or self._run >= self._first):
+            # the first actuator test (and the early peak the whole detection's test reads)
+            # was a payload's to skip: tested from here, as a detection w opened is once r crosses
+            self._rebase_fits(r)
+            self._first = self._run + self.persist_samples
         self._continue(t, r, u, ratio, crossed, d)
         return None
 
