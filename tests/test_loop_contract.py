@@ -155,6 +155,90 @@ def test_a_burst_of_five_nan_samples_costs_at_most_twice_the_tracking_error():
 
 
 # -- frozen and jumping measurements -------------------------------------------------------
+def _stepped_at(check, t, q, y):
+    """The samples (index, stepped) at which ``check`` found a step."""
+    found = []
+    for k in range(len(t)):
+        check.step(t[k], q[k], y[k])
+        if check.stepped is not None:
+            found.append((k, check.stepped))
+    return found
+
+
+def test_the_measurement_check_tells_a_step_below_jump_from_the_arms_own_motion():
+    """A step of a few mrad (under ``jump``) is found one sample late, as an offset or as a
+    glitch of one sample; an abrupt stop (a lock, an impact), a fast acceleration and a
+    coarse encoder's counts at a slow reversal are not steps."""
+    from smc_pin.control.measurement_check import MeasurementCheck
+
+    T = 1e-3
+    t = np.arange(0.0, 1.0, T)
+    y = np.column_stack([0.3 * np.sin(2.0 * t), 0.2 * np.sin(3.0 * t)])
+
+    def check():
+        c = MeasurementCheck(2, jump=0.01, start=0.1)
+        c.reset(y[0], y[0])
+        return c
+
+    assert _stepped_at(check(), t, y, y) == []  # smooth motion
+    # a lasting +3 mrad offset of joint 0 from sample 500: found at 501, dated 500
+    q = y.copy()
+    q[500:, 0] += 3e-3
+    ((k, (onset, joints, size, glitch)),) = _stepped_at(check(), t, q, y)
+    assert k == 501 and onset == pytest.approx(t[500])
+    assert joints.tolist() == [True, False] and size[0] == pytest.approx(3e-3, rel=0.01)
+    assert not glitch.any()
+    # a glitch of one sample (−4 mrad at 600): found at 601, a glitch; no step after it
+    q = y.copy()
+    q[600, 1] -= 4e-3
+    ((k, (_, joints, size, glitch)),) = _stepped_at(check(), t, q, y)
+    assert k == 601 and joints.tolist() == [False, True] and glitch.tolist() == [False, True]
+    assert size[1] == pytest.approx(-4e-3, rel=0.01)
+    # a joint stopped dead at 3 rad/s (a lock, an impact: 3 mrad off the extrapolation once,
+    # then none), and one accelerating at 1000 rad/s² from rest
+    stop = np.column_stack([3.0 * np.minimum(t, 0.5), 500.0 * np.maximum(t - 0.7, 0.0) ** 2])
+    assert _stepped_at(check(), t, stop, stop) == []
+    # a 12-bit encoder's counts on a slow joint through its reversals
+    count = 2 * np.pi / 4096
+    slow = np.column_stack([0.05 * np.sin(6.0 * t), 0.3 * np.sin(2.0 * t)])
+    assert _stepped_at(check(), t, np.round(slow / count) * count, slow) == []
+
+
+@pytest.mark.slow  # three 10 s runs of the UR5
+def test_an_encoder_step_below_jump_is_a_sensor_fault_not_collisions():
+    """A step of 5 mrad on the UR5's elbow (a few lost counts, under ``detection.jump``), with
+    encoder noise: before, missed, and the observer's velocity spike read as 4 collisions on
+    the wrist (a 39 N·m residual for 2 mrad); now a sensor detection at the next sample, for
+    the step and for the step back at the offset's end, no false alarm; a glitch of one sample
+    the same (mode ``glitch``). The arm's tracking of the measurement is as without it."""
+
+    def ran(fault):
+        overrides = ["sensor.noise_std=1e-5", f"plant.faults={json.dumps([fault])}"]
+        return run(load_setup(REPO / "configs" / "ur5.yaml", overrides))
+
+    offset = {"kind": "sensor", "t": 5.0, "joint": "elbow_joint", "mode": "offset",
+              "value": 0.005, "duration": 2.0}  # fmt: skip
+    _, s = ran(offset)
+    assert s["faults"]["false_alarms"] == 0
+    dets = s["faults"]["detections"]
+    assert [(d["kind"], d["mode"], d["joint_name"], d["t"]) for d in dets] == [
+        ("sensor", "step", "elbow_joint", pytest.approx(5.001)),
+        ("sensor", "step", "elbow_joint", pytest.approx(7.001)),
+    ]
+    assert dets[0]["magnitude"] == pytest.approx(0.005, abs=1e-4)
+    assert dets[1]["magnitude"] == pytest.approx(-0.005, abs=1e-4)
+    glitch, s = ran({**offset, "duration": 0.001})
+    assert s["faults"]["false_alarms"] == 0
+    assert [(d["kind"], d["mode"], d["t"]) for d in s["faults"]["detections"]] == [
+        ("sensor", "glitch", pytest.approx(5.001))
+    ]
+    clean, _ = run(load_setup(REPO / "configs" / "ur5.yaml", ["sensor.noise_std=1e-5"]))
+    # the arm's tracking after the glitch is the fault-free run's
+    after = clean.log["t"] >= 5.0
+    error = np.abs(glitch.log["q"] - glitch.log["q_ref"])[after].max()
+    assert error <= 1.5 * np.abs(clean.log["q"] - clean.log["q_ref"])[after].max()
+
+
 def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     from smc_pin.control.measurement_check import MeasurementCheck
 
@@ -211,7 +295,8 @@ def test_the_measurement_check_tells_a_locked_joint_from_a_lagging_or_frozen_one
     found once it has been still 0.15 s. A joint lagging its reference dwells at its own
     reversal for less (joint 1: a sinusoid 0.1 rad behind its reference); a value repeating
     bit for bit is a frozen sensor (joint 2: never locked)."""
-    from smc_pin.control.measurement_check import LOCK_STILL, MeasurementCheck
+    from smc_pin.control.lock_test import LOCK_STILL
+    from smc_pin.control.measurement_check import MeasurementCheck
 
     T, n = 1e-3, 3
     check = MeasurementCheck(n, freeze_distance=2e-3, jump=0.01, start=0.5)
@@ -412,6 +497,8 @@ def test_a_frozen_or_jumping_encoder_is_a_sensor_fault_on_its_joint(config, faul
     assert deviation[t >= 5.0 + within + 0.011].max() < 0.3
     if "duration" in fault and not stops:
         assert deviation[t >= 5.0 + fault["duration"] + 0.5].max() < 0.05
+    (found,) = [d for d in s["faults"]["detections"] if d["t"] == event["detected_t"]]
+    assert found["mode"] == {"freeze": "freeze", "offset": "offset"}[fault["mode"]]
     if fault["mode"] == "offset":
         # the offset identified; the model now at a posture off by it, the thresholds learnt
         # again (before: a collision opened on its floor, open to the end, a false alarm)

@@ -37,9 +37,11 @@ class Detection:
     loads them all) and ``joint_name``; ``magnitude``: the identified size, N·m for a collision
     (the peak of the identified external joint torque r over the joints; per joint in
     ``details["torque_peak"]``), the gain g for an actuator, kg for a payload
-    (the change of m̂_p the residual implies, when the detector knows it), and for a sensor the
-    number of bad samples; ``end_t``: when it cleared (None while it lasts);
-    :attr:`classified_t`: when it took its kind.
+    (the change of m̂_p the residual implies, when the detector knows it), and for a sensor
+    (its ``details["mode"]``: ``non-finite``, ``freeze`` or ``jump``) the number of bad
+    samples, or the rad its measurement is off by (``offset``: a jump that lasted; ``step``: a
+    step below ``jump``, or ``glitch`` when it lasted one sample); ``end_t``: when it cleared
+    (None while it lasts); :attr:`classified_t`: when it took its kind.
     """
 
     t: float
@@ -65,10 +67,14 @@ class Detection:
         self.magnitude = float(peak.max())
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        """The record ``summary.json`` lists (a sensor detection's with its ``mode``)."""
+        out = {
             "t": self.t, "kind": self.kind, "joint": self.joint, "joint_name": self.joint_name,
             "magnitude": self.magnitude, "end_t": self.end_t, "classified_t": self.classified_t,
         }  # fmt: skip
+        if self.kind == "sensor":
+            out["mode"] = self.details.get("mode")
+        return out
 
 
 @dataclass

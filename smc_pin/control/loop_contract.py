@@ -1,6 +1,7 @@
 """What a real robot's loop gives the controller side, handled: array-likes, scheduling jitter, a
 repeated or late call, non-finite measurements. A mixin of
-:class:`~smc_pin.control.ObserverController` over :class:`~smc_pin.control.loop_state.LoopState`.
+:class:`~smc_pin.control.ObserverController` over :class:`~smc_pin.control.loop_state.LoopState`
+(the observer's steps without a measurement: :mod:`~smc_pin.control.prediction`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,13 @@ import numpy as np
 
 from smc_pin.control.detection import Detection
 from smc_pin.control.measurement_check import NON_FINITE, Mask, MeasurementCheck
-from smc_pin.control.reactions import Reactions
+from smc_pin.control.prediction import Prediction
 from smc_pin.dynamics.interface import Array
 
+#: s after a measurement's step during which the fault detector opens nothing: the observer's
+#: step at the stepped sample is replayed without it, but the controller acted on it (its
+#: torque at that sample) and the identifier took it in
+STEP_SETTLE = 0.05
 #: s after a bad measurement run during which the fault detector opens nothing: the observer
 #: re-anchors on the measurement and the residual settles (K_O = 150 1/s: 7 ms; Γ1 = 400)
 SENSOR_SETTLE = 0.1
@@ -36,7 +41,7 @@ def _finite(x: Array) -> bool:
     return math.isfinite(x.dot(x))
 
 
-class LoopContract(Reactions):
+class LoopContract(Prediction):
     """Off-schedule calls and bad measurements (see :meth:`ObserverController.update`)."""
 
     __slots__ = ()
@@ -101,44 +106,6 @@ class LoopContract(Reactions):
             self._measurement.skip()
         self._propagate(self.observer.q_hat)
 
-    def _propagate(self, q_used: Array) -> None:
-        """The observer's step on ``q_used`` with the torque held; the identifier, the residual
-        and the velocity filter skip the sample."""
-        observer, T = self.observer, self.period
-        p_obs = self.observer_feedback.value
-        # told the torque r estimates, as on a measured sample: the model alone misses it
-        u_obs = self._applied_prev + self.residual_torque if self.compensate_residual else (
-            self._applied_prev)  # fmt: skip
-        if self._history is not None:
-            self._remember((observer.x_hat, observer.theta, q_used, u_obs, p_obs,
-                            self.residual_torque))  # fmt: skip
-        observer.step(q_used, u_obs, T, p_obs[0], p_obs[1:])
-        if self._pinned is not None:
-            self._pin_observer(q_used)
-        if self.identifier is not None:
-            self.identifier.skip()
-        if self.residual is not None:
-            self.residual.skip()
-        self._previous = None
-        self._dt_velocity += T
-        self._dq_hat_prev = observer.x_hat[1]
-        self.k += 1
-
-    def _remember(self, entry: tuple[Array, Array, Array, Array, Array, Array]) -> None:
-        """Keep a sample's observer step for a replay (:meth:`_replay_from`): a freeze is found
-        late, and its replay starts at the sample before its first repeated value, so while no
-        value repeats no replay can need more than this sample (the only one kept)."""
-        history = self._history
-        assert history is not None and self._measurement is not None
-        if not self._measurement.repeating:  # the common sample: kept alone, outside the deque
-            if history:
-                history.clear()
-            self._last_step = entry
-            return
-        if not history and self._last_step is not None:
-            history.append(self._last_step)  # the sample before the first repeated value
-        history.append(entry)
-
     def _checked(self, t: float, q: Array, y_r: Array, bad: Mask | None, mode: str) -> Array | None:
         """After the measurement check's step on ``q`` gave ``bad`` and ``mode`` (``update``
         makes it): the measurement with its frozen or jumping joints made NaN (to ride
@@ -151,6 +118,8 @@ class LoopContract(Reactions):
         if bad is None and mode == NON_FINITE:  # (the check's test of q's finiteness)
             self._measurement_mode = mode
             return q
+        if check.stepped is not None:
+            self._sensor_step(t, check.stepped)
         if check.still is not None:
             self._lock(t, check, check.still)
         if check.unlocked is not None:
@@ -161,6 +130,7 @@ class LoopContract(Reactions):
                 offset = float((q - self.observer.q_hat)[check.offset][0])
                 if d is not None:
                     d.details["offset"] = d.magnitude = offset  # rad, identified
+                    d.details["mode"] = "offset"
                 self._react("sensor", q)
                 if self.detector is not None:
                     # the model runs at a posture off by the offset: the residual's floor moves
@@ -170,6 +140,27 @@ class LoopContract(Reactions):
             return None
         self._measurement_mode = mode
         return np.where(bad, np.nan, q)
+
+    def _sensor_step(self, t: float, stepped: tuple[float, Mask, Array, Mask]) -> None:
+        """A step of a joint's measurement below ``jump``, found at ``t``, one sample after it
+        was made (the check's ``stepped``: when, its joints, its size, which were a glitch): a
+        ``sensor`` detection of mode ``step`` (``glitch``: the value back at once) on its
+        largest joint, its size (rad) the magnitude, ended at once; the observer's step at the
+        stepped sample replayed without it (an offset: the observer shifted by it, as if it had
+        always been there, the measurement taken as it is from then on; a glitch: that sample
+        predicted), the residual as it was before it, a detection opened since withdrawn. No
+        reaction: the measurement is good from the step on."""
+        onset, joints, size, glitch = stepped
+        j = int(np.argmax(np.where(joints, np.abs(size), 0.0)))
+        self._withdraw_since(onset, "a sensor step")
+        self._replay_step(np.where(joints & ~glitch, size, 0.0), glitch)
+        self._detected(Detection(
+            t=t, kind="sensor", joint=j, joint_name=self.controller.model.joint_names[j],
+            magnitude=float(size[j]), end_t=t,
+            details={"mode": "glitch" if glitch[j] else "step", "onset": onset},
+        ))  # fmt: skip
+        if self.detector is not None:
+            self.detector.hold_off(t + STEP_SETTLE)
 
     def _lock(self, t: float, check: MeasurementCheck, still: Mask) -> None:
         """Joints ``still`` while their references move away: locked (an actuator fault) when
@@ -214,18 +205,6 @@ class LoopContract(Reactions):
         self._pinned, self._special = pinned, True
         self._identifier_rows()  # its lock's torque is no payload or disturbance
         self._react("actuator", self.observer.q_hat)
-
-    def _pin_observer(self, q: Array) -> None:
-        """The observer's state on the locked joints where they are: x̂1 = q, x̂2 = 0. Its model
-        has them free, moved by the torque r estimates; through the lag of r the lock's torque
-        rang through every joint (measured, the UR5's elbow locked: r at 94–101 N·m rms on
-        `shoulder_lift` and `elbow`, 23–61% of the samples saturated on two joints, as long
-        as the lock lasted; pinned: 14 N·m, none)."""
-        assert self._pinned is not None
-        locked = ~np.isnan(self._pinned)
-        x_hat = self.observer.x_hat
-        x_hat[0, locked] = q[locked]
-        x_hat[1, locked] = 0.0
 
     def _unlock(self, t: float, q: Array, y_r: Array, joints: Mask) -> None:
         """Locked joints that moved again (released): controlled again, their reference blended
@@ -314,50 +293,6 @@ class LoopContract(Reactions):
     def _onset(self, t: float, mode: str) -> float:
         """When the bad run's fault began: a freeze before it was seen."""
         return self._measurement.onset if mode == "freeze" and self._measurement else t
-
-    def _replay_from(self, t: float, onset: float, bad: Array) -> None:
-        """A fault found late (since ``onset``): the observer's steps since then replayed with
-        the ``bad`` joints predicted instead of measured, and the residual as it was before."""
-        history = self._history
-        late = int(round((t - onset) / self.period))
-        if history is None or not 0 < late < len(history):
-            return
-        observer, T = self.observer, self.period
-        steps = list(history)[-late:]
-        observer.x_hat, observer.theta = steps[0][0], steps[0][1]
-        for _, _, q, u, p_obs, _ in steps:
-            observer.step(np.where(bad, observer.x_hat[0], q), u, T, p_obs[0], p_obs[1:])
-        self.residual_torque = history[-late - 1][5]  # the last one computed before the onset
-        if self.residual is not None:
-            self.residual.r = self.residual_torque
-
-    def _withdraw_since(
-        self, onset: float, cause: str = "a sensor fault", closed: bool = False,
-        joint: int | None = None,
-    ) -> None:  # fmt: skip
-        """A detection the detector opened since a fault's onset (before the check could see
-        the fault: a freeze takes ``freeze_distance`` of travel, a lock ``LOCK_STILL``) was the
-        fault's effect: withdrawn from ``detections`` (its details say so). ``closed``: the
-        collision and payload detections closed since then too (a lock's jolt, which the
-        identifier's payload test would otherwise confirm later). ``joint``: the fault's (a
-        lock's); an actuator fault classified on another joint, from that joint's own torque,
-        is kept (withdrawn, a loss of gain that had made the other joint still was lost)."""
-        if self.detector is None:
-            return
-        active = self.detector.active
-        spared = (
-            joint is not None and active is not None and active.kind == "actuator"
-            and active.joint != joint
-        )  # fmt: skip
-        gone = [] if spared else [self.detector.withdraw_since(onset)]
-        if closed:
-            gone += self.detector.withdraw_pending_since(onset)
-            gone += [d for d in self.detections
-                     if d.t >= onset and d.kind in ("collision", "payload")]  # fmt: skip
-        for d in gone:
-            if d is not None and d in self.detections:
-                self.detections.remove(d)
-                d.details["withdrawn"] = cause
 
     def _end_bad_run(self, t: float) -> None:
         if self._sensor_detection is not None:

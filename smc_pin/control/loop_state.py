@@ -1,6 +1,6 @@
 """The state an :class:`~smc_pin.control.ObserverController` keeps between samples, declared
-once: its parts (the loop's contract, the reactions, the identification paths) are mixins over
-it, each in its own module, and the controller's ``__slots__`` live here.
+once: its parts (the loop's contract, the observer's prediction, the reactions, the identification
+paths) are mixins over it, each in its own module, and the controller's ``__slots__`` live here.
 
 Slots: more than 30 instance attributes would leave CPython's attribute lookups on the generic
 dict path (no split keys), and these are read on every sample.

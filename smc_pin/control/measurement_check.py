@@ -17,14 +17,19 @@ through it). Two more a real encoder chain gives are finite:
   1 kHz), far below ``jump``: a jump is the sensor, not the arm. The test needs no model and no
   observer (an observer's own error grows with a fault it does not model: an actuator's).
 
-A third test is of the arm, not of the sensor: a joint whose value stays within a quarter of
-``lock_distance`` of where it stopped (not bit for bit: the encoder's noise goes on) while its
-reference moves ``lock_distance`` away from there is **still**, a locked joint (a brake, a
-jammed gear: an actuator fault) if the residual says a torque holds it (the caller's test,
-then :meth:`lock`). It is tested every ``lock_every`` samples and reported in ``still`` (the
-joint's measurement is good: it is not ridden through). A locked joint that moves a quarter of
-``lock_distance`` from where it stopped (tested every sample: no torque is asked of it, so
-only a release moves it: a brake let go, a jam cleared) is **unlocked**.
+A step below ``jump`` (a few lost or spurious counts, a glitch of a sample) is not ridden
+through, and its effect on the observer's velocity would open a collision detection on every
+joint the residual couples it to (a 2 mrad step of the UR5's elbow: a 39 N·m residual,
+collisions on its wrist). It is **stepped**: a joint's value more than its ``step_limit`` from
+its extrapolation (a quarter of ``jump``, or ``STEP_COUNTS`` encoder counts when that is more)
+and, at the next sample, as far back the other way or more (a step leaves the extrapolation's
+rate off by it for one sample: +Δ then −Δ; a glitch of one sample +Δ, −2Δ). The arm cannot
+make that pattern: a stop as a lock's or an impact's is one sample off the extrapolation, then
+none (−vT, 0), and an acceleration of 1000 rad/s² is 1e-3 rad off it at 1 kHz. The caller
+reports it, and keeps the detector from reading the transient as a collision.
+
+A third test is of the arm, not of the sensor: a locked joint (:mod:`~smc_pin.control.lock_test`,
+a base of the check).
 
 A bad joint is ridden through as a non-finite one (the observer predicts it). A frozen joint is
 released when its value changes, a jumping one when it has stayed away from its extrapolation
@@ -37,29 +42,28 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 
+from smc_pin.control.lock_test import LOCK_DISTANCE, LockTest, Mask
 from smc_pin.dynamics.interface import Array
 
-Mask = npt.NDArray[np.bool_]
+__all__ = ["NON_FINITE", "Mask", "MeasurementCheck"]
 
-#: rad, the default of ``lock_distance``: a joint this far behind its reference, still
-LOCK_DISTANCE = 4e-3
-#: s a joint must have stayed still to be locked: longer than a lagging joint dwells at its own
-#: reversal while its reference moves on (2 sqrt(2 · band / acceleration): 50-75 ms for the
-#: shipped references with a quarter of lock_distance as the band)
-LOCK_STILL = 0.15
+
 #: the mode :meth:`MeasurementCheck.step` gives a sample that is not finite
 NON_FINITE = "non-finite"
 #: the encoder counts of the reference's travel a joint's repeated value must outlast to be
 #: frozen, at least (its count read before the check is armed: the smallest change it made)
 FREEZE_COUNTS = 5
-#: s after a lock during which no other joint is taken for locked: the lock's jolt may stall
-#: the rest of the arm for a moment (its joints saturated, still while their references move)
-LOCK_SETTLE = 1.0
+#: a step's least size, as a share of ``jump`` (see the module)
+STEP_SHARE = 0.25
+#: |back| / |step| from which a step is a glitch of one sample (−2Δ) rather than an offset (−Δ)
+GLITCH = 1.5
+#: a step's least size in encoder counts (a quantized value's extrapolation errs by up to two
+#: counts at a slow joint's reversal)
+STEP_COUNTS = 3
 
 
-class MeasurementCheck:
+class MeasurementCheck(LockTest):
     """Frozen and jumping joint measurements (see the module), per joint, sample by sample.
 
     State: the last value and the reference's travel since it changed, per joint, and when it
@@ -85,14 +89,8 @@ class MeasurementCheck:
             raise ValueError(f"freeze_distance must be positive (or None), got {freeze_distance}")
         if jump is not None and not jump > 0:
             raise ValueError(f"jump must be positive (or None), got {jump}")
-        if lock_distance is not None and not lock_distance > 0:
-            raise ValueError(f"lock_distance must be positive (or None), got {lock_distance}")
-        if lock_every < 1:
-            raise ValueError(f"lock_every must be at least 1, got {lock_every}")
         self.n = n
-        self.lock_distance = lock_distance
-        self._lock_band = lock_distance / 4 if lock_distance is not None else 0.0
-        self.lock_every = int(lock_every)
+        self._init_lock_test(lock_distance, lock_every)
         self.freeze_distance = freeze_distance
         self.jump = jump
         self.max_jump_samples = int(max_jump_samples)
@@ -132,18 +130,18 @@ class MeasurementCheck:
         #: when that is more (None before the check is armed)
         self.count = np.full(self.n, math.inf)
         self.freeze_limit: Array | None = None
+        #: rad per joint: the least step (see the module), set when the check is armed (None
+        #: before, and without a jump test)
+        self.step_limit: Array | None = None
+        #: the step found at this sample: (when it was made, its joints, its size per joint,
+        #: which of them were a glitch: the value back at this sample)
+        self.stepped: tuple[float, Mask, Array, Mask] | None = None
+        self._step_pending: tuple[float, Mask, Array] | None = None  # a candidate, last sample
+        # the common sample's bound on the squared distance from the extrapolation: a jump's,
+        # and from arming the least step's
+        self._quiet2 = self._jump2
         self._first = True  # no measurement taken yet (the reset's q is the caller's, not one)
-        # the lock test: where each joint stopped (last moved by a quarter of lock_distance),
-        # when, and where its reference was then
-        self.stopped_at = np.array(q, dtype=np.float64)
-        self.stopped_t = np.zeros(self.n)
-        self._stopped_y = np.array(y, dtype=np.float64)
-        self.locked: Mask = np.zeros(self.n, dtype=bool)
-        self._any_locked = False
-        self.still: Mask | None = None
-        self.unlocked: Mask | None = None
-        self._until_lock_test = self.lock_every
-        self._no_lock_until = -math.inf
+        self._reset_lock_test(q, y)
 
     def suspects(self) -> Mask | None:
         """The joints whose value has repeated for two samples or more while the reference
@@ -182,9 +180,9 @@ class MeasurementCheck:
         if self.freeze_limit is None:  # (not armed yet: the encoder's count is read)
             self._read_count(t, d)
         if (
-            self._until_lock_test > 1 and distance2 <= self._jump2
+            self._until_lock_test > 1 and distance2 <= self._quiet2
             and not (self.changed or self._gapped or self.repeating or self._jumping
-                     or self._any_locked)
+                     or self._any_locked or self._step_pending is not None)
             and 0.0 not in d.tolist()
         ):  # fmt: skip
             # the common sample: no lock test due, nothing reported at the last one, no joint
@@ -194,9 +192,13 @@ class MeasurementCheck:
             self._y, self._last, self._rate, self._base = y, q, d, q
             return None, ""
         result = self._full_step(t, q, y, d, e, distance2)
+        if self.step_limit is not None and (
+            distance2 > self._quiet2 or self._step_pending is not None
+        ):  # (the limit is set when the check is armed)
+            self._step_test(t, e, result[0])
         self.changed = not (
             self.released is None and self.offset is None and self.still is None
-            and self.unlocked is None
+            and self.unlocked is None and self.stepped is None
         )  # fmt: skip
         return result
 
@@ -213,23 +215,20 @@ class MeasurementCheck:
             np.minimum(self.count, np.where(change > 0.0, change, math.inf), out=self.count)
             return
         base = self.freeze_distance if self.freeze_distance is not None else math.inf
-        counts = np.where(np.isfinite(self.count), FREEZE_COUNTS * self.count, 0.0)
-        self.freeze_limit = np.maximum(base, counts)
+        counts = np.where(np.isfinite(self.count), self.count, 0.0)
+        self.freeze_limit = np.maximum(base, FREEZE_COUNTS * counts)
+        if self.jump is not None:
+            self.step_limit = np.maximum(STEP_SHARE * self.jump, STEP_COUNTS * counts)
+            self._quiet2 = float(np.min(self.step_limit)) ** 2
 
     def _full_step(
         self, t: float, q: Array, y: Array, d: Array, e: Array, distance2: float
     ) -> tuple[Mask | None, str]:
         """:meth:`step` past the test of finiteness, ``d`` the change since the last good value,
         ``e`` the distance from the extrapolation, ``distance2`` its squared norm."""
-        self.released = self.offset = self.still = self.unlocked = None
+        self.released = self.offset = self.still = self.unlocked = self.stepped = None
         y_prev, self._y = self._y, y
-        if self._any_locked:
-            self._unlock_step(t, q, y)
-        self._until_lock_test -= 1
-        if self._until_lock_test <= 0:
-            self._until_lock_test = self.lock_every
-            if t >= self.start and self.lock_distance is not None:
-                self._lock_step(t, q, y)
+        self._lock_tests(t, q, y)
         armed = t >= self.start
         # every value changed (d has no zero: a list's test, cheaper than numpy's reduction on a
         # few joints) and none is near a jump
@@ -257,6 +256,33 @@ class MeasurementCheck:
                     bad = bad | jumping
         self._take(q, d, bad)
         return bad, mode
+
+    def _step_test(self, t: float, e: Array, bad: Mask | None) -> None:
+        """A step (see the module): a joint off its extrapolation by more than its
+        ``step_limit`` (and no more than ``jump``: a jump is the jump test's) at the last
+        sample, and at this one back the other way by half as much or more: ``stepped``
+        (``bad``: the joints frozen or jumping at this sample, not tested)."""
+        assert self.step_limit is not None and self.jump is not None
+        pending, self._step_pending = self._step_pending, None
+        good = ~self.frozen & ~self.locked
+        if bad is not None:
+            good &= ~bad
+        if self.released is not None:
+            good &= ~self.released  # back from a freeze: its value moves at once
+        if pending is not None:
+            onset, joints, size = pending
+            back = joints & good & (e * size < 0.0) & (np.abs(e) >= 0.5 * np.abs(size))
+            if back.any():
+                # back by about the step (−Δ): an offset from then on; by about twice (−2Δ):
+                # a glitch, the value back, whose step the extrapolation's rate now carries
+                glitch = back & (np.abs(e) >= GLITCH * np.abs(size))
+                self._rate = np.where(glitch, self._rate + size, self._rate)
+                self.stepped = (onset, back, size, glitch)
+                return
+        away = np.abs(e)
+        big = (away > self.step_limit) & (away <= self.jump) & good
+        if big.any():
+            self._step_pending = (t, big, e.copy())
 
     def _take(self, q: Array, d: Array, bad: Mask | None) -> None:
         """The good joints' values become the extrapolation's base (a released one keeps its
@@ -290,53 +316,6 @@ class MeasurementCheck:
             return None
         self.onset = float(np.min(self._since[self.frozen]))
         return self.frozen.copy()
-
-    def _lock_step(self, t: float, q: Array, y: Array) -> None:
-        """The joints that moved are where they stopped now; those that have stayed
-        ``LOCK_STILL`` s while their reference moved ``lock_distance`` away (from its value
-        then, and from the joint) are ``still`` (a frozen one is the sensor's, not a lock; none
-        within ``LOCK_SETTLE`` of a lock)."""
-        moved = abs(q - self.stopped_at) > self._lock_band
-        # (the tests of a few joints as lists: numpy's reductions cost more than the work)
-        if True in moved.tolist():
-            self._stop_at(moved, t, q, y)
-        if t < self._no_lock_until:
-            return
-        # still long enough (a joint that moved has stopped_t = t: not one); the common test
-        # ends here, the rest only for such a joint
-        long = (t - self.stopped_t) >= LOCK_STILL
-        if True not in long.tolist():
-            return
-        distance = self.lock_distance if self.lock_distance is not None else math.inf
-        away = (np.abs(y - self._stopped_y) >= distance) & (np.abs(y - self.stopped_at) >= distance)
-        new = away & long & ~self.locked & ~self.frozen
-        if new.any():
-            self.still = new
-
-    def lock(self, joints: Mask, t: float) -> None:
-        """Take ``joints`` (found ``still``) as locked from ``t`` on: not tested again, and no
-        other joint taken for locked for ``LOCK_SETTLE`` s."""
-        self.locked = self.locked | joints
-        self._any_locked = True
-        self._no_lock_until = t + LOCK_SETTLE
-
-    def _unlock_step(self, t: float, q: Array, y: Array) -> None:
-        """The locked joints that moved from where they stopped: ``unlocked``, no longer locked,
-        stopped where they are now (a joint moving again is tested for a lock again)."""
-        moved = self.locked & (np.abs(q - self.stopped_at) > self._lock_band)
-        if not moved.any():
-            return
-        self.unlocked = moved
-        self.locked = self.locked & ~moved
-        self._any_locked = bool(self.locked.any())
-        self._stop_at(moved, t, q, y)
-
-    def _stop_at(self, joints: Mask, t: float, q: Array, y: Array) -> None:
-        """``joints`` stopped now, where they are, their reference at ``y`` (in place: the
-        arrays are the check's own)."""
-        np.putmask(self.stopped_at, joints, q)
-        np.putmask(self._stopped_y, joints, y)
-        np.putmask(self.stopped_t, joints, t)
 
     def _jump_step(self, away: Array) -> Mask | None:
         """The joints away from the prediction (returned, or None); a lasting one released

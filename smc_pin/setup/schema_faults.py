@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from smc_pin.control.measurement_check import LOCK_DISTANCE
+from smc_pin.control.lock_test import LOCK_DISTANCE
 from smc_pin.control.reactions import Reaction
 from smc_pin.control.thresholds import RELEARN_AFTER
 from smc_pin.setup.schema_types import NonNegativeGain, PositiveGain, _Section

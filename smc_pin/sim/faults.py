@@ -292,6 +292,15 @@ def _matches(
                 found = matches[k] = _match(f, detections, used, t_end, own)
                 if found is not None:
                     used.add(found)
+    # a sensor fault's further detections on its joint within its span are its own (an
+    # offset's step back at its end, the value's return after a freeze or a jump), no alarms
+    for k, f in enumerate(injected):
+        if isinstance(f, SensorFault) and matches.get(k) is not None:
+            used.update(
+                i for i, d in enumerate(detections)
+                if d.kind == "sensor" and d.joint == f.joint
+                and f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW
+            )  # fmt: skip
     return matches, used
 
 
