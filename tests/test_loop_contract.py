@@ -156,10 +156,11 @@ def test_a_burst_of_five_nan_samples_costs_at_most_twice_the_tracking_error():
 
 # -- frozen and jumping measurements -------------------------------------------------------
 def _stepped_at(check, t, q, y):
-    """The samples (index, stepped) at which ``check`` found a step."""
+    """The samples (index, stepped) at which ``check`` found a step (none found bad)."""
     found = []
     for k in range(len(t)):
-        check.step(t[k], q[k], y[k])
+        bad, _ = check.step(t[k], q[k], y[k])
+        assert bad is None, k
         if check.stepped is not None:
             found.append((k, check.stepped))
     return found
@@ -194,6 +195,13 @@ def test_the_measurement_check_tells_a_step_below_jump_from_the_arms_own_motion(
     ((k, (_, joints, size, glitch)),) = _stepped_at(check(), t, q, y)
     assert k == 601 and joints.tolist() == [False, True] and glitch.tolist() == [False, True]
     assert size[1] == pytest.approx(-4e-3, rel=0.01)
+    # a glitch above half of jump (7 mrad): its value back is 14 mrad off the extrapolation,
+    # beyond jump, and still a glitch, not a jump (before: ridden through as a jump for 10
+    # samples, then an offset of the observer's drift)
+    q = y.copy()
+    q[700, 0] += 7e-3
+    ((k, (_, joints, size, glitch)),) = _stepped_at(check(), t, q, y)
+    assert k == 701 and glitch.tolist() == [True, False]
     # a joint stopped dead at 3 rad/s (a lock, an impact: 3 mrad off the extrapolation once,
     # then none), and one accelerating at 1000 rad/s² from rest
     stop = np.column_stack([3.0 * np.minimum(t, 0.5), 500.0 * np.maximum(t - 0.7, 0.0) ** 2])
@@ -227,11 +235,15 @@ def test_an_encoder_step_below_jump_is_a_sensor_fault_not_collisions():
     ]
     assert dets[0]["magnitude"] == pytest.approx(0.005, abs=1e-4)
     assert dets[1]["magnitude"] == pytest.approx(-0.005, abs=1e-4)
+    # an offset: the model at a posture off by it, the thresholds learnt again (at the step
+    # and at the step back); a glitch leaves none
+    assert [e["cause"] for e in s["faults"]["relearnt"]] == ["offset", "offset"]
     glitch, s = ran({**offset, "duration": 0.001})
     assert s["faults"]["false_alarms"] == 0
     assert [(d["kind"], d["mode"], d["t"]) for d in s["faults"]["detections"]] == [
         ("sensor", "glitch", pytest.approx(5.001))
     ]
+    assert s["faults"]["relearnt"] == []
     clean, _ = run(load_setup(REPO / "configs" / "ur5.yaml", ["sensor.noise_std=1e-5"]))
     # the arm's tracking after the glitch is the fault-free run's
     after = clean.log["t"] >= 5.0

@@ -148,8 +148,9 @@ class LoopContract(Prediction):
         largest joint, its size (rad) the magnitude, ended at once; the observer's step at the
         stepped sample replayed without it (an offset: the observer shifted by it, as if it had
         always been there, the measurement taken as it is from then on; a glitch: that sample
-        predicted), the residual as it was before it, a detection opened since withdrawn. No
-        reaction: the measurement is good from the step on."""
+        predicted), the residual as it was before it, a detection opened since withdrawn; after
+        an offset the thresholds learnt again, as after a lasting jump's. No reaction: the
+        measurement is good from the step on."""
         onset, joints, size, glitch = stepped
         j = int(np.argmax(np.where(joints, np.abs(size), 0.0)))
         self._withdraw_since(onset, "a sensor step")
@@ -161,6 +162,11 @@ class LoopContract(Prediction):
         ))  # fmt: skip
         if self.detector is not None:
             self.detector.hold_off(t + STEP_SETTLE)
+            if (joints & ~glitch).any():
+                # an offset: the model runs at a posture off by it, the residual's floor moves
+                # (a lasting jump's, below); measured, the Kinova's joint 3 off by 5 mrad: w's
+                # floor on joint 4 over its threshold 0.75 s later
+                self.detector.relearn(t + SENSOR_SETTLE, "offset", onset)
 
     def _lock(self, t: float, check: MeasurementCheck, still: Mask) -> None:
         """Joints ``still`` while their references move away: locked (an actuator fault) when

@@ -191,11 +191,16 @@ class MeasurementCheck(LockTest):
             self._until_lock_test -= 1
             self._y, self._last, self._rate, self._base = y, q, d, q
             return None, ""
+        self.stepped = None
+        if self._step_pending is not None:
+            e = self._step_back(e)
+            distance2 = e.dot(e)
         result = self._full_step(t, q, y, d, e, distance2)
-        if self.step_limit is not None and (
-            distance2 > self._quiet2 or self._step_pending is not None
-        ):  # (the limit is set when the check is armed)
-            self._step_test(t, e, result[0])
+        if self.stepped is not None:  # a glitch's step, which the rate now carries, taken off
+            _, _, size, glitch = self.stepped
+            self._rate = np.where(glitch, self._rate + size, self._rate)
+        elif self.step_limit is not None and distance2 > self._quiet2:
+            self._step_candidate(t, e, result[0])  # (the limit is set when the check is armed)
         self.changed = not (
             self.released is None and self.offset is None and self.still is None
             and self.unlocked is None and self.stepped is None
@@ -226,7 +231,7 @@ class MeasurementCheck(LockTest):
     ) -> tuple[Mask | None, str]:
         """:meth:`step` past the test of finiteness, ``d`` the change since the last good value,
         ``e`` the distance from the extrapolation, ``distance2`` its squared norm."""
-        self.released = self.offset = self.still = self.unlocked = self.stepped = None
+        self.released = self.offset = self.still = self.unlocked = None
         y_prev, self._y = self._y, y
         self._lock_tests(t, q, y)
         armed = t >= self.start
@@ -257,28 +262,34 @@ class MeasurementCheck(LockTest):
         self._take(q, d, bad)
         return bad, mode
 
-    def _step_test(self, t: float, e: Array, bad: Mask | None) -> None:
-        """A step (see the module): a joint off its extrapolation by more than its
-        ``step_limit`` (and no more than ``jump``: a jump is the jump test's) at the last
-        sample, and at this one back the other way by half as much or more: ``stepped``
-        (``bad``: the joints frozen or jumping at this sample, not tested)."""
+    def _step_back(self, e: Array) -> Array:
+        """The sample after a step's candidate (see the module): its joints back the other way
+        by half its size or more are ``stepped`` (by twice or so: a glitch); returned, ``e``
+        with their distance as the extrapolation without the step gives it (an offset's step
+        carried once by the rate: e + Δ; a glitch's by the value and the rate: e + 2Δ), so
+        that a glitch above half of ``jump`` (back by −2Δ) is no jump."""
+        assert self._step_pending is not None
+        onset, joints, size = self._step_pending
+        self._step_pending = None
+        back = joints & ~self.frozen & ~self.locked & (e * size < 0.0)
+        back &= np.abs(e) >= 0.5 * np.abs(size)
+        if not back.any():
+            return e
+        glitch = back & (np.abs(e) >= GLITCH * np.abs(size))
+        self.stepped = (onset, back, size, glitch)
+        return np.where(back, e + np.where(glitch, 2.0, 1.0) * size, e)
+
+    def _step_candidate(self, t: float, e: Array, bad: Mask | None) -> None:
+        """A joint off its extrapolation by more than its ``step_limit`` and no more than
+        ``jump`` (a jump is the jump test's): a step, if the next sample comes back
+        (:meth:`_step_back`; ``bad``: the joints frozen or jumping at this sample, not
+        candidates, nor one back from a freeze, whose value moves at once)."""
         assert self.step_limit is not None and self.jump is not None
-        pending, self._step_pending = self._step_pending, None
         good = ~self.frozen & ~self.locked
         if bad is not None:
             good &= ~bad
         if self.released is not None:
-            good &= ~self.released  # back from a freeze: its value moves at once
-        if pending is not None:
-            onset, joints, size = pending
-            back = joints & good & (e * size < 0.0) & (np.abs(e) >= 0.5 * np.abs(size))
-            if back.any():
-                # back by about the step (−Δ): an offset from then on; by about twice (−2Δ):
-                # a glitch, the value back, whose step the extrapolation's rate now carries
-                glitch = back & (np.abs(e) >= GLITCH * np.abs(size))
-                self._rate = np.where(glitch, self._rate + size, self._rate)
-                self.stepped = (onset, back, size, glitch)
-                return
+            good &= ~self.released
         away = np.abs(e)
         big = (away > self.step_limit) & (away <= self.jump) & good
         if big.any():
