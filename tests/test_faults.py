@@ -577,7 +577,12 @@ def test_the_shipped_fault_config_detects_each_fault():
     assert actuator["delay"] <= 0.2 and actuator["magnitude_estimate"] == pytest.approx(
         0.5, rel=0.1
     )
-    assert sensor["magnitude_estimate"] == 5
+    assert sensor["magnitude_estimate"] == 5 and sensor["detected_mode"] == "non-finite"
+    assert "detected_mode" not in collision and "detected_mode" not in actuator
+    # the summary's line says what the sensor's magnitude counts
+    from smc_pin.apps.results import format_summary
+
+    assert "-> sensor (non-finite) at 8.000 s on wrist_1_joint (5)" in format_summary(s)
     # the true external torque is logged; after the accommodation the elbow tracks again
     assert np.abs(result.log["tau_ext"]).max() > 1.0
     t, e = result.log["t"], np.abs(result.log["q"] - result.log["q_ref"])

@@ -170,7 +170,9 @@ def _fault_line(faults: dict[str, Any]) -> str:
         + (
             "missed"
             if e["detected_t"] is None
-            else f"-> {e['detected_kind']} at {e['detected_t']:.3f} s on {e['detected_joint']}"
+            else f"-> {e['detected_kind']}"
+            + (f" ({e['detected_mode']})" if e.get("detected_mode") else "")
+            + f" at {e['detected_t']:.3f} s on {e['detected_joint']}"
             + (f" ({e['magnitude_estimate']:.3g})" if e["magnitude_estimate"] is not None else "")
         )
         for e in events

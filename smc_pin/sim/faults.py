@@ -234,6 +234,8 @@ def fault_report(
                          magnitude_estimate=d.magnitude, delay=d.t - f.t,
                          classified_t=d.classified_t,
                          **_bias_estimate(event, d))  # fmt: skip
+            if d.kind == "sensor":  # what the magnitude is: bad samples, or rad
+                event["detected_mode"] = d.details.get("mode")
         events.append(event)
     false = [d.as_dict() for i, d in enumerate(detections)
              if i not in used and d.kind in FAULT_KINDS]  # fmt: skip
