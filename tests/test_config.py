@@ -38,7 +38,10 @@ def build_with(*overrides: str):
         (("controller.k=-1",), r"controller\.k: Input should be greater than 0"),
         (("observer.gamma1=[10, -1]",), r"observer\.gamma1: every value must be positive"),
         (("observer.gamma2=0",), r"observer\.gamma2: every value must be positive"),
-        (("sim.control_dt=-0.001",), r"sim\.control_dt: Input should be greater than 0"),
+        (
+            ("sim.control_dt=-0.001",),
+            r"sim\.control_dt: Input should be greater than or equal to 0\.00001",
+        ),
         (
             ("controller.type=pid",),
             r"controller\.type: unknown controller 'pid' \(allowed: adaptive_smc",
@@ -87,6 +90,10 @@ def test_schema_errors_name_the_key(overrides, pattern):
         (("controller.psi=600",), r"controller\.psi: psi \* control_dt = 0\.6"),
         (("plant.payload_mass='1 - t'",), r"plant\.payload_mass: negative .* at t = 1\.001 s"),
         (("plant.disturbance=['exp(1000*t)']",), r"plant\.disturbance\[0\]: not a finite number"),
+        # a slip of the exponent: 3 million samples for 0.03 s (a test's random config ran
+        # for minutes on it); a run whose log would hold more than MAX_SAMPLES
+        (("sim.control_dt=1e-8",), r"sim\.control_dt: .*greater than or equal to 0\.00001"),
+        (("sim.duration=20000",), r"sim: duration / control_dt = 20000 / 0\.001 = 2e\+07 samples"),
         (
             ("reference.q=['1/(t-1)', '0']", "reference.check_limits=false"),
             r"reference: not a finite number at t = 1 s",

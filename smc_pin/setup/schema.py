@@ -291,15 +291,31 @@ class IdentifierConfig(_Section):
         return self
 
 
+#: the most samples a run may have: its log holds every one, allocated at its start (9 GB for
+#: the UR5 with faults)
+MAX_SAMPLES = 10_000_000
+
+
 class SimConfig(_Section):
     duration: float = Field(10.0, gt=0, le=1e5)
     """s, the simulated time."""
-    control_dt: float = Field(1e-3, gt=0, le=1.0)
-    """s, the control period T."""
+    control_dt: float = Field(1e-3, ge=1e-5, le=1.0)
+    """s, the control period T (10 µs at least: 100 kHz)."""
     substeps: int = Field(1, ge=1, le=1000)
     """Plant integration steps per control period."""
     state_bound: float = Field(1e3, gt=0)
     """A state beyond this magnitude ends the run as diverged."""
+
+    @model_validator(mode="after")
+    def _samples(self) -> SimConfig:
+        samples = self.duration / self.control_dt
+        if samples > MAX_SAMPLES:
+            raise ValueError(
+                f"duration / control_dt = {self.duration:g} / {self.control_dt:g} = "
+                f"{samples:.3g} samples, more than {MAX_SAMPLES:,}: the run's log holds every "
+                "sample (shorten the run or lengthen control_dt)"
+            )
+        return self
 
 
 class VizConfig(_Section):
