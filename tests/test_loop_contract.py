@@ -251,6 +251,24 @@ def test_an_encoder_step_below_jump_is_a_sensor_fault_not_collisions():
     assert error <= 1.5 * np.abs(clean.log["q"] - clean.log["q_ref"])[after].max()
 
 
+@pytest.mark.slow  # a 10 s run of the UR5
+def test_a_step_on_a_coarse_encoder_with_tachometers_freezes_no_other_joint():
+    """A 14-bit encoder and tachometers (``velocity.source: measured``): the step's residual
+    opens a detection at the stepped sample while slow joints sit on one count; before, those
+    were taken for frozen sensors (four freezes, the hold reaction, 251 samples of one wrist
+    ridden through); now the step is found at the next sample and nothing else is."""
+    offset = {"kind": "sensor", "t": 5.0, "joint": "elbow_joint", "mode": "offset",
+              "value": 0.005, "duration": 2.0}  # fmt: skip
+    overrides = ["sensor.noise_std=1e-5", "sensor.quantization=3.835e-4",
+                 "velocity.source=measured", f"plant.faults={json.dumps([offset])}"]  # fmt: skip
+    _, s = run(load_setup(REPO / "configs" / "ur5.yaml", overrides))
+    assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]
+    assert [(d["mode"], d["joint_name"]) for d in s["faults"]["detections"]] == [
+        ("step", "elbow_joint"),
+        ("step", "elbow_joint"),
+    ]
+
+
 def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     from smc_pin.control.measurement_check import MeasurementCheck
 

@@ -146,8 +146,12 @@ class MeasurementCheck(LockTest):
     def suspects(self) -> Mask | None:
         """The joints whose value has repeated for two samples or more while the reference
         moved (not yet ``freeze_distance``): frozen, if something else says so too (the fault
-        detector opening a detection meanwhile); None when there is none."""
+        detector opening a detection meanwhile); None when there is none, and while a step's
+        candidate waits for the next sample (a step's own effect on the residual opens a
+        detection: a joint sitting on one count of a coarse encoder meanwhile is no freeze)."""
         if self.freeze_distance is None or not self._repeats.any():
+            return None
+        if self._step_pending is not None:
             return None
         suspect = (self._repeats >= 2) & (self._travel > 0.0) & ~self.frozen
         return suspect if suspect.any() else None
