@@ -274,6 +274,14 @@ def test_the_live_view_marks_the_detection_open_at_each_frame(tmp_path):
     assert open_at([hit, grasp], 0.45) is grasp  # the latest open one
     assert open_at([hit], 0.6) is None
     assert open_at([hit, grasp], 0.9) is grasp  # still on (end_t None)
+    # a detection ended at its own sample (an encoder's step) is marked for MARK_HOLD, so that
+    # a frame shows it (before: only a frame at that very sample would)
+    from smc_pin.viz.viewer import MARK_HOLD
+
+    step = Detection(t=0.30, kind="sensor", joint=0, joint_name="joint1", magnitude=0.005,
+                     end_t=0.30)  # fmt: skip
+    assert open_at([step], 0.30 + 0.9 * MARK_HOLD) is step
+    assert open_at([step], 0.30 + 1.1 * MARK_HOLD) is None
 
     class Recorder:  # a viewer's show(), recorded
         def __init__(self):

@@ -275,11 +275,17 @@ class Span(Protocol):
 SpanT = TypeVar("SpanT", bound=Span)
 
 
+#: s (of the run's time): the least a detection stays marked, so that a short one (an encoder's
+#: step, ended at its own sample; a burst of NaN samples) is seen between two frames
+MARK_HOLD = 0.2
+
+
 def open_at(spans: Sequence[SpanT], t: float) -> SpanT | None:
-    """The latest of ``spans`` open at ``t`` (opened by then, not ended before): the detection
-    the replay and the live view mark."""
+    """The latest of ``spans`` open at ``t`` (opened by then, not ended before, or opened less
+    than ``MARK_HOLD`` before): the detection the replay and the live view mark."""
     for span in reversed(spans):
-        if span.t <= t and (span.end_t is None or t <= span.end_t):
+        end = span.end_t
+        if span.t <= t and (end is None or t <= end or t <= span.t + MARK_HOLD):
             return span
     return None
 
