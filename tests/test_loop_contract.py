@@ -202,6 +202,15 @@ def test_the_measurement_check_tells_a_step_below_jump_from_the_arms_own_motion(
     q[700, 0] += 7e-3
     ((k, (_, joints, size, glitch)),) = _stepped_at(check(), t, q, y)
     assert k == 701 and glitch.tolist() == [True, False]
+    # across a missed sample an offset's pattern is a glitch's (−2Δ): not told, not misread
+    c, q = check(), y.copy()
+    q[800:, 0] += 3e-3
+    for k in range(len(t)):
+        if k == 801:
+            c.skip()
+            continue
+        c.step(t[k], q[k], y[k])
+        assert c.stepped is None, k
     # a joint stopped dead at 3 rad/s (a lock, an impact: 3 mrad off the extrapolation once,
     # then none), and one accelerating at 1000 rad/s² from rest
     stop = np.column_stack([3.0 * np.minimum(t, 0.5), 500.0 * np.maximum(t - 0.7, 0.0) ** 2])

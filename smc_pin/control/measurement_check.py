@@ -271,12 +271,16 @@ class MeasurementCheck(LockTest):
         by half its size or more are ``stepped`` (by twice or so: a glitch); returned, ``e``
         with their distance as the extrapolation without the step gives it (an offset's step
         carried once by the rate: e + Δ; a glitch's by the value and the rate: e + 2Δ), so
-        that a glitch above half of ``jump`` (back by −2Δ) is no jump."""
+        that a glitch above half of ``jump`` (back by −2Δ) is no jump. Not across missed
+        samples (the extrapolation over a gap carries the step once per sample: an offset
+        looks as a glitch does): such a step is not told, as before this test."""
         assert self._step_pending is not None
         onset, joints, size = self._step_pending
         self._step_pending = None
         back = joints & ~self.frozen & ~self.locked & (e * size < 0.0)
         back &= np.abs(e) >= 0.5 * np.abs(size)
+        if self._gapped:  # a sample missed since: its pattern is not a step's (not told)
+            back &= self._gap == 1.0
         if not back.any():
             return e
         glitch = back & (np.abs(e) >= GLITCH * np.abs(size))
