@@ -55,5 +55,6 @@ nav:
       - Errors and limits: reference/errors.md
   - Performance: performance.md
   - The paper's claims: claims.md
+  - "Fault detection, measured": faults-measured.md
   - Baselines: baselines.md
   - Known limitations: limitations.md
