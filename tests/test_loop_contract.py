@@ -278,6 +278,28 @@ def test_a_step_on_a_coarse_encoder_with_tachometers_freezes_no_other_joint():
     ]
 
 
+@pytest.mark.slow  # a 10 s run of the UR5
+def test_an_offset_during_a_contact_leaves_the_contacts_detection_whole():
+    """A 50 N push on the forearm, and 20 ms into it a 4 mrad step of the wrist_2 encoder: the
+    offset's relearning waits for the contact's detection to close (before: it ended the
+    detection at once, its identified torque 3.3 N·m of the true 14.8, and blinded the
+    detector from then on)."""
+    faults = [
+        {"kind": "collision", "t": 5.0, "duration": 0.1, "frame": "forearm_link",
+         "force": [0, 0, -50]},
+        {"kind": "sensor", "t": 5.02, "joint": "wrist_2_joint", "mode": "offset", "value": 0.004},
+    ]  # fmt: skip
+    overrides = ["sensor.noise_std=1e-5", f"plant.faults={json.dumps(faults)}"]
+    _, s = run(load_setup(REPO / "configs" / "ur5.yaml", overrides))
+    contact, step = s["faults"]["events"]
+    assert contact["detected_kind"] == "collision" and step["detected_mode"] == "step"
+    assert contact["magnitude_estimate"] == pytest.approx(contact["magnitude"], rel=0.1)
+    (found,) = [d for d in s["faults"]["detections"] if d["kind"] == "collision"]
+    (relearnt,) = s["faults"]["relearnt"]
+    assert relearnt["cause"] == "offset" and relearnt["t"] > found["end_t"] > 5.1
+    assert s["faults"]["false_alarms"] == 0
+
+
 def test_the_measurement_check_tells_frozen_and_jumping_from_healthy():
     from smc_pin.control.measurement_check import MeasurementCheck
 

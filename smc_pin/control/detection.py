@@ -195,6 +195,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         #: found a collision, a collision an actuator's bias): it reacts as to a new one
         self.reclassified: list[Detection] = []
         self._phi: Array | None = None  # the payload column at the last sample stepped
+        self._deferred = None
 
     @property
     def armed(self) -> bool:
@@ -388,6 +389,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         d.end_t = t
         self.active = None
         self._quiet_until = t + REFRACTORY
+        if self._deferred is not None:  # a sensor's offset came while it was open
+            self.relearn(self._quiet_until, *self._deferred)
         if d.kind == "payload" and all(p[0] is not d for p in self._pending):
             # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,

@@ -56,6 +56,9 @@ class ThresholdLearning:
     _quiet_until: float
     _now: float
     active: Detection | None
+    #: a sensor offset's relearning waiting for the collision open when it came to close
+    #: (its cause and onset), or None
+    _deferred: tuple[str, float] | None
 
     @property
     def threshold_in_force(self) -> Array | None:
@@ -162,13 +165,21 @@ class ThresholdLearning:
         at a posture off by it; ``locked``: a joint locked; ``released``: a locked joint moving
         again) and ``since`` (s, its onset) are recorded in :attr:`relearnt`. ``never_below``:
         the (r, w) thresholds the new ones may not go under instead of the present ones (a
-        released lock: those before it); with it, a learning in progress starts again."""
+        released lock: those before it); with it, a learning in progress starts again. An
+        ``offset`` while a collision detection is open waits for it to close (a contact's
+        detection is not cut short, nor its identified torque; the open detection was opened
+        before the offset, which withdrew those it made)."""
         if self.given is not None:
             return
         if self.threshold is None and (never_below is None or self._before is None):
             return
-        if self.active is not None:  # open on the floor that moved: ended now
-            self.active.end_t = self._now
+        active = self.active
+        if cause == "offset" and active is not None and active.kind == "collision":
+            self._deferred = (cause, since)
+            return
+        self._deferred = None
+        if active is not None:  # open on the floor that moved: ended now
+            active.end_t = self._now
             self.active = None
         # those in force until now (a learning in progress: the ones it started from)
         if self.threshold is not None:
