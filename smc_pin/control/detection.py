@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import operator
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -43,7 +42,7 @@ from smc_pin.control.actuator_rules import ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
-from smc_pin.control.thresholds import RELEARN_AFTER, SEGMENTS, ThresholdLearning
+from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
 
 __all__ = ["DETECTION_KINDS", "Detection", "DetectionKind", "FaultDetector"]
@@ -149,28 +148,10 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
     def reset(self, t0: float = 0.0) -> None:
         """Back to learning the floor (or to the given thresholds), nothing detected; the loop
         starts at ``t0`` (s: the warm-up is from ``t0 + warmup[0]`` to ``t0 + warmup[1]``)."""
-        self.threshold: Array | None = None if self.given is None else self.given.copy()
-        #: N·m per joint on the decoupled residual w (None: not used)
-        self.threshold_decoupled: Array | None = None
-        #: each time the thresholds were learnt again (:meth:`relearn`): ``t`` and ``until``
-        #: (s, the window), ``cause``, ``detection_t`` (its onset), the thresholds before
-        #: (``threshold``, ``threshold_decoupled``; lists, None when unset) and, once learnt,
-        #: on r after (``threshold_after``), with the joint raised most and by what factor
-        #: (``raised_most``, ``raised_by``)
-        self.relearnt: list[dict[str, Any]] = []
         self.t0 = float(t0)
-        #: the window the floors are learnt over (on the loop's clock)
-        self._learning = (self.t0 + self.warmup[0], self.t0 + self.warmup[1])
-        self._before: tuple[Array, Array | None] | None = None  # the thresholds before it
-        self._fallback: Array | None = None  # see threshold_in_force
+        self._reset_thresholds()
         #: (threshold, threshold_decoupled, both stacked in a list), for :meth:`_limits`
         self._stacked: tuple[Array | None, Array | None, list[float]] = (None, None, [])
-        self._floor = np.zeros(self.n)
-        self._floor_w = np.zeros(self.n)
-        self._peaks = np.zeros((SEGMENTS, self.n))  # |r| per part of the learning window
-        #: each learning window's part that stood out of the rest (see
-        #: :mod:`~smc_pin.control.thresholds`): a transient the window should not have seen
-        self.standouts: list[dict[str, Any]] = []
         self._isolated = True  # whether the active collision's joint crossed on r
         self._first: int | None = None  # see _open
         self.active: Detection | None = None
@@ -195,7 +176,6 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         #: found a collision, a collision an actuator's bias): it reacts as to a new one
         self.reclassified: list[Detection] = []
         self._phi: Array | None = None  # the payload column at the last sample stepped
-        self._deferred = None
 
     @property
     def armed(self) -> bool:
@@ -389,8 +369,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         d.end_t = t
         self.active = None
         self._quiet_until = t + REFRACTORY
-        if self._deferred is not None:  # a sensor's offset came while it was open
-            self.relearn(self._quiet_until, *self._deferred)
+        self._relearn_deferred(self._quiet_until)
         if d.kind == "payload" and all(p[0] is not d for p in self._pending):
             # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,

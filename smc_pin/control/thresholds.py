@@ -60,6 +60,38 @@ class ThresholdLearning:
     #: (its cause and onset), or None
     _deferred: tuple[str, float] | None
 
+    t0: float
+
+    def _reset_thresholds(self) -> None:
+        """Back to learning the floors over the warm-up from ``t0`` (or to the given
+        thresholds), nothing learnt again."""
+        self.threshold = None if self.given is None else self.given.copy()
+        #: N·m per joint on the decoupled residual w (None: not used)
+        self.threshold_decoupled = None
+        #: each time the thresholds were learnt again (:meth:`relearn`): ``t`` and ``until``
+        #: (s, the window), ``cause``, ``detection_t`` (its onset), the thresholds before
+        #: (``threshold``, ``threshold_decoupled``; lists, None when unset) and, once learnt,
+        #: on r after (``threshold_after``), with the joint raised most and by what factor
+        #: (``raised_most``, ``raised_by``)
+        self.relearnt = []
+        #: the window the floors are learnt over (on the loop's clock)
+        self._learning = (self.t0 + self.warmup[0], self.t0 + self.warmup[1])
+        self._before = None  # the thresholds before it
+        self._fallback = None  # see threshold_in_force
+        self._floor = np.zeros(self.n)
+        self._floor_w = np.zeros(self.n)
+        self._peaks = np.zeros((SEGMENTS, self.n))  # |r| per part of the learning window
+        #: each learning window's part that stood out of the rest (see the module): a
+        #: transient the window should not have seen
+        self.standouts = []
+        self._deferred = None
+
+    def _relearn_deferred(self, t: float) -> None:
+        """The relearning an offset asked for while a collision was open (:meth:`relearn`),
+        from ``t``, now that it closed."""
+        if self._deferred is not None:
+            self.relearn(t, *self._deferred)
+
     @property
     def threshold_in_force(self) -> Array | None:
         """The thresholds on r; while they are learnt again after a released lock, the ones
