@@ -233,9 +233,7 @@ class LoopContract(Prediction):
                     break
         # the lock's torque is gone with it: the residual restarts from zero on those joints
         # (rejected, its lag would push the joint with the lock's torque once more)
-        self.residual_torque = np.where(joints, 0.0, self.residual_torque)
-        if self.residual is not None:
-            self.residual.r = self.residual_torque
+        self._set_residual(np.where(joints, 0.0, self.residual_torque))
         self._identifier_rows()
         if self.detector is not None:
             self.detector.hold_off(t + RELEASE_SETTLE)

@@ -81,9 +81,7 @@ class Prediction(Reactions):
         observer.x_hat, observer.theta = steps[0][0], steps[0][1]
         for _, _, q, u, p_obs, _ in steps:
             observer.step(np.where(bad, observer.x_hat[0], q), u, T, p_obs[0], p_obs[1:])
-        self.residual_torque = history[-late - 1][5]  # the last one computed before the onset
-        if self.residual is not None:
-            self.residual.r = self.residual_torque
+        self._set_residual(history[-late - 1][5])  # the last one computed before the onset
 
     def _replay_step(self, shift: Array, predicted: Mask) -> None:
         """The observer's step of the last sample again, from its state before it shifted by
@@ -102,6 +100,10 @@ class Prediction(Reactions):
         observer.step(q_used, u, self.period, p_obs[0], p_obs[1:])
         if self._pinned is not None:
             self._pin_observer(q_used)
+        self._set_residual(r)
+
+    def _set_residual(self, r: Array) -> None:
+        """The residual's torque r (N·m per joint) as the controller and the residual hold it."""
         self.residual_torque = r
         if self.residual is not None:
             self.residual.r = r

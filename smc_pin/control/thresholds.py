@@ -56,9 +56,9 @@ class ThresholdLearning:
     _quiet_until: float
     _now: float
     active: Detection | None
-    #: a sensor offset's relearning waiting for the collision open when it came to close
-    #: (its cause and onset), or None
-    _deferred: tuple[str, float] | None
+    #: the onset of a sensor offset whose relearning waits for the collision open when it came
+    #: to close, or None
+    _deferred: float | None
 
     t0: float
 
@@ -90,7 +90,7 @@ class ThresholdLearning:
         """The relearning an offset asked for while a collision was open (:meth:`relearn`),
         from ``t``, now that it closed."""
         if self._deferred is not None:
-            self.relearn(t, *self._deferred)
+            self.relearn(t, "offset", self._deferred)
 
     @property
     def threshold_in_force(self) -> Array | None:
@@ -207,7 +207,7 @@ class ThresholdLearning:
             return
         active = self.active
         if cause == "offset" and active is not None and active.kind == "collision":
-            self._deferred = (cause, since)
+            self._deferred = since
             return
         self._deferred = None
         if active is not None:  # open on the floor that moved: ended now

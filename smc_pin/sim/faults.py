@@ -176,7 +176,6 @@ class FaultInjector:
 
 #: s after an injected fault ends within which a detection still counts as its own
 MATCH_WINDOW = 0.5
-_MATCHES = {"collision": ("collision",), "actuator": ("actuator",), "sensor": ("sensor",)}
 #: the detection kinds of a fault (a payload change is the identifier's: never a fault's match)
 FAULT_KINDS = ("collision", "actuator", "sensor")
 
@@ -184,6 +183,12 @@ FAULT_KINDS = ("collision", "actuator", "sensor")
 def _end(f: Fault, t_end: float) -> float:
     duration = getattr(f, "duration", None)
     return t_end if duration is None else f.t + duration
+
+
+def _in_span(f: Fault, t: float, t_end: float) -> bool:
+    """Whether a detection at ``t`` may be ``f``'s: from its start to ``MATCH_WINDOW`` s after
+    its end."""
+    return f.t <= t <= _end(f, t_end) + MATCH_WINDOW
 
 
 def fault_report(
@@ -300,8 +305,7 @@ def _matches(
         if isinstance(f, SensorFault) and matches.get(k) is not None:
             used.update(
                 i for i, d in enumerate(detections)
-                if d.kind == "sensor" and d.joint == f.joint
-                and f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW
+                if d.kind == "sensor" and d.joint == f.joint and _in_span(f, d.t, t_end)
             )  # fmt: skip
     return matches, used
 
@@ -314,9 +318,9 @@ def _match(
     joint (any joint for a collision, whose link loads several)."""
     joint = getattr(f, "joint", None)
     for i, d in enumerate(detections):
-        if i in used or not f.t <= d.t <= _end(f, t_end) + MATCH_WINDOW:
+        if i in used or not _in_span(f, d.t, t_end):
             continue
-        if d.kind in _MATCHES[f.kind] if own else (
+        if d.kind == f.kind if own else (
             d.kind in FAULT_KINDS and (joint is None or d.joint == joint)
         ):  # fmt: skip
             return i
