@@ -124,6 +124,29 @@ def test_a_reaction_that_took_effect_is_in_the_summary_and_warned(tmp_path):
     assert not any("took effect" in w for w in summary["warnings"])
 
 
+@pytest.mark.parametrize(
+    "config, joint, reaction",
+    [("two_link", "joint1", "hold"), ("ur5_mujoco", "shoulder_pan_joint", "compliant")],
+)
+def test_joints_still_under_a_reaction_are_not_taken_for_locked(config, joint, reaction):
+    """After a sensor reaction the arm no longer follows the user's reference: held still (or
+    let go) while that moves on, a joint is no locked one. Before, the lock test judged the
+    joints against the user's reference: the two-link held from t = 3.01 s had its joints
+    taken for locked and released again about once a second (five false alarms), the UR5
+    let go in MuJoCo its `shoulder_pan` at 3.56 s."""
+    injected = json.dumps([{"kind": "sensor", "t": 3.0, "joint": joint, "mode": "nan",
+                            "duration": 0.02}])  # fmt: skip
+    setup = load_setup(
+        REPO / "configs" / f"{config}.yaml",
+        ["sim.duration=5.0", "viz.html=false", f"detection.reaction.sensor={reaction}",
+         f"plant.faults={injected}"],
+    )  # fmt: skip
+    _, summary = run(setup)
+    assert [r["mode"] for r in summary["faults"]["reactions"]] == [reaction]
+    found = [(d["kind"], d["joint_name"]) for d in summary["faults"]["detections"]]
+    assert found[0] == ("sensor", joint) and all(k != "actuator" for k, _ in found), found
+
+
 def _tracking_max(setup, log):
     after = log["t"] >= 2.0
     return float(np.max(np.abs(log["q"][after] - log["q_ref"][after])))

@@ -478,7 +478,10 @@ class ObserverController(LoopContract, IdentificationPaths):
         else:
             y_r, dy_r, ddy_r = self.reference_at(k)
         if measurement is not None:
-            bad, mode = measurement.step(t, q, y_r)
+            # (judged against the reference the arm is driven to: under a reaction it is not
+            # the user's, and a joint held still while that moves on is no locked joint)
+            y_m = y_r if not self._special else self._tracked_reference(q, y_r)
+            bad, mode = measurement.step(t, q, y_m)
             if bad is not None or mode or measurement.changed:  # (the common sample: none)
                 q_bad = self._checked(t, q, y_r, bad, mode)
                 if q_bad is not None:

@@ -83,7 +83,16 @@ class Reactions(LoopState):
             t = self.t0 + self.k * self.period  # (the sample's time on the schedule)
             self.reactions_applied.append({"t": t, "kind": kind, "mode": mode})
 
-    # (the arguments are one sample's whole input: one call per sample)
+    def _tracked_reference(self, q: Array, y_r: Array) -> Array:
+        """The posture the arm is driven to at this sample: the one held under ``hold``, the
+        measurement itself under ``compliant`` or ``stop`` (no reference is tracked: nothing
+        it does tells a lock or a frozen sensor), else the user's reference ``y_r``."""
+        if self._hold is not None:
+            return self._hold
+        if self.mode in ("compliant", "stop"):
+            return q
+        return y_r
+
     def _command(
         self, q: Array, v: Array, y_r: Array, dy_r: Array, ddy_r: Array, p_ctrl: Array, r: Array
     ) -> tuple[Array, Array, Array]:
