@@ -398,7 +398,7 @@ def test_the_measurement_check_tells_a_locked_joint_from_a_lagging_or_frozen_one
         bad, mode = check.step(tk, q[k], y[k])
         if check.still is not None:  # (the controller then confirms it by the residual)
             found.append((tk, np.flatnonzero(check.still).tolist()))
-            check.lock(check.still, tk)
+            check.lock(check.still, tk, q[k])
         if mode == "freeze":
             frozen.append(tk)
     assert len(found) == 1 and found[0][1] == [0], found
@@ -462,7 +462,7 @@ def test_the_measurement_checks_common_sample_gives_what_its_full_step_gives():
             if out[0][1] == NON_FINITE:
                 check.skip()
             if check.still is not None:
-                check.lock(check.still, tk)
+                check.lock(check.still, tk, q[k])
         a, b = checks
         for name in ("released", "offset", "still", "unlocked"):
             x, z = getattr(a, name), getattr(b, name)
@@ -532,8 +532,7 @@ def test_a_locked_joint_that_moves_again_is_unlocked_at_that_sample():
     q = q + 1e-5 * rng.standard_normal(len(t))
     y = 0.3 + 0.2 * t  # its reference moves on
     check.reset(q[:1], y[:1])
-    check.lock(np.array([True]), 0.0)
-    check.stopped_at[:] = 0.3
+    check.lock(np.array([True]), 0.0, np.array([0.3]))
     unlocked = []
     for k, tk in enumerate(t):
         check.step(tk, q[k : k + 1], y[k : k + 1])
@@ -542,6 +541,33 @@ def test_a_locked_joint_that_moves_again_is_unlocked_at_that_sample():
     first = 1.0 + np.sqrt(1e-3 / 0.5)  # 1e-3 rad from where it stopped
     assert len(unlocked) == 1 and first - 0.002 <= unlocked[0] <= first + 0.002, unlocked
     assert not check.locked[0] and check.stopped_t[0] > unlocked[0]  # moving: stops again later
+
+
+def test_a_lock_is_measured_from_where_the_joint_is_held_not_where_it_last_moved():
+    """A joint moving 0.5 rad/s locks 1.94 ms after a lock test (every 10 samples): 0.97 mrad
+    past where that test saw it, under the band (1 mrad) the next test moves it by. Found
+    still and locked, its noise must not "release" it. Before, the release was measured from
+    where it last moved by the band (here: released at 0.78 s), as the SO-101's locked elbow
+    was 7 ms after its lock was found, by 1e-5 rad of noise."""
+    from smc_pin.control.measurement_check import MeasurementCheck
+
+    T = 1e-3
+    check = MeasurementCheck(1, lock_distance=4e-3, start=0.0)
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 1.5, T)
+    q = 0.5 * np.minimum(t, 0.31094) + 1.5e-5 * rng.standard_normal(len(t))
+    y = 0.5 * t  # its reference moves on
+    check.reset(q[:1], y[:1])
+    locked_at, unlocked = None, []
+    for k, tk in enumerate(t):
+        check.step(tk, q[k : k + 1], y[k : k + 1])
+        if check.still is not None and locked_at is None:
+            check.lock(check.still, tk, q[k : k + 1])
+            locked_at = tk
+        if check.unlocked is not None:
+            unlocked.append(tk)
+    assert locked_at is not None and 0.45 <= locked_at < 0.47, locked_at
+    assert unlocked == [] and check.locked[0], unlocked
 
 
 @pytest.mark.slow  # full 10 s runs

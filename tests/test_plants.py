@@ -254,3 +254,51 @@ def test_the_plants_own_damping_is_what_mujoco_simulates():
     np.testing.assert_array_equal(setup.plant.mj_model.dof_damping, [1.0, 2.0])
     default = load_setup(CONFIGS / "two_link.yaml", ["plant.engine=mujoco"])
     np.testing.assert_array_equal(default.plant.damping, default.robot.friction)
+
+
+def test_a_brake_holds_its_own_joint_and_the_arm_moves_as_with_it_rigid():
+    """A locked actuator's brake in both plants: caught moving, the joint is stopped by an
+    impulse on its own joint alone (H Δq̇ zero on every other joint), and the arm then moves
+    as the arm with that joint rigid does (the oracle: RK4 on the reduced dynamics of the
+    other joints); released, the joint moves again. Before, both plants put the joint back
+    at its position with zero velocity after each period and let the arm integrate it as
+    free in between: the other joints felt −H_ij q̈_j of its would-be acceleration (the
+    SO-101's elbow locked under its controller's push: the shoulder and wrist spun off
+    within 60 ms)."""
+    robot = load_robot("ur5", payload_frame="tool0")
+    n, j, T, steps = robot.nv, 2, 1e-3, 200
+    scenario = Scenario(Signal("1"), [Signal("0")], np.zeros((n, 1)))
+    q0 = np.array([0.3, -1.2, 1.3, -1.6, -1.57, 0.2])
+    v0 = np.array([0.5, -0.4, 0.8, 0.3, -0.6, 0.2])
+    free = [i for i in range(n) if i != j]
+
+    def rigid(q, v):  # the arm's acceleration with joint j rigid, no torque
+        b = robot.bias(q, v, 1.0) + robot.friction * v
+        a = np.zeros(n)
+        a[free] = np.linalg.solve(robot.mass_matrix(q, 1.0)[np.ix_(free, free)], -b[free])
+        return a
+
+    column = np.linalg.solve(robot.mass_matrix(q0, 1.0), np.eye(n)[:, j])
+    q, v = q0.copy(), v0 - column * v0[j] / column[j]  # the brake's impulse: q̇_j = 0
+    for _ in range(steps):
+        a1 = rigid(q, v)
+        a2 = rigid(q + T / 2 * v, v + T / 2 * a1)
+        a3 = rigid(q + T / 2 * (v + T / 2 * a1), v + T / 2 * a2)
+        a4 = rigid(q + T * (v + T / 2 * a2), v + T * a3)
+        q, v = q + T * v + T * T / 6 * (a1 + a2 + a3), v + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    plants = [
+        (PinocchioPlant(robot, scenario, period=T), 1e-9, 1e-9),
+        (MuJoCoPlant(robot, scenario, period=T, joint_limits=False, frictionloss=0.0), 2e-5,
+         1e-3),  # (MuJoCo's brake: a constraint of its solver, soft over BRAKE_TIME)
+    ]  # fmt: skip
+    for plant, q_tol, v_tol in plants:
+        plant.reset(q0, v0)
+        for _ in range(steps):
+            plant.hold_joints({j: q0[j]})  # (the loop tells the plant every period)
+            plant.advance(np.zeros(n))
+        np.testing.assert_allclose(plant.q, q, atol=q_tol, err_msg=type(plant).__name__)
+        np.testing.assert_allclose(plant.v, v, atol=v_tol, err_msg=type(plant).__name__)
+        plant.hold_joints({})  # released: gravity moves the elbow again
+        for _ in range(50):
+            plant.advance(np.zeros(n))
+        assert abs(plant.q[j] - q0[j]) > 1e-3, type(plant).__name__

@@ -99,9 +99,12 @@ class LockTest:
         if new.any():
             self.still = new
 
-    def lock(self, joints: Mask, t: float) -> None:
-        """Take ``joints`` (found ``still``) as locked from ``t`` on: not tested again, and no
-        other joint taken for locked for ``LOCK_SETTLE`` s."""
+    def lock(self, joints: Mask, t: float, q: Array) -> None:
+        """Take ``joints`` (found ``still``) as locked from ``t`` on, where ``q`` has them now:
+        not tested again, and no other joint taken for locked for ``LOCK_SETTLE`` s. (Where a
+        joint last moved by the band is up to a band from where it stopped: a release is
+        measured from where it is held, or its noise would soon "release" it.)"""
+        np.putmask(self.stopped_at, joints, q)
         self.locked = self.locked | joints
         self._any_locked = True
         self._no_lock_until = t + LOCK_SETTLE

@@ -121,7 +121,7 @@ class LoopContract(Prediction):
         if check.stepped is not None:
             self._sensor_step(t, check.stepped)
         if check.still is not None:
-            self._lock(t, check, check.still)
+            self._lock(t, q, check, check.still)
         if check.unlocked is not None:
             self._unlock(t, q, y_r, check.unlocked)
         if check.released is not None:
@@ -168,11 +168,12 @@ class LoopContract(Prediction):
                 # floor on joint 4 over its threshold 0.75 s later
                 self.detector.relearn(t + SENSOR_SETTLE, "offset", onset)
 
-    def _lock(self, t: float, check: MeasurementCheck, still: Mask) -> None:
+    def _lock(self, t: float, q: Array, check: MeasurementCheck, still: Mask) -> None:
         """Joints ``still`` while their references move away: locked (an actuator fault) when
         the residual says a torque holds them (|r_j| above its threshold; a healthy joint
         lagging at its own reversal is still with no such torque). Each an ``actuator``
-        detection of gain 0, dated now (``details``: where it stopped and since when), a
+        detection of gain 0, dated now (``details``: where it is held, its measurement now,
+        and since when it stopped), a
         detection opened since it stopped withdrawn (the lock's torque), its reference held
         where it stopped (the controller no longer asks it to move, and the rest of the arm is
         controlled with it still), the thresholds learnt again."""
@@ -189,7 +190,7 @@ class LoopContract(Prediction):
             held &= np.arange(self.n) == self.detector.active.joint
         if not held.any():
             return
-        check.lock(held, t)
+        check.lock(held, t, q)
         names = self.controller.model.joint_names
         pinned = self._pinned if self._pinned is not None else np.full(self.n, np.nan)
         for j in np.flatnonzero(held):

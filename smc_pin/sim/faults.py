@@ -5,7 +5,8 @@ that the controller is not told.
   half-sine over ``duration``; it acts on the joints as Jᵀ F (J the point's linear Jacobian);
 - :class:`ActuatorFault`: from ``t`` (for ``duration``, or for good) joint ``joint`` delivers
   ``gain`` times its command plus ``bias`` (N·m), or is ``locked`` (its brake holds it where it is:
-  the plant's joint is held, a kinematic approximation of the brake's torque);
+  a constraint on that joint alone, the plant's ``hold_joints``: the brake's torque keeps it
+  still, and an impulse on it stops it when caught moving);
 - :class:`SensorFault`: joint ``joint``'s measurement is ``nan``, ``freeze`` (held at its value at
   ``t``) or ``offset`` (plus ``value`` rad), for ``duration`` or for good.
 

@@ -95,6 +95,7 @@ class ClosedLoop:
             raise ValueError("events: the controller detects payload changes on-line already")
         self.events = events  # run on the logged estimate after the loop
         self.faults = faults
+        self._braked = False  # a brake held some joint at the last period
         if faults is not None:
             faults.reset()
         T = self.T = settings.control_dt
@@ -224,8 +225,9 @@ class ClosedLoop:
         """Locked actuators: their joints held where the lock caught them."""
         assert self.faults is not None
         held = self.faults.locked((k + 1) * self.T, self.plant.q)
-        if held:
+        if held or self._braked:  # (a release too: the plant integrates the joint again)
             self.plant.hold_joints(held)
+            self._braked = bool(held)
 
     def check(self, k: int, u_cmd: Array) -> str:
         """Why the state after sample k is unacceptable, or ``""``."""

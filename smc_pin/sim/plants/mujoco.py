@@ -36,6 +36,11 @@ INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
 }
 PAYLOAD_BODY = "smc_pin_payload"
+#: the name prefix of each joint's brake: an equality constraint holding the joint where it is,
+#: inactive until a lock engages it (``hold_joints``)
+BRAKE = "smc_pin_brake_"
+#: s, the time constant of a brake's constraint (MuJoCo's ``solref``; at least two steps)
+BRAKE_TIME = 0.002
 
 
 def mujoco_urdf(robot: RobotModel) -> str:
@@ -78,6 +83,9 @@ def compile_robot(robot: RobotModel) -> tuple[mujoco.MjModel, int]:
         spec.joint(joint).parent.add_body(
             name=PAYLOAD_BODY, ipos=np.array(unit.lever), mass=1.0, explicitinertial=True, **shape
         )
+    for joint in spec.joints:  # a brake per joint, off: a locked actuator engages its own
+        spec.add_equality(name=BRAKE + joint.name, type=mujoco.mjtEq.mjEQ_JOINT,
+                          name1=joint.name, active=False)  # fmt: skip
     try:
         model = spec.compile()
     except ValueError as exc:
@@ -157,6 +165,12 @@ class MuJoCoPlant(Plant):
             model, robot.friction if damping is None else damping, armature, frictionloss,
             joint_limits,
         )  # fmt: skip
+        self._brakes = np.array([
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, BRAKE + j)
+            for j in self.joint_names
+        ])  # fmt: skip
+        model.eq_solref[self._brakes] = [max(BRAKE_TIME, 2 * self.timestep), 1.0]
+        self._locked: list[int] = []
         self.mj_model = model
         self.data = mujoco.MjData(model)
         self._unit_inertia = (
@@ -213,17 +227,29 @@ class MuJoCoPlant(Plant):
         self._set_payload(float(self.scenario.payload(np.array([t0]))[0]))
         mujoco.mj_resetData(model, data)
         mujoco.mj_setConst(model, data)  # the solver's scaling at m_p(t0); it resets qpos
-        mujoco.mj_resetData(model, data)
+        mujoco.mj_resetData(model, data)  # (the brakes off)
+        self._locked = []
         data.qpos[self._qpos] = q0
         data.qvel[self._dof] = dq0
         data.time = t0
         mujoco.mj_forward(model, data)
 
     def hold_joints(self, positions: dict[int, float]) -> None:
-        data = self.data
-        for j, value in positions.items():
-            data.qpos[self._qpos[j]], data.qvel[self._dof[j]] = value, 0.0
-        mujoco.mj_forward(self.mj_model, data)
+        """The joints of ``positions`` held by their brakes from now on (those no longer in it
+        released): each brake an equality constraint of MuJoCo's solver on its own joint,
+        holding it at its position (a joint caught moving is stopped by the constraint's
+        force, within ``BRAKE_TIME``, and the others move as the arm with it rigid)."""
+        locked = sorted(positions)
+        if locked == self._locked:
+            return
+        model, data = self.mj_model, self.data
+        for j in self._locked:
+            data.eq_active[self._brakes[j]] = 0
+        for j in locked:
+            brake = self._brakes[j]
+            model.eq_data[brake, 0] = positions[j] - model.qpos0[self._qpos[j]]
+            data.eq_active[brake] = 1
+        self._locked = locked
 
     def advance(self, u: Array) -> None:
         """``steps`` MuJoCo steps with ``qfrc_applied = u + B_d d(t)`` and m_p(t) at each."""

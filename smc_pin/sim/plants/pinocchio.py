@@ -64,6 +64,25 @@ def with_dry_friction(
     return forward
 
 
+def with_locked_joints(
+    fd: Callable[[Array, Array, Array, float], Array],
+    inverse: Callable[[Array, float], Array],
+    locked: list[int],
+) -> Callable[[Array, Array, Array, float], Array]:
+    """``fd`` with the joints ``locked`` held by their brakes: the brake's torque λ on those
+    joints alone keeps their acceleration zero, q̈ = H⁻¹(τ − b + E λ) with
+    λ = −(E' H⁻¹ E)⁻¹ E' q̈_free (E the locked joints' columns of the identity); the other
+    joints move as the arm with those joints rigid does."""
+
+    def forward(q: Array, v: Array, tau: Array, m_p: float) -> Array:
+        a = fd(q, v, tau, m_p)
+        columns = inverse(q, m_p)[:, locked]
+        brake = np.linalg.solve(columns[locked], -a[locked])
+        return a + columns @ brake
+
+    return forward
+
+
 class PinocchioPlant(Plant):
     """RK4 on a :class:`~smc_pin.dynamics.interface.DynamicsModel` (the URDF robot or the
     paper's closed form). A model with ``prepare_payloads`` (a
@@ -123,6 +142,8 @@ class PinocchioPlant(Plant):
         self.v = np.zeros(self.nv)
         self.t0, self.k = 0.0, 0
         self._stages = StageSignals(scenario, self.h / 2)
+        self._locked: list[int] = []  # the joints a brake holds (hold_joints)
+        self._free_forward = self._forward  # the dynamics without a brake
 
     @property
     def t(self) -> float:
@@ -133,10 +154,26 @@ class PinocchioPlant(Plant):
         self.v = np.asarray(dq0, dtype=np.float64).copy()
         self.t0, self.k = float(t0), 0
         self._stages = StageSignals(self.scenario, self.h / 2, t0)
+        self._locked, self._forward = [], self._free_forward
 
     def hold_joints(self, positions: dict[int, float]) -> None:
+        """The joints of ``positions`` held by their brakes from now on (those no longer in it
+        released): a joint caught moving is stopped by an impulse on its own joint, which
+        changes the others' velocities as it would (Δq̇ = H⁻¹ E ι, with E' q̇ = 0 after), and
+        the plant integrates the arm with those joints rigid (:func:`with_locked_joints`)."""
+        locked = sorted(positions)
         q, v = self.q.copy(), self.v.copy()
-        for j, value in positions.items():
+        if locked != self._locked:
+            self._locked = locked
+            if not locked:
+                self._forward = self._free_forward
+            else:
+                fd = self._free_forward or self.model.forward_dynamics
+                self._forward = with_locked_joints(fd, self.model.mass_matrix_inverse, locked)
+                m_now = float(self.scenario.payload(np.array([self.t]))[0])
+                columns = self.model.mass_matrix_inverse(q, m_now)[:, locked]
+                v = v + columns @ np.linalg.solve(columns[locked], -v[locked])
+        for j, value in positions.items():  # (what the integration's error moved, back)
             q[j], v[j] = value, 0.0
         self.q, self.v = q, v
 
