@@ -171,6 +171,13 @@ def test_a_collision_that_never_clears_is_a_floor_learnt_again():
     assert d.threshold[2] > 4 * 0.3  # the floor it had missed, learnt
     assert again["threshold_after"] == d.threshold.tolist() and again["raised_most"] == "c"
     assert again["raised_by"] == pytest.approx(d.threshold[2] / again["threshold"][2])
+    # a long warm-up (every posture of a slow reference) need not blind the relearning as long
+    d, found = detect(warmup=(0.5, 1.9), relearn_window=0.5)
+    assert [x.t for x in found] == pytest.approx([first.t, contact.t], abs=2 * T)
+    (again,) = d.relearnt
+    assert again["until"] == pytest.approx(again["t"] + 0.5)
+    with pytest.raises(ValueError, match="relearn_window"):
+        FaultDetector(joint_names=["a"], period=T, relearn_window=0.0)
     d, found = detect(relearn_after=None)
     assert len(found) == 1 and found[0].end_t is None and d.relearnt == []
     # given thresholds are the user's: never learnt again
@@ -927,9 +934,10 @@ def test_a_loss_first_read_as_a_payload_change_is_tested_for_an_actuator_fault(t
     config = tmp_path / "ur10.yaml"
     config.write_text(starter_config("ur10"))
     fault = [{"kind": "actuator", "t": 5.0, "joint": "shoulder_lift_joint", "gain": 0.5}]
-    setup = load_setup(
-        config, ["sim.duration=6.0", f"plant.faults={json.dumps(fault)}", "viz.html=false"]
-    )
+    setup = load_setup(  # (the warm-up the starter configs had when this was found)
+        config, ["sim.duration=6.0", f"plant.faults={json.dumps(fault)}", "viz.html=false",
+                 "detection.warmup=[0.5, 1.5]"],
+    )  # fmt: skip
     result, summary = run(setup)
     assert not result.diverged
     (event,) = summary["faults"]["events"]

@@ -349,3 +349,40 @@ def test_init_writes_a_config_that_runs_and_tracks(tmp_path, name):
     assert np.all(np.array(s["tracking_rms"]) < 0.1 * amplitude), (s["tracking_rms"], amplitude)
     with pytest.raises(Exception, match="exists"):
         write_starter(name, path)
+
+
+def test_init_scales_the_detection_to_the_robot():
+    """A starter config's thresholds are learnt over a period of its slowest joint's motion
+    (a warm-up over part of it left postures unseen: fault-free false alarms on 9 of 30 starter
+    runs of the 15 arms, with and without encoder noise), relearnt over 1 s, and their floor
+    is at most 2.5% of the largest torque its reference needs (the default 0.05 N·m was more
+    than a finger's whole torque: a loss of half of it went unseen)."""
+    import yaml
+
+    from smc_pin.apps.init import starter_config
+
+    for name, floor in (("finger_edu", 0.0047), ("ur5", None)):
+        cfg = yaml.safe_load(starter_config(name))
+        frequency = np.array(cfg["reference"]["sinusoid"]["frequency"])
+        start, end = cfg["detection"]["warmup"]
+        assert end - start >= 1.0 / frequency.min() and cfg["sim"]["duration"] >= end + 10.0
+        assert cfg["detection"]["relearn_window"] == 1.0
+        assert cfg["detection"].get("min_threshold") == floor, name
+
+
+@pytest.mark.slow  # four 15.5 s runs
+@pytest.mark.parametrize("name", ["kinova", "asr_twodof"])
+@pytest.mark.parametrize("noise", [0.0, 1e-5])
+def test_a_starter_config_run_fault_free_has_no_false_alarm(tmp_path, name, noise):
+    """The two arms whose starter configs had the most fault-free false alarms (3-5 each, on
+    the decoupled residual's floor and a reversal's friction at postures a 1 s warm-up did not
+    visit): none, as written."""
+    from smc_pin.apps.init import write_starter
+    from smc_pin.apps.run import run
+    from smc_pin.setup.build import load_setup
+
+    path = write_starter(name, tmp_path / f"{name}.yaml")
+    assert path is not None
+    _, s = run(load_setup(path, ["viz.html=false", f"sensor.noise_std={noise}"]))
+    assert not s["diverged"]
+    assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]

@@ -28,6 +28,11 @@ TORQUE_SHARE = 0.5
 #: its wrist's 0.0067 kg·m²); at most DISTURBANCE_MAX N·m
 DISTURBANCE_PER_INERTIA = 30.0
 DISTURBANCE_MAX = 0.05
+#: detection.min_threshold at most this share of the largest torque the reference needs (the
+#: default 0.05 N·m is more than a finger's or a hobby arm's whole torque: a 3-joint finger
+#: peaks at 0.19 N·m, and its thresholds, floored there, saw no loss of half its torque)
+THRESHOLD_SHARE = 0.025
+MIN_THRESHOLD = 0.05
 
 
 def gripper_joints(robot: RobotModel) -> list[str]:
@@ -96,19 +101,25 @@ def _fit_torque(robot: RobotModel, payload: float, offset: np.ndarray, amplitude
                 frequency: np.ndarray) -> np.ndarray | None:  # fmt: skip
     """The amplitudes shrunk until the motion needs at most TORQUE_SHARE of each torque limit;
     None when even the posture needs more."""
-    t = np.linspace(0.0, 10.0, 400)
     for _ in range(30):  # within TORQUE_SHARE of the torque limits, with the payload
-        arg = 2 * math.pi * frequency * t[:, None] - 0.5 * math.pi
-        q = offset + amplitude * np.sin(arg)
-        dq = amplitude * 2 * math.pi * frequency * np.cos(arg)
-        ddq = -amplitude * (2 * math.pi * frequency) ** 2 * np.sin(arg)
-        tau = np.array([robot.inverse_dynamics(q[k], dq[k], ddq[k], payload)
-                        for k in range(t.size)])  # fmt: skip
-        worst = np.max(np.abs(tau), axis=0) / robot.torque_limit
+        worst = _peak_torques(robot, payload, offset, amplitude, frequency) / robot.torque_limit
         if np.all(worst <= TORQUE_SHARE):
             return amplitude
         amplitude = amplitude * np.where(worst > TORQUE_SHARE, 0.7, 1.0)
     return None
+
+
+def _peak_torques(robot: RobotModel, payload: float, offset: np.ndarray, amplitude: np.ndarray,
+                  frequency: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Each joint's largest |τ| over 10 s of the sinusoid (inverse dynamics, the payload on)."""
+    t = np.linspace(0.0, 10.0, 400)
+    arg = 2 * math.pi * frequency * t[:, None] - 0.5 * math.pi
+    q = offset + amplitude * np.sin(arg)
+    dq = amplitude * 2 * math.pi * frequency * np.cos(arg)
+    ddq = -amplitude * (2 * math.pi * frequency) ** 2 * np.sin(arg)
+    tau = np.array([robot.inverse_dynamics(q[k], dq[k], ddq[k], payload)
+                    for k in range(t.size)])  # fmt: skip
+    return np.asarray(np.max(np.abs(tau), axis=0))
 
 
 def _coulomb_velocity(robot: RobotModel, offset: np.ndarray, period: float = 1e-3) -> float:
@@ -179,6 +190,29 @@ def starter_config(source: str) -> str:
         else ""
     )
     limits = ", ".join(f"{x:.3g}" for x in robot.torque_limit)
+    peak = float(np.max(_peak_torques(robot, payload, offset, amplitude, frequency)))
+    # a period of the slowest joint: a warm-up over part of it left the decoupled residual's
+    # floor unseen at other postures (fault-free false alarms on 9 of 30 starter runs, 15 arms
+    # with and without encoder noise; none over a period)
+    warm_end = 0.5 + math.ceil(2.0 / float(np.min(frequency))) / 2.0
+    duration = warm_end + 10.0
+    duration_line = (
+        f"{'  duration: ' + format(duration, 'g'):<34}# s: the warm-up, then 10 s detected\n"
+    )
+    warmup_line = (
+        f"{'  warmup: [0.5, ' + format(warm_end, 'g') + ']':<34}# s: the thresholds learnt over "
+        "a period of the slowest\n                                  # joint's motion (every "
+        "posture it visits): inject faults after\n"
+    )
+    floor = float(f"{min(MIN_THRESHOLD, THRESHOLD_SHARE * peak):.2g}")
+    floor_line = (
+        f"{'  min_threshold: ' + format(floor, 'g'):<34}# N·m, the thresholds' floor: "
+        f"{THRESHOLD_SHARE:g} of the largest torque\n"
+        f"                                  # the reference needs ({peak:.2g} N·m; "
+        f"the default {MIN_THRESHOLD:g} is more)\n"
+        if floor < MIN_THRESHOLD
+        else ""
+    )
     joints = "\n".join(
         textwrap.wrap(
             f"Joints: {', '.join(robot.joint_names)}.",
@@ -230,10 +264,11 @@ identifier:
     controller: {{mode: lowpass, tau: 0.01}}
     observer: {{mode: lowpass, tau: 0.02}}
 sim:
-  duration: 10.0
-detection:
+{duration_line}detection:
   enabled: true                   # collisions, actuator faults, bad samples (docs: Faults)
-"""
+{warmup_line}  relearn_window: 1.0             # s: learnt again over this after a fault moves the
+                                  # residual's floor (a lock, an offset)
+{floor_line}"""
 
 
 def write_starter(source: str, out: Path | None) -> Path | None:

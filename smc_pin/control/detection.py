@@ -83,10 +83,12 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
             first-order fits from the opening and from each step of the gain.
         relearn_after: s a collision detection may stay open with learnt thresholds: then it is
             no transient but the floor of a motion the warm-up did not see (a model error): it
-            closes, ``details["persistent"]`` set, and the thresholds are learnt again over a
-            warm-up's length from then, never below what they were (recorded in
+            closes, ``details["persistent"]`` set, and the thresholds are learnt again over
+            ``relearn_window`` from then, never below what they were (recorded in
             :attr:`relearnt`; no detection meanwhile). None: it stays open until the residuals
             clear.
+        relearn_window: s each relearning lasts (after a persistent detection, a lock, a
+            sensor's offset); None: the warm-up's length.
         residual_lag: the residual's first-order factor per sample (1 − e^{−K_O T}): the torque
             is lagged the same way before it is compared with r (r of an actuator fault is the
             lagged (g − 1) u).
@@ -106,6 +108,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         decoupled: bool = True, disturbance_input: Array | None = None,
         relearn_after: float | None = RELEARN_AFTER,
         residual_response: ResidualResponse | None = None,
+        relearn_window: float | None = None,
     ) -> None:  # fmt: skip
         self.joint_names = list(joint_names)
         n = len(self.joint_names)
@@ -131,6 +134,11 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if relearn_after is not None and not relearn_after > 0:
             raise ValueError(f"detection.relearn_after: expected > 0 s, got {relearn_after}")
         self.relearn_after = None if relearn_after is None else float(relearn_after)
+        if relearn_window is not None and not relearn_window > 0:
+            raise ValueError(f"detection.relearn_window: expected > 0 s, got {relearn_window}")
+        self.relearn_window = (
+            self.warmup[1] - self.warmup[0] if relearn_window is None else float(relearn_window)
+        )
         self._fit = ActuatorFit(n, self.residual_lag)  # over each window (checks the lag)
         self._whole = ActuatorFit(n, self.residual_lag)  # over the whole detection
         self.residual_response = residual_response

@@ -39,6 +39,8 @@ class ThresholdLearning:
     n: int
     joint_names: list[str]
     warmup: tuple[float, float]
+    #: s a relearning lasts (the warm-up's length unless given)
+    relearn_window: float
     factor: float
     min_threshold: float
     decoupled: bool
@@ -223,7 +225,7 @@ class ThresholdLearning:
         self._before = in_force if never_below is None else never_below
         self._fallback = None if never_below is None else never_below[0]
         threshold, th_w = in_force
-        span = self.warmup[1] - self.warmup[0]
+        span = self.relearn_window
         self._learning = (t, t + span)
         self.relearnt.append({
             "t": t, "until": t + span, "cause": cause, "detection_t": since,

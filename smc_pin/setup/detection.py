@@ -41,6 +41,7 @@ def build_detector(
             min_threshold=dc.min_threshold, hysteresis=dc.hysteresis, persist=dc.persist,
             alignment=dc.alignment, decoupled=dc.decoupled, disturbance_input=b_d,
             residual_lag=_residual_lag(cfg), relearn_after=dc.relearn_after,
+            relearn_window=dc.relearn_window,
             residual_response=_residual_response(cfg, model.nv),
         ),
     )  # fmt: skip

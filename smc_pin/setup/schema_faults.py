@@ -99,6 +99,11 @@ class DetectionConfig(_Section):
     """s, [start, end] of the fault-free, settled window the thresholds are learnt over (a
     part of it that stands out of the rest, a transient it should not have seen, is reported:
     ``faults.standouts``)."""
+    relearn_window: float | None = Field(None, gt=0, le=3600)
+    """s the thresholds are learnt again over, after a fault that moved the residual's floor
+    (a lock, a sensor's offset, a persistent detection: ``relearn_after``), never lower than
+    they were; null: the warm-up's length. A warm-up long enough to see every posture of a
+    slow reference need not blind the detector that long each time."""
     factor: float = Field(4.0, gt=1, le=1000)
     """The threshold's margin over the warm-up floor."""
     min_threshold: float = Field(0.05, ge=0)
