@@ -607,6 +607,13 @@ def test_the_stop_reaction_ends_the_run_with_its_results(tmp_path):
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["stopped"] and 3.0 < s["sim_time_s"] < 3.1 and done.summary["stopped"]
     assert (tmp_path / "out" / "log.npz").is_file()
+    # the faults due after the stop were never injected: not reported missed (they were)
+    events = s["faults"]["events"]
+    assert [e.get("after_end", False) for e in events] == [False, True, True]
+    assert not any("was not detected" in w for w in s["warnings"]), s["warnings"]
+    from smc_pin.apps.results import format_summary
+
+    assert "1 injected (2 more due after the run's end), 1 detected" in format_summary(s)
 
 
 @pytest.mark.slow  # a 4 s UR5 run

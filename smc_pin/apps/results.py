@@ -168,7 +168,9 @@ def _fault_line(faults: dict[str, Any]) -> str:
     shown = "; ".join(
         f"{e['kind']} t = {e['t']:.3f} s "
         + (
-            "missed"
+            "after the run's end"
+            if e.get("after_end")
+            else "missed"
             if e["detected_t"] is None
             else f"-> {e['detected_kind']}"
             + (f" ({e['detected_mode']})" if e.get("detected_mode") else "")
@@ -178,6 +180,9 @@ def _fault_line(faults: dict[str, Any]) -> str:
         for e in events
     )
     found = sum(e["detected_t"] is not None for e in events)
-    text = f"{'faults':30s}{len(events)} injected, {found} detected"
+    late = sum(bool(e.get("after_end")) for e in events)
+    text = f"{'faults':30s}{len(events) - late} injected"
+    text += f" ({late} more due after the run's end)" if late else ""
+    text += f", {found} detected"
     text += f" ({shown})" if events else ""
     return text + f", {faults['false_alarms']} false alarm(s)"

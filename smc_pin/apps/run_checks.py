@@ -64,7 +64,7 @@ def threshold_schedule(relearnt: list[dict[str, Any]]) -> list[tuple[float, list
 
 def fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:
     """Scalars of the ``faults`` block, for sweeps: detected, missed, isolated, delay."""
-    events = faults["events"]
+    events = [e for e in faults["events"] if not e.get("after_end")]
     found = [e for e in events if e["detected_t"] is not None]
     return {
         "faults_injected": len(events),
@@ -80,7 +80,7 @@ def fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:
 def fault_warnings(faults: dict[str, Any]) -> list[str]:
     out = [
         f"detection: the {e['kind']} fault at t = {e['t']:.3f} s was not detected"
-        for e in faults["events"] if e["detected_t"] is None
+        for e in faults["events"] if e["detected_t"] is None and not e.get("after_end")
     ]  # fmt: skip
     for e in faults.get("relearnt", []):
         again = f"thresholds learnt again over [{e['t']:.3f}, {e['until']:.3f}] s" + _raised(e)
