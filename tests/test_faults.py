@@ -953,3 +953,16 @@ def test_a_loss_first_read_as_a_payload_change_is_tested_for_an_actuator_fault(t
     assert event["classified_t"] - 5.0 <= 0.2
     assert abs(event["magnitude_estimate"] - 0.5) <= 0.05
     assert summary["faults"]["false_alarms"] == 0
+
+
+def test_a_standout_over_a_window_whose_rest_is_zero_is_said_so():
+    """A relearning window whose other parts had no residual on a joint (ratio inf): the
+    warning says so, not "inf times" (found by a random fault draw on ur5_mujoco)."""
+    from smc_pin.apps.run_checks import fault_warnings
+
+    standout = {"window": [2.718, 3.718], "t": [2.718, 2.818], "joint": "wrist_3_joint",
+                "peak": 0.0539, "rest": 0.0, "ratio": float("inf"), "threshold": 0.216,
+                "threshold_rest": 0.05}  # fmt: skip
+    faults = {"events": [], "standouts": [standout], "false_alarms": 0}
+    (text,) = [w for w in fault_warnings(faults) if "learning window" in w]
+    assert "where the rest of the window has none" in text and "inf" not in text

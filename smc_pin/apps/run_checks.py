@@ -110,12 +110,17 @@ def fault_warnings(faults: dict[str, Any]) -> list[str]:
             f"widen detection.warmup or set detection.relearn_after); {again}"
         )
     for e in faults.get("standouts", []):
+        ratio = e["ratio"]
+        times = (
+            f"{ratio:.3g} times its peak over the rest of the window"
+            if math.isfinite(ratio) else "where the rest of the window has none"
+        )  # fmt: skip
         out.append(
             f"detection: over the thresholds' learning window [{e['window'][0]:.3f}, "
             f"{e['window'][1]:.3f}] s the residual on {e['joint']} peaked at {e['peak']:.3g} N·m "
-            f"in [{e['t'][0]:.3f}, {e['t'][1]:.3f}] s, {e['ratio']:.3g} times its peak over the "
-            "rest of the window: something a fault-free, settled floor does not have (a contact, "
-            "a payload change, a start-up transient) set its threshold to "
+            f"in [{e['t'][0]:.3f}, {e['t'][1]:.3f}] s, {times}: something a fault-free, "
+            "settled floor does not have (a contact, a payload change, a start-up transient) "
+            "set its threshold to "
             f"{e['threshold']:.3g} N·m where the rest gives {e['threshold_rest']:.3g}; move "
             "detection.warmup to a settled, fault-free span or give detection.threshold"
         )
