@@ -91,7 +91,10 @@ class Plant(ABC):
 
     @abstractmethod
     def hold_joints(self, positions: dict[int, float]) -> None:
-        """Hold joints where a brake holds them (index -> position), at rest."""
+        """The joints a brake holds from now on (index -> where it holds them), the others
+        free (a joint no longer in ``positions`` is released): a constraint on each held
+        joint alone, the brake's torque keeping it still and stopping it when caught moving;
+        the loop calls it after each period while any joint is or was held."""
 
     @abstractmethod
     def advance(self, u: Array) -> None:
