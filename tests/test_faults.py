@@ -955,6 +955,28 @@ def test_a_loss_first_read_as_a_payload_change_is_tested_for_an_actuator_fault(t
     assert summary["faults"]["false_alarms"] == 0
 
 
+def test_a_contact_while_an_actuator_fault_is_refined_is_a_new_detection():
+    """The UR5's elbow at half its torque from t = 5 s, accommodated; a 30 N push on the
+    wrist at t = 6 s, while the gain's refinements still hold the actuator's detection open:
+    before, the push (14 thresholds on `shoulder_pan`) went into that detection, unseen. Now a
+    new collision detection within 20 ms, the actuator's detection ended there, its gain kept."""
+    faults = [{"kind": "actuator", "t": 5.0, "joint": "elbow_joint", "gain": 0.5},
+              {"kind": "collision", "t": 6.0, "duration": 0.1, "frame": "wrist_2_link",
+               "force": [0, 30, 0]}]  # fmt: skip
+    overrides = ["sim.duration=6.5", "viz.html=false", f"plant.faults={json.dumps(faults)}"]
+    setup = load_setup(REPO / "configs" / "ur5.yaml", overrides)
+    _, s = run(setup)
+    loss, push = s["faults"]["events"]
+    assert (loss["detected_kind"], loss["detected_joint"]) == ("actuator", "elbow_joint")
+    assert loss["magnitude_estimate"] == pytest.approx(0.5, abs=0.02)
+    assert push["detected_kind"] == "collision" and 0 < push["delay"] <= 0.02, push
+    actuator = next(d for d in setup.controller.detections if d.kind == "actuator")
+    assert actuator.end_t == pytest.approx(push["detected_t"])
+    assert actuator.details["ended_by_new"] == pytest.approx(push["detected_t"])
+    assert s["faults"]["false_alarms"] == 0, s["faults"]["false_alarm_detections"]
+    assert setup.controller._gain[2] == pytest.approx(0.5, abs=0.02)  # still accommodated
+
+
 def test_a_standout_over_a_window_whose_rest_is_zero_is_said_so():
     """A relearning window whose other parts had no residual on a joint (ratio inf): the
     warning says so, not "inf times" (found by a random fault draw on ur5_mujoco)."""

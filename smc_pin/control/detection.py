@@ -168,6 +168,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._m_hat = self._m_before = 0.0
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
+        # (see _another_crossing: each joint last under the hysteresis, the gain's last step)
+        self._low, self._gain_step = np.full(self.n, -math.inf), -math.inf
         self._along_peak = (0.0, 0.0)  # a payload detection's residual along φ_m: (peak, when)
         self._last: Detection | None = None
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
@@ -226,6 +228,11 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if active is not None:
             if active.kind == "payload" and self._departs(r, phi_m, ratio):
                 return self._departed(t, r, u, (ratio, crossed), phi_m, active)
+            if self._another_crossing(t, crossed, active):  # a new fault: its own detection
+                active.details["ended_by_new"] = t
+                self._close(t, active)
+                self._quiet_until = t  # (no refractory: what crossed is not its tail)
+                return self._open(t, r, u, ratio, phi_m)
             self._continue(t, r, u, ratio, crossed, active)
             return None
         if not (crossed > 1.0).any() or t < self._hold_until:
@@ -311,6 +318,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         elif phi_m is not None:  # kg, until confirmed (then the identified change)
             self.active.magnitude = self.active.details["residual_mass"] = implied_mass(r, phi_m)
         self._run = 1
+        self._low = np.full(self.n, t)  # (see _another_crossing)
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
         self._start_fits(r, u)
@@ -348,7 +356,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if np.all(crossed < self.hysteresis):
             if not self.refining(t):  # (d is the active detection)
                 self._close(t, d)
-        elif (
+            return
+        if (
             d.kind == "collision" and self.relearn_after is not None and self.given is None
             and t - d.t >= self.relearn_after
         ):  # fmt: skip
