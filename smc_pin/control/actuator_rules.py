@@ -221,6 +221,8 @@ class ActuatorRules:
         collision 0.35 s after each accommodation)."""
         if d.kind != "actuator" or d.joint is None or self.n <= 1 + self._b_d.shape[1]:
             return False
+        if not d.details.get("settled"):
+            return False  # (a contact taken for a loss rings once accommodated: refuted later)
         low = crossed < self.hysteresis
         np.copyto(self._low, t, where=low)
         if t - self._gain_step < GAIN_SETTLE:
