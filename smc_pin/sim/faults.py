@@ -212,8 +212,7 @@ def fault_report(
     thresholds): what a residual can isolate (a force along a joint's axis loads it with
     nothing); an actuator's magnitude is its gain (with a ``bias``, N·m, its ``bias_estimate``
     when matched); a sensor's the number of samples it spoils
-    (``mode: nan``) or its offset (rad). A fault due after the run's end (it stopped, or
-    diverged, before) has ``after_end: true``: never injected, not missed.
+    (``mode: nan``) or its offset (rad); ``after_end: true`` when due after the run ended.
     ``schedule``: (from when, thresholds) pairs in time order, when the thresholds changed over
     the run (learnt again): a collision is judged against those in force at its onset (the
     first pair's before it), ``thresholds`` when there is none.
@@ -231,8 +230,7 @@ def fault_report(
         else:
             truth = _truth(f, log, joint_names, t_end)
         event: dict[str, Any] = {"t": f.t, "kind": f.kind, **truth}
-        if f.t >= t_end:  # the run ended before it (a stop reaction, a divergence): not missed
-            event["after_end"] = True
+        event.update({"after_end": True} if f.t >= t_end else {})  # (not injected: not missed)
         match = matches[k]
         if match is None:
             event.update(detected_t=None, detected_kind=None, detected_joint=None,
