@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from smc_pin.control.events import Detection
 from smc_pin.control.measurement_check import Mask
 from smc_pin.control.reactions import Reactions
 from smc_pin.dynamics.interface import Array
@@ -137,17 +136,7 @@ class Prediction(Reactions):
                 self.detections.remove(d)
                 d.details["withdrawn"] = cause
                 if d.details.get("accommodated"):
-                    self._withdraw_accommodation(d)
-
-    def _withdraw_accommodation(self, d: Detection) -> None:
-        """A withdrawn actuator fault's accommodation taken back: its joint's gain restored
-        and its balance trusted again (a lock's torque, read first as a loss of gain, had
-        left ĝ 0.12 on the UR5's elbow, hidden while the joint was held at zero torque and
-        driving it 8× too hard once released: a limit cycle at the torque limit)."""
-        assert d.joint is not None
-        self._trust_again()
-        if self._gain is not None:
-            self._gain = self._gain.copy()  # (not in place: see _accommodation)
-            self._gain[d.joint] /= d.details.get("applied", 1.0)
-        for key in ("accommodated", "applied"):
-            d.details.pop(key, None)
+                    # its accommodation taken back (a lock's torque, read first as a loss of
+                    # gain, had left ĝ 0.12 on the UR5's elbow, hidden while the joint was held
+                    # at zero torque, and drove it 8× too hard once released)
+                    self._restore_gain(d)

@@ -289,16 +289,22 @@ class Reactions(LoopState):
             trusted &= ~self._untrusted
         self.identifier.rows = None if trusted.all() else trusted
 
-    def _undo_accommodation(self, active: Detection) -> None:
-        """An actuator fault refuted: its gain restored, the detection a collision (its peak
-        residual), never tested for an actuator again."""
-        assert active.joint is not None
+    def _restore_gain(self, d: Detection) -> None:
+        """The accommodation of the actuator fault ``d`` taken back: its joint's gain restored
+        (by what it applied) and the joint's balance trusted again."""
+        assert d.joint is not None
         self._trust_again()
         if self._gain is not None:
             self._gain = self._gain.copy()  # (not in place: see _accommodation)
-            self._gain[active.joint] /= active.details.get("applied", 1.0)
-        for key in ("refuted", "accommodated", "applied"):
-            active.details.pop(key, None)
+            self._gain[d.joint] /= d.details.get("applied", 1.0)
+        for key in ("accommodated", "applied"):
+            d.details.pop(key, None)
+
+    def _undo_accommodation(self, active: Detection) -> None:
+        """An actuator fault refuted: its gain restored, the detection a collision (its peak
+        residual), never tested for an actuator again."""
+        self._restore_gain(active)
+        active.details.pop("refuted", None)
         active.details["undone"] = True
         active.details["classified"] = self.t0 + self.k * self.period  # (the sample's time)
         active.kind, active.magnitude = "collision", active.details["peak"]
