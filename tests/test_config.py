@@ -51,6 +51,10 @@ def build_with(*overrides: str):
         (("plant.disturbance=['__import__(1)']",), r"plant\.disturbance\[0\]: cannot parse"),
         (("identifier.feedback.controller.mode=kalman",), r"mode: Input should be 'lowpass'"),
         (("robot=null",), r"robot: Input should be a valid dictionary"),
+        (  # a fault's key named without the union's tag
+            ("plant.faults=[{kind: actuator, t: 1, joint: j, gain: -2}]",),
+            r"plant\.faults\[0\]\.gain: Input should be greater than or equal to 0",
+        ),
     ],
 )
 def test_schema_errors_name_the_key(overrides, pattern):

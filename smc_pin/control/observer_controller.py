@@ -21,8 +21,8 @@ knows nothing of plants, files or configs (:meth:`ObserverController.from_config
 building to the set-up layer, wired in as ``config_builder``): a simulator, a real robot's loop
 or a replay of recorded data are all clients of it.
 
-(Longer than ~400 lines by its docstrings: the loop's contract, the reactions and the
-identification paths are mixins in their own modules.)
+The loop's contract, the reactions and the identification paths are mixins in their own modules,
+over the state :mod:`smc_pin.control.loop_state` declares.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -39,33 +38,19 @@ import numpy as np
 from smc_pin.control.base import Controller, Identifier, Reference
 from smc_pin.control.decoupled import DecoupledResidual
 from smc_pin.control.detection import Detection, FaultDetector
-from smc_pin.control.events import PayloadChangeDetector, PayloadEvent
+from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.gains import GainLike, diag_gain
 from smc_pin.control.identification_paths import HOLD_HISTORY, IdentificationPaths
 from smc_pin.control.identifier import EstimateFilter
 from smc_pin.control.loop_contract import LoopContract
-from smc_pin.control.measurement_check import Mask, MeasurementCheck
+from smc_pin.control.loop_state import ObserverStart, check_loop_settings, torque_limits
+from smc_pin.control.measurement_check import MeasurementCheck
 from smc_pin.control.momentum import MomentumResidual
 from smc_pin.control.observer import SlidingObserver
 from smc_pin.control.reactions import _reactions
 from smc_pin.control.stiction import StictionAllowance
-from smc_pin.control.velocity import VELOCITY_SOURCES, FilteredDifference
+from smc_pin.control.velocity import FilteredDifference
 from smc_pin.dynamics.interface import Array
-
-PAIRINGS = ("consistent", "current")
-#: reference samples evaluated at once (vectorised), ahead of the samples that use them
-REFERENCE_BLOCK = 4096
-
-
-@dataclass
-class ObserverStart:
-    """The observer's initial state: x̂1(0) (None: the first measured q), x̂2(0), Θ1(0), Θ2(0)."""
-
-    q_hat: GainLike | None = None
-    dq_hat: GainLike = 0.0
-    theta1: GainLike = -10.0
-    theta2: GainLike = -100.0
-
 
 #: samples of the observer's steps kept to replay from a sensor fault's onset when the fault
 #: is found late (a freeze takes ``freeze_distance`` of the reference's travel)
@@ -171,7 +156,13 @@ class ObserverController(LoopContract, IdentificationPaths):
         max_blind: float = 0.25,
         stiction: StictionAllowance | None = None,
     ) -> None:
-        _check_settings(velocity_source, pairing, period, velocity_cutoff_hz)
+        check_loop_settings(
+            velocity_source=velocity_source, pairing=pairing, period=period,
+            velocity_cutoff_hz=velocity_cutoff_hz, time_tolerance=time_tolerance,
+            max_missed_samples=max_missed_samples, max_bad_samples=max_bad_samples,
+            max_blind=max_blind, residual=residual, compensate_residual=compensate_residual,
+            detector=detector, stiction=stiction, identifier=identifier,
+        )  # fmt: skip
         n = observer.n
         n_p = 1 + observer.disturbance_input.shape[1]
         if controller.model.nv != n:
@@ -180,7 +171,7 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.reference = reference
         self.period = float(period)
         self.n, self.n_p = n, n_p
-        self.torque_limit = _torque_limit(torque_limit, n)
+        self.torque_limit = torque_limits(torque_limit, n)
         self._neg_limit = -self.torque_limit
         if p0 is None:
             p0 = feedback.p0 if feedback is not None else np.zeros(n_p)
@@ -201,17 +192,9 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._t_tol = self.time_tolerance * self.period
         self._from_observer = velocity_source == "observer"
         self._adaptive = bool(controller.adapts_estimate)
-        if compensate_residual and residual is None:
-            raise ValueError("compensate_residual needs a residual (a MomentumResidual)")
         self.residual, self.compensate_residual, self.events = (
             residual, compensate_residual, events,
         )  # fmt: skip
-        if detector is not None and residual is None:
-            raise ValueError("detector needs a residual (a MomentumResidual)")
-        if not 0 < time_tolerance < 0.5:
-            raise ValueError(f"time_tolerance must be in (0, 0.5) periods, got {time_tolerance}")
-        if max_missed_samples < 0 or max_bad_samples < 0:
-            raise ValueError("max_missed_samples and max_bad_samples must be >= 0")
         self.max_missed_samples, self.max_bad_samples = (
             int(max_missed_samples),
             int(max_bad_samples),
@@ -229,11 +212,7 @@ class ObserverController(LoopContract, IdentificationPaths):
             else None
         )
         self._measurement, self._measurement_mode = measurement_check, ""
-        if stiction is not None and detector is None:
-            raise ValueError("stiction needs a detector (it only changes what the detector sees)")
         self._stiction = stiction
-        if not max_blind > 0:
-            raise ValueError(f"max_blind must be positive (s), got {max_blind}")
         self._max_blind_samples = max(1, int(round(max_blind / self.period)))
         # the last samples' observer steps, to replay when a sensor fault is found late
         self._history: deque[tuple[Array, Array, Array, Array, Array, Array]] | None = (
@@ -248,55 +227,15 @@ class ObserverController(LoopContract, IdentificationPaths):
         self._momentum = identifier is not None and not identifier.needs_acceleration
         # a residual on eq. (32)'s regression steps after the identifier (the path's own)
         self._residual_after = residual is not None and residual.after_identifier
-        if (
-            residual is not None
-            and self._residual_after
-            and getattr(residual.regression, "identifier", None) is not identifier
-        ):
-            raise ValueError("a residual on eq. (32)'s regression needs that identifier")
         self._momentum_path = self._momentum or (residual is not None and not self._residual_after)
         self._after_observer = self._choose_path()
-        self.event: PayloadEvent | None = None  # a payload change detected at the last sample
         self.t0 = math.nan  # the time of sample 0: none before reset
         self.velocity = np.zeros(n)
         self._velocity_filter: FilteredDifference | None = None
         self.p_hat: Array = self.p0
         self.p_fed: Array = self.p0
-        self.detections: list[Detection] = []
         self._clear_samples()
         self._refresh_estimates()
-
-    def _clear_samples(self) -> None:
-        """No sample yet: the loop's memory of the last one, and the reference block."""
-        n = self.n
-        self.k = 0
-        self.u, self.u_cmd = np.zeros(n), np.zeros(n)
-        self.well_conditioned = True
-        self._previous: tuple[Array, Array, Array] | None = None
-        self._dq_hat_prev = np.zeros(n)
-        self._ref: tuple[Array, Array, Array] = (np.empty((0, n)),) * 3
-        self._ref_first, self._ref_len = 0, 0
-        self.residual_torque = np.zeros(n)
-        self._applied_prev = np.zeros(n)
-        self.event = None
-        self.detections = []
-        if self._history is not None:  # a replay never reaches back before the reset
-            self._history.clear()
-        self._last_step = None
-        self.missed_samples = self.repeated_samples = self.bad_samples = self._bad_run = 0
-        self.bad_torque_samples = 0  # an applied_torque NaN or infinite on some joint
-        self._sensor_detection: Detection | None = None
-        self._settle_k = 0
-        self._dt_velocity = self.period
-        self.mode, self.stopped = "normal", False
-        self.reactions_applied = []
-        self._hold: Array | None = None
-        self._pinned: Array | None = None
-        self._rejoin: list[tuple[int, float, float, float]] = []
-        self._gain: Array | None = None
-        self._bias: Array | None = None
-        self._untrusted: Mask | None = None
-        self._special = False  # a reaction or an accommodation is active
 
     # -- construction from a config ----------------------------------------------------------
     #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package
@@ -317,57 +256,6 @@ class ObserverController(LoopContract, IdentificationPaths):
         if cls.config_builder is None:  # pragma: no cover - the package always wires it
             raise RuntimeError("no config builder: import smc_pin first")
         return cls.config_builder(path, list(overrides))
-
-    # -- state ---------------------------------------------------------------------------------
-    @property
-    def q_hat(self) -> Array:
-        """x̂1: the observer's estimate of q at the next sample."""
-        return self.observer.q_hat
-
-    @property
-    def dq_hat(self) -> Array:
-        """x̂2: the observer's estimate of q̇ at the next sample."""
-        return self.observer.dq_hat
-
-    @property
-    def theta1(self) -> Array:
-        return self.observer.theta1
-
-    @property
-    def theta2(self) -> Array:
-        return self.observer.theta2
-
-    @property
-    def eta(self) -> Array:
-        """The controller's switching gain η (eq. 15) for the next sample."""
-        return self.controller.eta
-
-    @property
-    def s_c(self) -> Array:
-        """The sliding surface Ŝ_c of the last sample (eq. 12)."""
-        return self.controller.s_c
-
-    def _refresh_estimates(self) -> None:
-        """``p_hat`` and ``p_fed``: plain attributes (read every sample by a logging loop)."""
-        if self._adaptive:
-            self.p_hat = self.p_fed = self.controller.p_hat
-        else:
-            self.p_hat = self.identifier.p_hat if self.identifier is not None else self.p0
-            self.p_fed = self.feedback.value
-
-    @property
-    def actuator_gains(self) -> Array | None:
-        """The actuators' identified gains the command is divided by (None: no accommodation)."""
-        return None if self._gain is None else self._gain.copy()
-
-    @property
-    def ill_conditioned_steps(self) -> int:
-        return self.identifier.ill_conditioned_steps if self.identifier is not None else 0
-
-    @property
-    def t(self) -> float:
-        """The time of the next expected :meth:`update`."""
-        return self.t0 + self.k * self.period
 
     # -- the loop --------------------------------------------------------------------------------
     def reset(self, q0: Sequence[float] | Array, t0: float = 0.0) -> None:
@@ -393,35 +281,17 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.t0 = float(t0)
         self._clear_samples()
         self._dq_hat_prev = self.observer.dq_hat
-        if self.residual is not None:
-            self.residual.reset()
-        if self.events is not None:
-            self.events.reset()
+        for part in (self.residual, self.events, self._decoupler, self._stiction):
+            if part is not None:
+                part.reset()
         if self.detector is not None:
             self.detector.reset(self.t0)
-        if self._decoupler is not None:
-            self._decoupler.reset()
-        if self._stiction is not None:
-            self._stiction.reset()
         if self._fed_before is not None:
             self._fed_before.clear()
         self._held, self._held_until = False, -1
         if self._measurement is not None:
             self._measurement.reset(q0, self.reference_at(0)[0], self.t0)
         self._refresh_estimates()
-
-    def reference_at(self, k: int) -> tuple[Array, Array, Array]:
-        """y_r, ẏ_r, ÿ_r at sample k, k T after the loop's start (evaluated ahead in
-        vectorised blocks)."""
-        i = k - self._ref_first
-        y, dy, ddy = self._ref
-        if not 0 <= i < len(y):
-            self._ref_first = first = k - k % REFERENCE_BLOCK
-            t: Array = np.arange(first, first + REFERENCE_BLOCK, dtype=np.float64) * self.period
-            self._ref = y, dy, ddy = self.reference.sample(t)
-            self._ref_len = len(y)
-            i = k - first
-        return y[i], dy[i], ddy[i]
 
     # longer than ~60 lines: the docstring is the loop's contract; the body is the per-sample hot
     # path in one piece (each call a real robot's loop would pay)
@@ -528,27 +398,3 @@ class ObserverController(LoopContract, IdentificationPaths):
                 t, float(self.p_hat[0]), None if raw is None else float(raw[0])
             )
         return u
-
-
-def _check_settings(
-    velocity_source: str, pairing: str, period: float, velocity_cutoff_hz: float
-) -> None:
-    if velocity_source not in VELOCITY_SOURCES:
-        raise ValueError(
-            f"velocity source {velocity_source!r}: allowed {', '.join(VELOCITY_SOURCES)}"
-        )
-    if pairing not in PAIRINGS:
-        raise ValueError(f"pairing {pairing!r}: allowed {', '.join(PAIRINGS)}")
-    if not period > 0:
-        raise ValueError(f"period must be positive, got {period}")
-    if not velocity_cutoff_hz > 0:
-        raise ValueError("velocity cutoff_hz must be positive")
-
-
-def _torque_limit(torque_limit: GainLike, n: int) -> Array:
-    """u_max per joint: one value for all, or n; each positive (inf for no limit)."""
-    limit = np.asarray(torque_limit, dtype=np.float64)
-    out = np.full(n, float(limit)) if limit.ndim == 0 else limit.copy()
-    if out.shape != (n,) or np.any(~(out > 0)):
-        raise ValueError(f"torque_limit: expected {n} positive values (inf for no limit)")
-    return out

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ValidationError
 
 from smc_pin.errors import ConfigError
 from smc_pin.setup.schema import Config, SignalText
+from smc_pin.setup.schema_faults import FAULT_CONFIG_KINDS
 from smc_pin.sim.signals import Signal
 
 
@@ -38,7 +39,6 @@ def _format_validation_error(exc: ValidationError, source: str) -> str:
     return "\n".join(_dedupe(lines))
 
 
-_FAULT_KINDS = {"collision", "actuator", "sensor"}
 _UNION_TAGS = {"float", "str", "int", "bool", "list", "none", "dict"}
 
 
@@ -52,7 +52,7 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
             after_index = True
             continue
         text = str(part)
-        if after_index and text in _FAULT_KINDS:  # a discriminated union's tag
+        if after_index and text in FAULT_CONFIG_KINDS:  # a discriminated union's tag
             after_index = False
             continue
         after_index = False

@@ -4,7 +4,7 @@ from."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import Field
 
@@ -70,6 +70,11 @@ class SensorFaultConfig(_Section):
 FaultConfig = Annotated[
     CollisionFaultConfig | ActuatorFaultConfig | SensorFaultConfig, Field(discriminator="kind")
 ]
+#: the tags of ``FaultConfig``'s union (``plant.faults[i].kind``)
+FAULT_CONFIG_KINDS: tuple[str, ...] = tuple(
+    get_args(c.model_fields["kind"].annotation)[0]
+    for c in (CollisionFaultConfig, ActuatorFaultConfig, SensorFaultConfig)
+)
 
 
 class ReactionConfig(_Section):
