@@ -759,6 +759,32 @@ def test_a_fault_detected_as_another_kind_is_detected_and_misclassified_not_a_fa
     assert report["events"][0]["detected_t"] is None and report["false_alarms"] == 1
 
 
+def test_two_actuators_failing_at_once_each_take_their_own_detection():
+    """Two losses at the same sample, the second joint's detection first in the list: each
+    fault is matched to the detection on its own joint, not to the first of its kind; a lone
+    fault isolated to the wrong joint is still matched (detected, ``detected_joint`` says
+    where)."""
+    from smc_pin.control.events import Detection
+    from smc_pin.sim.faults import fault_report
+
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    names = robot.joint_names
+    both = FaultInjector([ActuatorFault(t=5.0, joint=j, gain=0.5) for j in (0, 1)], robot)
+    t = np.arange(0.0, 6.0, 1e-3)
+    log = {"t": t, "tau_ext": np.zeros((len(t), 2))}
+
+    def hit(when, joint):
+        return Detection(t=when, kind="actuator", joint=joint, joint_name=names[joint],
+                         magnitude=0.5)  # fmt: skip
+
+    report = fault_report(both, [hit(5.01, 1), hit(5.02, 0)], log, names)
+    assert [e["detected_joint"] for e in report["events"]] == [names[0], names[1]]
+    assert [e["delay"] for e in report["events"]] == pytest.approx([0.02, 0.01])
+    alone = FaultInjector([ActuatorFault(t=5.0, joint=0, gain=0.5)], robot)
+    report = fault_report(alone, [hit(5.01, 1)], log, names)
+    assert report["events"][0]["detected_joint"] == names[1] and report["false_alarms"] == 0
+
+
 @pytest.mark.slow  # a full 10 s UR5 run
 def test_on_detection_is_called_again_when_a_detection_changes_kind():
     """A user's callback sees each detection when it opens and again when its kind changes:

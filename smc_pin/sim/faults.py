@@ -198,10 +198,10 @@ def fault_report(
     schedule: Sequence[tuple[float, Sequence[float]]] = (),
 ) -> dict[str, Any]:  # fmt: skip
     """``summary.json``'s ``faults``: one event per injected fault, with the detection that
-    matches it (the first from its start to ``MATCH_WINDOW`` s after its end of its own kind,
-    else, for a fault none matched so, of another fault's kind on its joint, any joint for a
-    collision: detected and misclassified, ``detected_kind`` says as what; ``detected_*`` null
-    when missed), and ``false_alarms``: the detections of kind collision, actuator or sensor that
+    matches it (the first from its start to ``MATCH_WINDOW`` s after its end of its own kind on
+    its own joint, else of its kind on another joint, else, for a fault none matched so, of
+    another fault's kind on its joint; any joint for a collision: detected and misclassified,
+    ``detected_kind`` says as what; ``detected_*`` null when missed), and ``false_alarms``: the detections of kind collision, actuator or sensor that
     match no injected fault (payload detections are the identifier's: ``payload_events``).
 
     A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
@@ -291,14 +291,15 @@ def _matches(
     injected: Sequence[Fault], detections: Sequence[Any], t_end: float
 ) -> tuple[dict[int, int | None], set[int]]:
     """Each injected fault's detection (by their indices), and the detections so used: of the
-    fault's own kind first, then, for the faults left, of another fault's kind on its joint
-    (detected, misclassified: not a false alarm)."""
+    fault's own kind on its own joint first (two actuators failing at once each take their
+    own), then of its kind on any joint (isolated elsewhere), then, for the faults left, of
+    another fault's kind on its joint (detected, misclassified: not a false alarm)."""
     matches: dict[int, int | None] = {}
     used: set[int] = set()
-    for own in (True, False):
+    for rule in ("own", "kind", "joint"):
         for k, f in enumerate(injected):
             if matches.get(k) is None:
-                found = matches[k] = _match(f, detections, used, t_end, own)
+                found = matches[k] = _match(f, detections, used, t_end, rule)
                 if found is not None:
                     used.add(found)
     # a sensor fault's further detections on its joint within its span are its own (an
@@ -313,18 +314,21 @@ def _matches(
 
 
 def _match(
-    f: Fault, detections: Sequence[Any], used: set[int], t_end: float, own: bool = True
+    f: Fault, detections: Sequence[Any], used: set[int], t_end: float, rule: str = "own"
 ) -> int | None:
     """The first detection not ``used`` from ``f``'s start to ``MATCH_WINDOW`` s after its end
-    (its index), or None: of ``f``'s kind (``own``), else of another fault's kind on ``f``'s
-    joint (any joint for a collision, whose link loads several)."""
+    (its index), or None: of ``f``'s kind on ``f``'s joint (``own``; any joint for a collision,
+    whose link loads several), of ``f``'s kind on any joint (``kind``), or of another fault's
+    kind on ``f``'s joint (``joint``; any joint for a collision)."""
     joint = getattr(f, "joint", None)
     for i, d in enumerate(detections):
         if i in used or not _in_span(f, d.t, t_end):
             continue
-        if d.kind == f.kind if own else (
-            d.kind in FAULT_KINDS and (joint is None or d.joint == joint)
-        ):  # fmt: skip
+        on_joint = joint is None or d.joint == joint
+        if rule == "joint":
+            if d.kind in FAULT_KINDS and on_joint:
+                return i
+        elif d.kind == f.kind and (on_joint or rule == "kind"):
             return i
     return None
 
