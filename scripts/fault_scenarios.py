@@ -4,6 +4,7 @@
     python scripts/fault_scenarios.py loss-contact   # a 50% loss, then a contact 0.3-1.8 s later
     python scripts/fault_scenarios.py pairs          # two adjacent joints at 50% at once
     python scripts/fault_scenarios.py starters       # `smc-pin init` configs run fault-free
+    python scripts/fault_scenarios.py double-contacts  # a second contact 0.05-0.3 s after one
 
 Each prints one line per run (``--workers`` processes, default 2).
 """
@@ -93,6 +94,22 @@ def pair(job: tuple[str, str, str]) -> str:
             f" events={ev} false_alarms={s['faults']['false_alarms']}")  # fmt: skip
 
 
+def double_contact(job: tuple[str, int]) -> str:
+    config, seed = job
+    rng = np.random.default_rng(seed)
+    first, second = collision_draw(config, seed), collision_draw(config, seed + 500)
+    first["t"] = round(float(rng.uniform(3.0, 7.0)), 4)
+    gap = float(rng.uniform(0.05, 0.3))
+    second["t"] = round(first["t"] + first["duration"] + gap, 4)
+    overrides = ["sensor.noise_std=1e-5", f"sensor.seed={seed}"]
+    s = _run(REPO / "configs" / f"{config}.yaml", overrides, [first, second])["summary"]
+    ev = [(e["joint"], e["loaded_joint"], e["detected_kind"], e["detected_joint"],
+           None if e["delay"] is None else round(1e3 * e["delay"], 1))
+          for e in s["faults"]["events"]]  # fmt: skip
+    return (f"{config} {seed} gap={gap:.3f} diverged={s['diverged']} events={ev} "
+            f"false_alarms={s['faults']['false_alarms']}")  # fmt: skip
+
+
 def starter(job: tuple[str, float]) -> str:
     name, noise = job
     path = Path(tempfile.mkdtemp()) / f"{name}.yaml"
@@ -105,7 +122,9 @@ def starter(job: tuple[str, float]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", choices=["locks", "loss-contact", "pairs", "starters"])
+    parser.add_argument(
+        "scenario", choices=["locks", "loss-contact", "pairs", "starters", "double-contacts"]
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     if args.scenario == "locks":
@@ -117,6 +136,9 @@ def main() -> None:
         jobs = [(c, n[i], n[i + 1]) for c in ("ur5", "panda", "kinova", "ur5_mujoco")
                 for n in [_joints(c)] for i in range(len(n) - 1)]  # fmt: skip
         task = pair
+    elif args.scenario == "double-contacts":
+        jobs = [(c, 9000 + i) for c in ("ur5", "panda", "kinova") for i in range(20)]
+        task = double_contact
     else:
         jobs, task = [(a, z) for a in ARMS for z in (0.0, 1e-5)], starter
     with Pool(args.workers) as pool:

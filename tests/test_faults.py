@@ -361,6 +361,39 @@ def test_a_contact_after_a_payload_change_is_its_own_detection():
     assert 2.25 < contact.t < 2.27 and contact.joint_name == "j3"
 
 
+def test_a_contact_beyond_the_last_ones_joint_just_after_it_is_its_own_detection():
+    """A contact on joints 1-2, and 0.1 s after its end (within the refractory that re-opens
+    a detection for its tail) a second on joint 4, rising from the floor to 10 thresholds:
+    two collisions, the second isolated to joint 4 (it had gone into the first's detection,
+    unseen). A tail of the first spread over the arm (2 thresholds on joint 4) stays the
+    first's, and so does a rise on a joint the first contact loads."""
+    T, n = 1e-3, 4
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 3.0, T)
+    u = 10.0 + 5.0 * np.sin(np.outer(t, [100.0, 130.0, 170.0, 210.0]))  # no gain fits r
+    phi = np.array([0.3, -1.0, 0.2, 0.5])  # the payload column, away from both contacts
+
+    def bump(t0: float, length: float) -> np.ndarray:
+        return np.where((t >= t0) & (t < t0 + length), np.sin(np.pi * (t - t0) / length), 0.0)
+
+    def run(r: np.ndarray) -> list:
+        r = r + 0.02 * np.random.default_rng(3).standard_normal(r.shape)
+        d = FaultDetector(joint_names=names, period=T, threshold=1.0, decoupled=False,
+                          disturbance_input=np.ones((n, 1)))  # fmt: skip
+        found = [d.step(tk, r[k], u[k], phi) for k, tk in enumerate(t)]
+        return [x for x in found if x is not None]
+
+    first = np.outer(bump(1.0, 0.1), [6.0, 4.0, 0.0, 0.0])
+    second = np.outer(bump(1.2, 0.1), [3.0, 2.0, 1.0, 10.0])
+    found = run(first + second)
+    assert [(x.kind, x.joint_name) for x in found] == [("collision", "j1"), ("collision", "j3")]
+    assert 1.2 < found[1].t < 1.24 and found[0].end_t is not None and found[0].end_t <= found[1].t
+    tail = np.outer(bump(1.2, 0.1), [0.5, 0.8, 0.6, 2.0])  # the first's tail, over the arm
+    assert [x.joint_name for x in run(first + tail)] == ["j1"]
+    proximal = np.outer(bump(1.2, 0.1), [10.0, 3.0, 0.0, 0.0])  # a joint the first loads
+    assert [x.joint_name for x in run(first + proximal)] == ["j1"]
+
+
 def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():
     """r_j = (g − 1) u_j over 30 ms is a loss of gain when u_j varies over the window; when it
     hardly does, a constant force explains r_j as well and the test declines."""
@@ -783,6 +816,29 @@ def test_two_actuators_failing_at_once_each_take_their_own_detection():
     alone = FaultInjector([ActuatorFault(t=5.0, joint=0, gain=0.5)], robot)
     report = fault_report(alone, [hit(5.01, 1)], log, names)
     assert report["events"][0]["detected_joint"] == names[1] and report["false_alarms"] == 0
+
+
+def test_a_detection_after_the_next_contacts_onset_is_that_contacts():
+    """Two contacts 0.3 s apart, the first missed (it loads nothing above the floor): the
+    detection 15 ms after the second's onset is the second's, not the first's with a 315 ms
+    delay (it was within 0.5 s of the first's end); while the first lasts, a detection is
+    still its own."""
+    from smc_pin.control.events import Detection
+    from smc_pin.sim.faults import fault_report
+
+    robot = load_robot(REPO / "urdf" / "two_link.urdf", payload_frame="tip")
+    names = robot.joint_names
+    t = np.arange(0.0, 6.0, 1e-3)
+    log = {"t": t, "tau_ext": np.zeros((len(t), 2))}
+
+    def report(second_t: float, when: float = 5.315) -> list:
+        hit = Detection(t=when, kind="collision", joint=1, joint_name=names[1], magnitude=3.0)
+        contacts = [CollisionFault(t=t0, duration=0.1, frame="link2", force=(0.0, 0.0, 5.0))
+                    for t0 in (5.0, second_t)]  # fmt: skip
+        return fault_report(FaultInjector(contacts, robot), [hit], log, names)["events"]
+
+    assert [e["detected_t"] for e in report(5.3)] == [None, 5.315]
+    assert [e["detected_t"] for e in report(5.05, 5.07)] == [5.07, None]  # overlapping
 
 
 @pytest.mark.slow  # a full 10 s UR5 run

@@ -28,16 +28,6 @@ from smc_pin.control.events import Detection
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
 from smc_pin.dynamics.interface import Array
 
-#: s after an accommodated actuator's gain steps during which a crossing on another joint is
-#: the step's own transient (the residual's loop rings over the arm: the UR5's elbow at 50%,
-#: 10 thresholds on it and 6.9 on `shoulder_lift` 0.1 s after its accommodation), not a new fault
-GAIN_SETTLE = 0.3
-#: times its threshold another joint's residual must rise to, from under the hysteresis within
-#: the isolation's span (50 ms), to be a new fault while an actuator's detection is active
-#: (the two-link's 10% model error after an accommodation: 1.1-1.5 thresholds on the other
-#: joint, 0.3 s after)
-RISE = 2.0
-
 
 class ActuatorRules:
     """When the detector tests a detection for an actuator fault, and what it does with the
@@ -67,10 +57,6 @@ class ActuatorRules:
     _first: int | None
     _peak: Array
     _gain_step: float
-    #: when each joint's residual was last under the hysteresis (see _another_crossing)
-    _low: Array
-    _b_d: Array
-    isolation_samples: int
 
     # -- the fits' sums: over each window (``_fit``) and over the whole detection (``_whole``)
     def _reset_fits(self) -> None:
@@ -208,28 +194,6 @@ class ActuatorRules:
         if fit is None:
             return None
         return fit[0] / float(gains[-1]) - 1.0, fit[1]
-
-    def _another_crossing(self, t: float, crossed: Array, d: Detection) -> bool:
-        """Whether, while the actuator fault ``d`` is active (held open for its refinements,
-        or by what its accommodation leaves), a joint other than its own rises from under the
-        hysteresis to ``RISE`` times its threshold within the isolation's span (50 ms), the gain
-        not stepped for ``GAIN_SETTLE`` s: a new fault (its own joint's residual is the
-        accommodation's residue, which the refinements read). Before, a contact 1 s after a
-        loss of gain went into the actuator's detection, unseen. Not where the joints do not
-        outnumber the unknowns [m_p, d]: the identifier solves the accommodation's residue into
-        them, and it reaches the other joints (the two-link, its model 10% off: a false
-        collision 0.35 s after each accommodation)."""
-        if d.kind != "actuator" or d.joint is None or self.n <= 1 + self._b_d.shape[1]:
-            return False
-        if not d.details.get("settled"):
-            return False  # (a contact taken for a loss rings once accommodated: refuted later)
-        low = crossed < self.hysteresis
-        np.copyto(self._low, t, where=low)
-        if t - self._gain_step < GAIN_SETTLE:
-            return False
-        rose = (crossed > RISE) & (t - self._low <= self.isolation_samples * self.period)
-        rose[d.joint] = False
-        return bool(rose.any())
 
     def refining(self, t: float) -> bool:
         """Whether the active detection is an accommodated actuator fault whose gain is still

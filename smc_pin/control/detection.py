@@ -40,6 +40,7 @@ from smc_pin.control.actuator_bias import BiasRules
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.actuator_rules import ActuatorRules
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
+from smc_pin.control.new_fault import NewFaultRules
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
 from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
@@ -60,7 +61,7 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
+class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, ThresholdLearning):
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -169,7 +170,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         self._pending: list[tuple[Detection, float, float, Array]] = []
         self._departing = 0
         # (see _another_crossing: each joint last under the hysteresis, the gain's last step)
-        self._low, self._gain_step = np.full(self.n, -math.inf), -math.inf
+        self._low, self._gain_step, self._fallen = np.full(self.n, -math.inf), -math.inf, False
         self._along_peak = (0.0, 0.0)  # a payload detection's residual along φ_m: (peak, when)
         self._last: Detection | None = None
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
@@ -228,7 +229,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         if active is not None:
             if active.kind == "payload" and self._departs(r, phi_m, ratio):
                 return self._departed(t, r, u, (ratio, crossed), phi_m, active)
-            if self._another_crossing(t, crossed, active):  # a new fault: its own detection
+            if self._another_crossing(t, crossed, ratio, active):  # a new fault: its own
                 active.details["ended_by_new"] = t
                 self._close(t, active)
                 self._quiet_until = t  # (no refractory: what crossed is not its tail)
@@ -318,7 +319,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, ThresholdLearning):
         elif phi_m is not None:  # kg, until confirmed (then the identified change)
             self.active.magnitude = self.active.details["residual_mass"] = implied_mass(r, phi_m)
         self._run = 1
-        self._low = np.full(self.n, t)  # (see _another_crossing)
+        self._low, self._fallen = np.full(self.n, t), False  # (see _another_crossing)
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
         self._start_fits(r, u)

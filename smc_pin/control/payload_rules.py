@@ -52,6 +52,8 @@ class PayloadRules:
     active: Detection | None
     _last: Detection | None
     _reopened: tuple[float, float | None] | None
+    _low: Array
+    _fallen: bool
     _quiet_until: float
     _now: float
     _m_hat: float
@@ -79,6 +81,8 @@ class PayloadRules:
         self._reopened = (t, last.end_t) if last.kind == "payload" else None
         last.end_t = None
         self.active = last
+        self._low.fill(t)  # (a rise from here may be a new fault's: see _another_crossing)
+        self._fallen = True
         return True
 
     def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:

@@ -186,10 +186,25 @@ def _end(f: Fault, t_end: float) -> float:
     return t_end if duration is None else f.t + duration
 
 
-def _in_span(f: Fault, t: float, t_end: float) -> bool:
+def _in_span(f: Fault, t: float, t_end: float, until: float | None = None) -> bool:
     """Whether a detection at ``t`` may be ``f``'s: from its start to ``MATCH_WINDOW`` s after
-    its end."""
-    return f.t <= t <= _end(f, t_end) + MATCH_WINDOW
+    its end, or to ``until`` when given."""
+    return f.t <= t <= (_end(f, t_end) + MATCH_WINDOW if until is None else until)
+
+
+def _spans(injected: Sequence[Fault], t_end: float) -> list[float]:
+    """Until when a detection may be each fault's: ``MATCH_WINDOW`` s after its end, a
+    collision's not past the next collision's onset (a detection then is the new contact's,
+    not the last one's tail) unless they overlap."""
+    out = []
+    for k, f in enumerate(injected):
+        until = _end(f, t_end) + MATCH_WINDOW
+        if isinstance(f, CollisionFault):
+            later = [g.t for g in injected[k + 1 :] if isinstance(g, CollisionFault) and g.t > f.t]
+            if later:
+                until = min(until, max(min(later), _end(f, t_end)))
+        out.append(until)
+    return out
 
 
 def fault_report(
@@ -198,11 +213,10 @@ def fault_report(
     schedule: Sequence[tuple[float, Sequence[float]]] = (),
 ) -> dict[str, Any]:  # fmt: skip
     """``summary.json``'s ``faults``: one event per injected fault, with the detection that
-    matches it (the first from its start to ``MATCH_WINDOW`` s after its end of its own kind on
-    its own joint, else of its kind on another joint, else, for a fault none matched so, of
-    another fault's kind on its joint; any joint for a collision: detected and misclassified,
-    ``detected_kind`` says as what; ``detected_*`` null when missed), and ``false_alarms``: the detections of kind collision, actuator or sensor that
-    match no injected fault (payload detections are the identifier's: ``payload_events``).
+    matches it (``_matches``: the first in its window of its kind, else of another fault's
+    kind on its joint, detected and misclassified; ``detected_*`` null when missed), and
+    ``false_alarms``: the detections of kind collision, actuator or sensor that match no
+    injected fault (payload detections are the identifier's: ``payload_events``).
 
     A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
     most distal joint it can load), its ``magnitude`` the peak of its true external torque
@@ -290,16 +304,20 @@ def _collision_truth(
 def _matches(
     injected: Sequence[Fault], detections: Sequence[Any], t_end: float
 ) -> tuple[dict[int, int | None], set[int]]:
-    """Each injected fault's detection (by their indices), and the detections so used: of the
-    fault's own kind on its own joint first (two actuators failing at once each take their
-    own), then of its kind on any joint (isolated elsewhere), then, for the faults left, of
-    another fault's kind on its joint (detected, misclassified: not a false alarm)."""
+    """Each injected fault's detection (by their indices), and the detections so used, the
+    first from the fault's start to ``MATCH_WINDOW`` s after its end (a collision's not past
+    the next collision's onset, :func:`_spans`): of the fault's own kind on its own joint
+    first (two actuators failing at once each take their own), then of its kind on any joint
+    (isolated elsewhere), then, for the faults left, of another fault's kind on its joint (any
+    joint for a collision: detected, misclassified, ``detected_kind`` says as what; not a
+    false alarm)."""
     matches: dict[int, int | None] = {}
     used: set[int] = set()
+    spans = _spans(injected, t_end)
     for rule in ("own", "kind", "joint"):
         for k, f in enumerate(injected):
             if matches.get(k) is None:
-                found = matches[k] = _match(f, detections, used, t_end, rule)
+                found = matches[k] = _match(f, detections, used, spans[k], rule)
                 if found is not None:
                     used.add(found)
     # a sensor fault's further detections on its joint within its span are its own (an
@@ -308,21 +326,21 @@ def _matches(
         if isinstance(f, SensorFault) and matches.get(k) is not None:
             used.update(
                 i for i, d in enumerate(detections)
-                if d.kind == "sensor" and d.joint == f.joint and _in_span(f, d.t, t_end)
+                if d.kind == "sensor" and d.joint == f.joint and _in_span(f, d.t, t_end, spans[k])
             )  # fmt: skip
     return matches, used
 
 
 def _match(
-    f: Fault, detections: Sequence[Any], used: set[int], t_end: float, rule: str = "own"
+    f: Fault, detections: Sequence[Any], used: set[int], until: float, rule: str = "own"
 ) -> int | None:
-    """The first detection not ``used`` from ``f``'s start to ``MATCH_WINDOW`` s after its end
-    (its index), or None: of ``f``'s kind on ``f``'s joint (``own``; any joint for a collision,
-    whose link loads several), of ``f``'s kind on any joint (``kind``), or of another fault's
+    """The first detection not ``used`` from ``f``'s start to ``until`` (its index), or None:
+    of ``f``'s kind on ``f``'s joint (``own``; any joint for a collision, whose link loads
+    several), of ``f``'s kind on any joint (``kind``), or of another fault's
     kind on ``f``'s joint (``joint``; any joint for a collision)."""
     joint = getattr(f, "joint", None)
     for i, d in enumerate(detections):
-        if i in used or not _in_span(f, d.t, t_end):
+        if i in used or not f.t <= d.t <= until:
             continue
         on_joint = joint is None or d.joint == joint
         if rule == "joint":
