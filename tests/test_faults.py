@@ -394,6 +394,34 @@ def test_a_contact_beyond_the_last_ones_joint_just_after_it_is_its_own_detection
     assert [x.joint_name for x in run(first + proximal)] == ["j1"]
 
 
+def test_a_push_that_looked_like_a_payload_is_isolated_from_its_onset():
+    """A push along the payload column (joints 1-3; a downward force on the forearm loads
+    them as a mass at the tool would), then, 80 ms on, a residual on joint 4 the push does not
+    load (what the identifier took of it for a payload, left over the arm): the detection
+    leaves the column while young, a collision, isolated to joint 3 from its first 50 ms (it
+    was isolated to joint 4, where the residual crossed at the departure)."""
+    T, n = 1e-3, 4
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 2.0, T)
+    u = 10.0 + 5.0 * np.sin(np.outer(t, [100.0, 130.0, 170.0, 210.0]))  # no gain fits r
+    phi = np.array([1.0, 0.7, 0.4, 0.0])
+    push = np.where((t >= 1.0) & (t < 1.2), np.sin(np.pi * (t - 1.0) / 0.2), 0.0)
+
+    def found(left: float) -> list:
+        r = np.outer(8.0 * push, phi)
+        r[:, 3] += np.where((t >= 1.08) & (t < 1.25), left, 0.0)
+        r += 0.02 * np.random.default_rng(3).standard_normal(r.shape)
+        d = FaultDetector(joint_names=names, period=T, threshold=1.0, decoupled=False)
+        steps = [d.step(tk, r[k], u[k], phi) for k, tk in enumerate(t)]
+        return [x for x in steps if x is not None]
+
+    (only,) = found(3.0)
+    assert (only.kind, only.joint_name) == ("collision", "j2")
+    assert 1.0 < only.t < 1.02 and 1.08 < only.details["classified"] < 1.2
+    (pushed,) = found(0.0)  # no leftover: classified as the column's mass fails to follow
+    assert (pushed.kind, pushed.joint_name) == ("collision", "j2")
+
+
 def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():
     """r_j = (g − 1) u_j over 30 ms is a loss of gain when u_j varies over the window; when it
     hardly does, a constant force explains r_j as well and the test declines."""

@@ -55,6 +55,31 @@ def test_example_loop_reproduces_the_mujoco_run():
     np.testing.assert_allclose(log["u"], result.log["u"], rtol=0, atol=1e-9)
 
 
+def test_example_fault_loop_detects_rides_through_and_accommodates():
+    """examples/own_loop_faults.py: a user's MuJoCo loop on the UR5 pushes the forearm, spoils
+    five shoulder samples, runs a sample late and misses the next, and halves the elbow's
+    torque. Each is detected (the callback hears every detection), the push within 30 ms, the
+    loss within 200 ms with its gain within 10%, and the arm tracks after the accommodation
+    within 5x of before the faults."""
+    spec = importlib.util.spec_from_file_location("faults", REPO / "examples/own_loop_faults.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.simulate(duration=8.0)
+    found = {d.kind: d for d in out["detections"]}
+    assert set(found) == {"collision", "sensor", "actuator"}, out["detections"]
+    assert 3.0 <= found["collision"].t <= 3.03
+    assert found["sensor"].t == pytest.approx(4.0) and found["sensor"].magnitude == 5
+    loss = found["actuator"]
+    assert loss.joint_name == "elbow_joint" and 6.0 <= loss.t <= 6.2
+    assert loss.magnitude == pytest.approx(0.5, rel=0.1)
+    assert out["missed_samples"] == 1 and out["bad_samples"] == 5
+    heard = {(t, kind) for t, kind, _ in out["heard"]}
+    assert all((d.t, d.kind) in heard for d in out["detections"])
+    t, err = out["t"], out["error"]
+    before = err[(t >= 2.0) & (t < 3.0)].max()
+    assert err[t >= 6.5].max() <= 5 * before
+
+
 def test_from_config_is_ready_and_reports_its_state():
     oc = ObserverController.from_config(CONFIGS / "two_link.yaml", ["model.error=0"])
     assert oc.period == 1e-3 and oc.n == 2 and oc.n_p == 2

@@ -176,6 +176,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         #: (when, and the end it had) a cleared payload detection re-opened in its refractory
         self._reopened: tuple[float, float | None] | None = None
         self._peak, self._run = np.zeros(self.n), 0  # |r|'s peak, samples of the active detection
+        self._onset_peak = self._peak  # |r|'s peak over its first ISOLATION s
         self._reset_fits()  # the actuator test's sums
         response = self.residual_response
         self.torques: KeptSamples | None = (
@@ -229,11 +230,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         if active is not None:
             if active.kind == "payload" and self._departs(r, phi_m, ratio):
                 return self._departed(t, r, u, (ratio, crossed), phi_m, active)
-            if self._another_crossing(t, crossed, ratio, active):  # a new fault: its own
-                active.details["ended_by_new"] = t
-                self._close(t, active)
-                self._quiet_until = t  # (no refractory: what crossed is not its tail)
-                return self._open(t, r, u, ratio, phi_m)
+            if self._another_crossing(t, crossed, ratio, active, r, phi_m):  # a new fault
+                return self._split(t, r, u, ratio, phi_m, active)
             self._continue(t, r, u, ratio, crossed, active)
             return None
         if not (crossed > 1.0).any() or t < self._hold_until:
@@ -310,10 +308,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         self.active = Detection(t=t, kind=kind, joint=None if kind == "payload" else joint,
                                 joint_name=None if kind == "payload" else self.joint_names[joint],
                                 magnitude=0.0)  # fmt: skip
-        self._last = self.active
-        self._reopened = None
-        self._m_before = self._m_hat
-        self._peak = np.abs(r).copy()
+        self._last, self._reopened, self._m_before = self.active, None, self._m_hat
+        self._peak = self._onset_peak = np.abs(r).copy()  # (the same until ISOLATION)
         if kind == "collision":
             self.active.take_torque_peak(self._peak)
         elif phi_m is not None:  # kg, until confirmed (then the identified change)
@@ -323,8 +319,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         # the first actuator test, ``persist`` after r crossed (None: r has not crossed yet)
         self._first = self.persist_samples if self._isolated else None
         self._start_fits(r, u)
-        self._departing = 0
-        self._along_peak = (0.0, t)
+        self._departing, self._along_peak = 0, (0.0, t)
         return self.active
 
     def _continue(
@@ -332,6 +327,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
     ) -> None:
         self._run += 1
         np.maximum(self._peak, np.abs(r), out=self._peak)
+        if self._run == self.isolation_samples + 1:  # the onset's peak: kept from here
+            self._onset_peak = self._peak.copy()
         self._add_fits(r, u)
         if d.kind == "collision" and d.joint is not None:
             above = np.flatnonzero(ratio > 1.0)

@@ -12,6 +12,8 @@ the isolation's span (50 ms), where the open fault leaves none. A mixin of
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from smc_pin.control.events import Detection
@@ -50,8 +52,25 @@ class NewFaultRules:
     _gain_step: float
     #: whether the open collision's joints up to its own have fallen under their thresholds
     _fallen: bool
+    _quiet_until: float
+    # the detector's own steps (see FaultDetector)
+    _open: Callable[[float, Array, Array, Array, Array | None], Detection | None]
+    _close: Callable[[float, Detection], None]
+    _along: Callable[[Array, Array | None], bool]
 
-    def _another_crossing(self, t: float, crossed: Array, ratio: Array, d: Detection) -> bool:
+    def _split(
+        self, t: float, r: Array, u: Array, ratio: Array, phi_m: Array | None, d: Detection
+    ) -> Detection | None:
+        """``d`` ended by a new fault at ``t``, whose detection opens (returned)."""
+        d.details["ended_by_new"] = t
+        self._close(t, d)
+        self._quiet_until = t  # (no refractory: what crossed is not its tail)
+        return self._open(t, r, u, ratio, phi_m)
+
+    def _another_crossing(
+        self, t: float, crossed: Array, ratio: Array, d: Detection, r: Array,
+        phi_m: Array | None,
+    ) -> bool:  # fmt: skip
         """Whether, while ``d`` is open, a joint rises from under the hysteresis (``crossed``:
         the larger of |r| and |w| over their thresholds) to ``RISE`` times its threshold within
         the isolation's span (50 ms): a joint other than an accommodated actuator's own whose
@@ -60,7 +79,8 @@ class NewFaultRules:
         couples a contact over every joint), once the joints up to the one a collision is
         isolated to have fallen under their thresholds (its contact fading, or its detection
         re-opened), a joint beyond that one from under the hysteresis to ``RISE_CONTACT`` times
-        its threshold. Not where the joints
+        its threshold, off the payload column ``phi_m`` (along it, ``r`` is the identifier
+        giving back what it took of the contact for a payload). Not where the joints
         do not outnumber the unknowns [m_p, d]: the identifier solves any residue into them,
         and it reaches the other joints (the two-link, its model 10% off: a false collision
         0.35 s after each accommodation)."""
@@ -83,4 +103,4 @@ class NewFaultRules:
             self._fallen = t - d.t >= span and bool((ratio[: d.joint + 1] < 1.0).all())
             return False
         rose = (ratio > RISE_CONTACT) & (t - self._low <= span)
-        return bool(rose[d.joint + 1 :].any())
+        return bool(rose[d.joint + 1 :].any()) and not self._along(r, phi_m)

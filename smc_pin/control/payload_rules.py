@@ -54,6 +54,9 @@ class PayloadRules:
     _reopened: tuple[float, float | None] | None
     _low: Array
     _fallen: bool
+    #: |r|'s peak over a detection's first ``ISOLATION`` s
+    _onset_peak: Array
+    _isolated: bool
     _quiet_until: float
     _now: float
     _m_hat: float
@@ -127,9 +130,15 @@ class PayloadRules:
         if self._stepped(d, r, phi_m):  # young, but a step's: a payload change, then a new fault
             self._close(t, d)
             return self._open(t, r, u, ratio, phi_m)
-        over = np.flatnonzero(ratio > 1.0)  # young: the same event, not a payload
-        j = int(over[-1]) if over.size else int(np.argmax(ratio))
+        # young: the same event, not a payload; isolated from its first ``ISOLATION`` s, as a
+        # collision is (since, the identifier took part of it for a payload, and what it left
+        # over the arm crosses on joints the contact does not load)
+        over = np.flatnonzero(ratio > 1.0)
+        assert self.threshold is not None
+        onset = np.flatnonzero(self._onset_peak > self.threshold)
+        j = int(onset[-1]) if onset.size else int(over[-1]) if over.size else int(np.argmax(ratio))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        self._isolated = self._isolated or bool(onset.size or over.size)  # (r has crossed)
         d.details["classified"] = t
         self.reclassified.append(d)
         if over.size and (self._first is None or self._run >= self._first):
