@@ -399,7 +399,9 @@ def test_a_push_that_looked_like_a_payload_is_isolated_from_its_onset():
     them as a mass at the tool would), then, 80 ms on, a residual on joint 4 the push does not
     load (what the identifier took of it for a payload, left over the arm): the detection
     leaves the column while young, a collision, isolated to joint 3 from its first 50 ms (it
-    was isolated to joint 4, where the residual crossed at the departure)."""
+    was isolated to joint 4, where the residual crossed at the departure); so is one found a
+    collision when its mass fails to follow (it was isolated from its whole detection's
+    peaks)."""
     T, n = 1e-3, 4
     names = [f"j{i}" for i in range(n)]
     t = np.arange(0, 2.0, T)
@@ -407,9 +409,10 @@ def test_a_push_that_looked_like_a_payload_is_isolated_from_its_onset():
     phi = np.array([1.0, 0.7, 0.4, 0.0])
     push = np.where((t >= 1.0) & (t < 1.2), np.sin(np.pi * (t - 1.0) / 0.2), 0.0)
 
-    def found(left: float) -> list:
+    def found(left: float, blip: bool = False) -> list:
         r = np.outer(8.0 * push, phi)
         r[:, 3] += np.where((t >= 1.08) & (t < 1.25), left, 0.0)
+        r[:, 3] += np.where((t >= 1.1) & (t < 1.102), 2.0 if blip else 0.0, 0.0)
         r += 0.02 * np.random.default_rng(3).standard_normal(r.shape)
         d = FaultDetector(joint_names=names, period=T, threshold=1.0, decoupled=False)
         steps = [d.step(tk, r[k], u[k], phi) for k, tk in enumerate(t)]
@@ -420,6 +423,11 @@ def test_a_push_that_looked_like_a_payload_is_isolated_from_its_onset():
     assert 1.0 < only.t < 1.02 and 1.08 < only.details["classified"] < 1.2
     (pushed,) = found(0.0)  # no leftover: classified as the column's mass fails to follow
     assert (pushed.kind, pushed.joint_name) == ("collision", "j2")
+    # a blip on joint 4 too short to leave the column: the push is a payload detection until
+    # the identified mass fails to follow it (0.5 s on), and isolated from its onset too
+    (blipped,) = found(0.0, blip=True)
+    assert (blipped.kind, blipped.joint_name) == ("collision", "j2")
+    assert blipped.details["classified"] > 1.5 and blipped.details["torque_peak"][3] > 1.5
 
 
 def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():

@@ -167,7 +167,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         self._quiet_until = -math.inf
         self._now = -math.inf
         self._m_hat = self._m_before = 0.0
-        self._pending: list[tuple[Detection, float, float, Array]] = []
+        self._pending: list[tuple[Detection, float, float, Array, Array]] = []
         self._departing = 0
         # (see _another_crossing: each joint last under the hysteresis, the gain's last step)
         self._low, self._gain_step, self._fallen = np.full(self.n, -math.inf), -math.inf, False
@@ -388,7 +388,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         if d.kind == "payload" and all(p[0] is not d for p in self._pending):
             # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
-                                  self._peak.copy()))  # fmt: skip
+                                  self._peak.copy(), self._onset_peak.copy()))  # fmt: skip
 
 
 def _under(values: list[float], limits: list[float]) -> bool:

@@ -88,11 +88,14 @@ class PayloadRules:
         self._fallen = True
         return True
 
-    def _confirm_payload(self, d: Detection, _t: float, m_before: float, peak: Array) -> None:
+    def _confirm_payload(
+        self, d: Detection, _t: float, m_before: float, peak: Array, onset: Array
+    ) -> None:
         """A payload detection whose identified mass came back, or moved less than
         ``PAYLOAD_SHARE`` of what the residual's peak along the column implied (or the other
         way), is a push along the payload's pattern (a downward force near the tool): a
-        collision, isolated from its peaks."""
+        collision, isolated from its peaks over its first ``ISOLATION`` s (``onset``; the
+        identifier took part of it for a payload since, and spread the rest over the arm)."""
         change = self._m_hat - m_before
         implied = d.details.get("residual_mass")  # kg, at r's peak along the column
         followed = implied is None or (
@@ -102,7 +105,7 @@ class PayloadRules:
             d.magnitude = float(change)
             return
         assert self.threshold is not None
-        above = np.flatnonzero(peak > self.threshold)
+        above = np.flatnonzero(onset > self.threshold)
         j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
         d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
         d.details["classified"] = self._now
