@@ -805,7 +805,8 @@ def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():
 def test_a_fault_detected_as_another_kind_is_detected_and_misclassified_not_a_false_alarm():
     """An actuator's loss on joint 1 detected at once but classified a collision: the event is
     detected (``detected_kind`` says as what), not missed with a false alarm beside it; a
-    detection of its own kind is preferred; one on another joint is a false alarm."""
+    detection of its own kind is preferred; one on another joint is the fault's only within
+    0.2 s of its onset, else a false alarm."""
     from smc_pin.control.events import Detection
     from smc_pin.sim.faults import fault_report
 
@@ -824,7 +825,13 @@ def test_a_fault_detected_as_another_kind_is_detected_and_misclassified_not_a_fa
     assert event["delay"] == pytest.approx(0.017) and report["false_alarms"] == 0
     report = fault_report(faults, [hit(5.01, "collision", 0), hit(5.2, "actuator", 0)], log, names)
     assert report["events"][0]["detected_kind"] == "actuator" and report["false_alarms"] == 1
+    # on another joint: the fault's within 0.2 s of its onset (its response crossed there
+    # first), misisolated as well; later, a false alarm
     report = fault_report(faults, [hit(5.017, "collision", 1)], log, names)
+    (event,) = report["events"]
+    assert (event["detected_kind"], event["detected_joint"]) == ("collision", names[1])
+    assert report["false_alarms"] == 0
+    report = fault_report(faults, [hit(5.3, "collision", 1)], log, names)
     assert report["events"][0]["detected_t"] is None and report["false_alarms"] == 1
 
 

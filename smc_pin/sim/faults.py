@@ -177,6 +177,10 @@ class FaultInjector:
 
 #: s after an injected fault ends within which a detection still counts as its own
 MATCH_WINDOW = 0.5
+#: s after a fault's onset within which a detection of another kind on another joint is still
+#: its own, found misclassified and misisolated (an actuator's loss whose response crossed
+#: first on a distal joint, as a collision), when nothing closer matched it
+ANY_JOINT_WINDOW = 0.2
 #: the detection kinds of a fault (a payload change is the identifier's: never a fault's match)
 FAULT_KINDS = ("collision", "actuator", "sensor")
 
@@ -310,11 +314,12 @@ def _matches(
     first (two actuators failing at once each take their own), then of its kind on any joint
     (isolated elsewhere), then, for the faults left, of another fault's kind on its joint (any
     joint for a collision: detected, misclassified, ``detected_kind`` says as what; not a
-    false alarm)."""
+    false alarm), then of another fault's kind on any joint within ``ANY_JOINT_WINDOW`` of
+    its onset."""
     matches: dict[int, int | None] = {}
     used: set[int] = set()
     spans = _spans(injected, t_end)
-    for rule in ("own", "kind", "joint"):
+    for rule in ("own", "kind", "joint", "any"):
         for k, f in enumerate(injected):
             if matches.get(k) is None:
                 found = matches[k] = _match(f, detections, used, spans[k], rule)
@@ -337,8 +342,11 @@ def _match(
     """The first detection not ``used`` from ``f``'s start to ``until`` (its index), or None:
     of ``f``'s kind on ``f``'s joint (``own``; any joint for a collision, whose link loads
     several), of ``f``'s kind on any joint (``kind``), or of another fault's
-    kind on ``f``'s joint (``joint``; any joint for a collision)."""
-    joint = getattr(f, "joint", None)
+    kind on ``f``'s joint (``joint``; any joint for a collision), or on any joint within
+    ``ANY_JOINT_WINDOW`` of ``f``'s onset (``any``)."""
+    joint = None if rule == "any" else getattr(f, "joint", None)
+    if rule == "any":
+        until, rule = min(until, f.t + ANY_JOINT_WINDOW), "joint"
     for i, d in enumerate(detections):
         if i in used or not f.t <= d.t <= until:
             continue
