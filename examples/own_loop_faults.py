@@ -20,7 +20,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from smc_pin import ObserverController
+from smc_pin import ObserverController, load_robot
 from smc_pin.control.detection import Detection
 from smc_pin.sim.plants.mujoco import compile_robot
 
@@ -45,8 +45,6 @@ def simulate(duration: float = 9.0) -> dict:
     controller.on_detection = on_detection
     T = controller.period
     # the world: the UR5 compiled by MuJoCo, its joints' viscous friction, 2 kg on the flange
-    from smc_pin import load_robot
-
     robot = load_robot("ur5", payload_frame="tool0", payload_com=[0.0, 0.0, 0.05])
     model, payload = compile_robot(robot)
     model.opt.timestep = T
