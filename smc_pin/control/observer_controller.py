@@ -232,10 +232,8 @@ class ObserverController(LoopContract, IdentificationPaths):
         self.t0 = math.nan  # the time of sample 0: none before reset
         self.velocity = np.zeros(n)
         self._velocity_filter: FilteredDifference | None = None
-        self.p_hat: Array = self.p0
-        self.p_fed: Array = self.p0
         self._clear_samples()
-        self._refresh_estimates()
+        self._refresh_estimates()  # p_hat, p_fed
 
     # -- construction from a config ----------------------------------------------------------
     #: what :meth:`from_config` calls: the set-up layer's builder, wired in by the package

@@ -105,12 +105,23 @@ class PayloadRules:
             d.magnitude = float(change)
             return
         assert self.threshold is not None
-        above = np.flatnonzero(onset > self.threshold)
-        j = int(above[-1]) if above.size else int(np.argmax(peak / self.threshold))
-        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-        d.details["classified"] = self._now
         d.take_torque_peak(peak)
+        self._found_collision(d, self._now, onset / self.threshold, peak / self.threshold)
+
+    def _found_collision(self, d: Detection, when: float, *shares: Array) -> bool:
+        """The payload detection ``d`` found a collision at ``when``, isolated to the most
+        distal joint whose share of its threshold passes 1 in the first of ``shares`` where one
+        does, else to the largest share of the last; whether one did."""
+        j, found = int(np.argmax(shares[-1])), False
+        for share in shares:
+            above = np.flatnonzero(share > 1.0)
+            if above.size:
+                j, found = int(above[-1]), True
+                break
+        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
+        d.details["classified"] = when
         self.reclassified.append(d)
+        return found
 
     def _departed(
         self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
@@ -136,15 +147,10 @@ class PayloadRules:
         # young: the same event, not a payload; isolated from its first ``ISOLATION`` s, as a
         # collision is (since, the identifier took part of it for a payload, and what it left
         # over the arm crosses on joints the contact does not load)
-        over = np.flatnonzero(ratio > 1.0)
         assert self.threshold is not None
-        onset = np.flatnonzero(self._onset_peak > self.threshold)
-        j = int(onset[-1]) if onset.size else int(over[-1]) if over.size else int(np.argmax(ratio))
-        d.kind, d.joint, d.joint_name = "collision", j, self.joint_names[j]
-        self._isolated = self._isolated or bool(onset.size or over.size)  # (r has crossed)
-        d.details["classified"] = t
-        self.reclassified.append(d)
-        if over.size and (self._first is None or self._run >= self._first):
+        crossed_r = self._found_collision(d, t, self._onset_peak / self.threshold, ratio)
+        self._isolated = self._isolated or crossed_r  # (r has crossed)
+        if (ratio > 1.0).any() and (self._first is None or self._run >= self._first):
             # the first actuator test (and the early peak the whole detection's test reads)
             # was a payload's to skip: tested from here, as a detection w opened is once r crosses
             self._rebase_fits(r)

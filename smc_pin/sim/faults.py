@@ -190,12 +190,6 @@ def _end(f: Fault, t_end: float) -> float:
     return t_end if duration is None else f.t + duration
 
 
-def _in_span(f: Fault, t: float, t_end: float, until: float | None = None) -> bool:
-    """Whether a detection at ``t`` may be ``f``'s: from its start to ``MATCH_WINDOW`` s after
-    its end, or to ``until`` when given."""
-    return f.t <= t <= (_end(f, t_end) + MATCH_WINDOW if until is None else until)
-
-
 def _spans(injected: Sequence[Fault], t_end: float) -> list[float]:
     """Until when a detection may be each fault's: ``MATCH_WINDOW`` s after its end, a
     collision's not past the next collision's onset (a detection then is the new contact's,
@@ -331,7 +325,7 @@ def _matches(
         if isinstance(f, SensorFault) and matches.get(k) is not None:
             used.update(
                 i for i, d in enumerate(detections)
-                if d.kind == "sensor" and d.joint == f.joint and _in_span(f, d.t, t_end, spans[k])
+                if d.kind == "sensor" and d.joint == f.joint and f.t <= d.t <= spans[k]
             )  # fmt: skip
     return matches, used
 
@@ -344,14 +338,14 @@ def _match(
     several), of ``f``'s kind on any joint (``kind``), or of another fault's
     kind on ``f``'s joint (``joint``; any joint for a collision), or on any joint within
     ``ANY_JOINT_WINDOW`` of ``f``'s onset (``any``)."""
-    joint = None if rule == "any" else getattr(f, "joint", None)
+    joint = getattr(f, "joint", None)
     if rule == "any":
-        until, rule = min(until, f.t + ANY_JOINT_WINDOW), "joint"
+        until, joint = min(until, f.t + ANY_JOINT_WINDOW), None
     for i, d in enumerate(detections):
         if i in used or not f.t <= d.t <= until:
             continue
         on_joint = joint is None or d.joint == joint
-        if rule == "joint":
+        if rule in ("joint", "any"):
             if d.kind in FAULT_KINDS and on_joint:
                 return i
         elif d.kind == f.kind and (on_joint or rule == "kind"):
