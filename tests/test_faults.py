@@ -12,7 +12,7 @@ from smc_pin import ConfigError, ObserverController, load_robot
 from smc_pin.apps.run import run
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.decoupled import DecoupledResidual
-from smc_pin.control.detection import FaultDetector
+from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.setup.build import load_setup
 from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, SensorFault
 
@@ -428,6 +428,46 @@ def test_a_push_that_looked_like_a_payload_is_isolated_from_its_onset():
     (blipped,) = found(0.0, blip=True)
     assert (blipped.kind, blipped.joint_name) == ("collision", "j2")
     assert blipped.details["classified"] > 1.5 and blipped.details["torque_peak"][3] > 1.5
+
+
+def test_a_push_read_as_a_payload_is_isolated_against_the_estimate_it_opened_on():
+    """A push along the payload column (joints 1-3) while the identifier, not held during a
+    payload detection, moves d̂ on a disturbance column that reaches joint 4 only: r on joint 4
+    is that response (1.5 thresholds, lagged as r is), which the push does not load. Given
+    the estimate r was measured against, the detection is isolated to joint 3 and joint 4's
+    torque peak is what is left of r against the estimate it opened on; without it, to
+    joint 4."""
+    T, n, lag = 1e-3, 4, 0.2
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 2.0, T)
+    u = 10.0 + 5.0 * np.sin(np.outer(t, [100.0, 130.0, 170.0, 210.0]))  # no gain fits r
+    phi, b_d = np.array([1.0, 0.7, 0.4, 0.0]), np.array([[0.0], [0.0], [0.0], [1.0]])
+    push = np.where((t >= 1.0) & (t < 1.2), np.sin(np.pi * (t - 1.0) / 0.2), 0.0)
+    d_hat = -1.5 * np.clip((t - 1.01) / 0.02, 0, 1) * np.clip((1.25 - t) / 0.05, 0, 1)
+    estimate = np.column_stack([np.zeros_like(t), d_hat])
+    r = np.outer(8.0 * push, phi)
+    lagged = 0.0
+    for k, x in enumerate(-d_hat):  # r = lag(y − B_d d̂): joint 4's r is −d̂, lagged
+        lagged += lag * (x - lagged)
+        r[k, 3] += lagged
+    r += 0.02 * np.random.default_rng(3).standard_normal(r.shape)
+
+    def found(given: bool) -> Detection:
+        d = FaultDetector(joint_names=names, period=T, threshold=1.0, decoupled=False,
+                          residual_lag=lag, disturbance_input=b_d)  # fmt: skip
+        steps = [
+            d.step(tk, r[k], u[k], phi, 0.0, estimate=estimate[k] if given else None)
+            for k, tk in enumerate(t)
+        ]
+        (only,) = [x for x in steps if x is not None]
+        return only
+
+    anchored, plain = found(True), found(False)
+    for x in (anchored, plain):
+        assert x.kind == "collision" and 1.0 < x.t < 1.02 and x.details["classified"] > 1.1
+    assert anchored.joint_name == "j2" and plain.joint_name == "j3"
+    assert anchored.details["torque_peak"][3] < 0.2 < 1.4 < plain.details["torque_peak"][3]
+    assert anchored.details["torque_peak"][0] == pytest.approx(8.0, abs=0.1)
 
 
 def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from smc_pin.apps.run import run
+from smc_pin.control.anchored import AnchoredResidual
 from smc_pin.control.events import PayloadChangeDetector
 from smc_pin.control.identifier import TorqueBalance
 from smc_pin.control.momentum import MomentumResidual
@@ -188,6 +189,46 @@ def test_on_eq_32_the_residual_is_the_momentum_residual_one_sample_earlier():
     peak = np.abs(r[:-1][contact]).max(axis=0)
     assert peak.min() > 30.0, peak  # the contact is there, on both joints
     assert np.all(gap[contact].max(axis=0) < 0.06 * peak), (gap[contact].max(axis=0), peak)
+
+
+def test_the_anchored_residual_is_the_residual_an_estimate_frozen_at_its_anchor_leaves():
+    """Through a contact on the two-link, from 0.02 s after its onset: r plus what the
+    anchored residual says the identifier absorbed is, sample by sample, the residual of a
+    second momentum residual fed the estimate frozen at the anchor (the lag is linear); on
+    eq. (32)'s regression too, the difference of two estimates' errors is φ_m Δm_p + B_d Δd."""
+    hit = "plant.faults=[{kind: collision, t: 2.0, duration: 0.1, frame: tip, force: [40, 0, 40]}]"
+    _, log, setup = _summary("two_link", "sim.duration=2.4", hit)
+    residual = setup.controller.residual
+    b_d, dt = residual.disturbance_input, setup.config.sim.control_dt
+    fed, frozen = (
+        MomentumResidual(residual.regression.model, disturbance_input=b_d, period=dt,
+                         gain=residual.gain)
+        for _ in range(2)
+    )  # fmt: skip
+    anchored = AnchoredResidual(b_d, fed.beta)
+    q, v, u, p = log["q"], log["dq_hat"], log["u"], log["p_fb"]
+    k0 = int(np.searchsorted(log["t"], 2.02))
+    gaps, moved = [], 0.0
+    for k in range(1, len(q)):
+        if k == k0:
+            anchored.start(p[k - 1])
+        r = fed.step(q[k], v[k - 1], u[k - 1], p[k - 1])
+        r_a = anchored.step(r, fed.regression.phi_m, p[k - 1])
+        r_f = frozen.step(q[k], v[k - 1], u[k - 1], p[k - 1] if k < k0 else p[k0 - 1])
+        if k >= k0:
+            gaps.append(np.abs(r_a - r_f).max())
+            moved = max(moved, float(np.abs(r_f - r).max()))
+    assert moved > 1.0, moved  # the estimate moved during the contact: r and r_f differ
+    assert max(gaps) < 1e-9 * max(1.0, moved), max(gaps)
+    reg = residual.regression
+    assert isinstance(reg, TorqueBalance)
+    p1, p2 = (np.array(x)[: 1 + b_d.shape[1]] for x in ([1.3, 0.4, -0.2], [0.2, -0.5, 0.7]))
+    assert b_d.shape[1] >= 1
+    np.testing.assert_allclose(
+        reg.error(p1, b_d) - reg.error(p2, b_d),
+        -(reg.phi_m * (p1[0] - p2[0]) + b_d @ (p1[1:] - p2[1:])),
+        atol=1e-9,
+    )
 
 
 def test_step_is_for_payloads_not_references():

@@ -5,6 +5,7 @@ package registers every controller and identifier it ships.
 """
 
 from smc_pin.control.actuator_fit import ActuatorFit
+from smc_pin.control.anchored import AnchoredResidual
 from smc_pin.control.base import CONTROLLERS, IDENTIFIERS, Controller, Identifier, Reference
 from smc_pin.control.controller import (
     AdaptiveSmoothSMC,
@@ -33,6 +34,7 @@ __all__ = [
     "VELOCITY_SOURCES",
     "ActuatorFit",
     "AdaptiveSmoothSMC",
+    "AnchoredResidual",
     "ComputedTorque",
     "ConstantGainSMC",
     "Controller",

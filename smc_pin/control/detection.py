@@ -31,7 +31,6 @@ actuator fault is tested :mod:`~smc_pin.control.actuator_rules`'s, how the thres
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -39,9 +38,11 @@ import numpy as np
 from smc_pin.control.actuator_bias import BiasRules
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.actuator_rules import ActuatorRules
+from smc_pin.control.anchored import AnchoredResidual
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.new_fault import NewFaultRules
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
+from smc_pin.control.quiet_sample import QuietSample
 from smc_pin.control.residual_response import KeptSamples, ResidualResponse
 from smc_pin.control.thresholds import RELEARN_AFTER, ThresholdLearning
 from smc_pin.dynamics.interface import Array
@@ -61,7 +62,9 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, ThresholdLearning):
+class FaultDetector(
+    QuietSample, PayloadRules, ActuatorRules, BiasRules, NewFaultRules, ThresholdLearning
+):
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -152,6 +155,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
             np.zeros((n, 0)) if disturbance_input is None
             else np.asarray(disturbance_input, dtype=np.float64).reshape(n, -1)
         )  # fmt: skip
+        self._anchored = AnchoredResidual(self._b_d, self.residual_lag)
         self.reset()
 
     def reset(self, t0: float = 0.0) -> None:
@@ -159,8 +163,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         starts at ``t0`` (s: the warm-up is from ``t0 + warmup[0]`` to ``t0 + warmup[1]``)."""
         self.t0 = float(t0)
         self._reset_thresholds()
-        #: (threshold, threshold_decoupled, both stacked in a list), for :meth:`_limits`
-        self._stacked: tuple[Array | None, Array | None, list[float]] = (None, None, [])
+        self._stacked = (None, None, [])  # (see QuietSample._limits)
         self._isolated = True  # whether the active collision's joint crossed on r
         self._first: int | None = None  # see _open
         self.active: Detection | None = None
@@ -188,6 +191,8 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         #: found a collision, a collision an actuator's bias): it reacts as to a new one
         self.reclassified: list[Detection] = []
         self._phi: Array | None = None  # the payload column at the last sample stepped
+        self._estimate: Array | None = None  # the estimate r was measured against, last sample
+        self._anchored.start(None)
 
     @property
     def armed(self) -> bool:
@@ -196,7 +201,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
 
     def step(
         self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0,
-        w: Array | None = None, allowed: Array | None = None,
+        w: Array | None = None, allowed: Array | None = None, estimate: Array | None = None,
     ) -> Detection | None:  # fmt: skip
         """One sample of the residual ``r``, the torque ``u`` it was measured under, the
         payload column ``phi_m``, the identified payload mass ``m_hat`` and the decoupled
@@ -204,7 +209,12 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         (the active one is updated in place and closed when the residuals clear).
         ``allowed``: r less what a reversal's dry friction may leave
         (:class:`~smc_pin.control.stiction.StictionAllowance`), read while the thresholds are
-        learnt (by the check of the window: a reversal is no transient).
+        learnt (by the check of the window: a reversal is no transient). ``estimate``: the
+        [m̂_p, d̂] r was measured against: a detection that opens as a payload change (whose
+        estimate is not held) is isolated, and its torque identified, on r against the
+        estimate it opened on (:class:`~smc_pin.control.anchored.AnchoredResidual`; see
+        :meth:`anchor_estimate`), not on what the identifier has taken of the fault since,
+        also once it is found a collision; None: on r.
 
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
@@ -212,7 +222,7 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         that push, unless its part along the column rose and fell as a step's
         (``STEP_PEAK``, ``STEP_DECAY``): then a payload change, and the departure a new
         detection."""
-        self._m_hat, self._now, self._phi = m_hat, t, phi_m
+        self._m_hat, self._now, self._phi, self._estimate = m_hat, t, phi_m, estimate
         threshold = self.threshold
         if threshold is None:
             self._learn(t, r, w, allowed)
@@ -228,11 +238,13 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
             self._confirm_payload(*self._pending.pop(0))
         active = self.active
         if active is not None:
+            # r against the estimate a payload detection opened on (r itself for the others)
+            seen = self._anchored.step(r, phi_m, estimate)
             if active.kind == "payload" and self._departs(r, phi_m, ratio):
-                return self._departed(t, r, u, (ratio, crossed), phi_m, active)
+                return self._departed(t, r, u, (ratio, crossed), phi_m, active, seen)
             if self._another_crossing(t, crossed, ratio, active, r, phi_m):  # a new fault
                 return self._split(t, r, u, ratio, phi_m, active)
-            self._continue(t, r, u, ratio, crossed, active)
+            self._continue(t, r, u, ratio, crossed, active, seen)
             return None
         if not (crossed > 1.0).any() or t < self._hold_until:
             return None
@@ -240,34 +252,13 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
             return None
         return self._open(t, r, u, ratio, phi_m)
 
-    def quiet(self, t: float, stacked: Array, m_hat: float = 0.0) -> bool:
-        """Whether the sample at ``t`` needs no :meth:`step` (it would return None and change
-        nothing): thresholds set, nothing open or pending, and ``stacked`` under them — r, or
-        [r; w] when thresholds on w are set (what
-        :meth:`~smc_pin.control.decoupled.DecoupledResidual.stacked` gives). Records ``t`` and
-        ``m_hat`` as :meth:`step` does; False (also on a NaN): call :meth:`step`."""
-        self._m_hat, self._now = m_hat, t
-        threshold, th_w = self.threshold, self.threshold_decoupled
-        if self.active is not None or self._pending or threshold is None:
-            return False
-        values, limits = stacked.tolist(), self._limits(threshold, th_w)
-        return len(values) == len(limits) and _under(values, limits)
-
-    def _limits(self, threshold: Array, th_w: Array | None) -> list[float]:
-        """The thresholds of r, and of w when set, stacked in a list: kept, and made again
-        only when either is another array (learnt again, or given by a user)."""
-        kept = self._stacked
-        if kept[0] is not threshold or kept[1] is not th_w:
-            both = threshold if th_w is None else np.concatenate((threshold, th_w))
-            self._stacked = kept = (threshold, th_w, both.tolist())
-        return kept[2]
-
-    def _over(self, r: Array, w: Array | None, threshold: Array, th_w: Array | None) -> bool:
-        """Whether r, or w, may exceed its threshold on some joint (True on a NaN: the caller
-        tests each joint)."""
-        if th_w is None or w is None:
-            return not _under(r.tolist(), self._limits(threshold, None))
-        return not _under([*r.tolist(), *w.tolist()], self._limits(threshold, th_w))
+    def anchor_estimate(self, estimate: Array) -> None:
+        """An open detection that opened as a payload change is read against ``estimate``
+        from here (the estimate [m̂_p, d̂] from before the fault's onset, kept by the caller:
+        what the identifier took of the fault between its onset and the opening is then not
+        lost either; what a collision's hold restores)."""
+        if self.active is not None and self._anchored.anchor is not None:
+            self._anchored.move_anchor(estimate)
 
     def withdraw_since(self, t0: float) -> Detection | None:
         """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
@@ -309,6 +300,9 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
                                 joint_name=None if kind == "payload" else self.joint_names[joint],
                                 magnitude=0.0)  # fmt: skip
         self._last, self._reopened, self._m_before = self.active, None, self._m_hat
+        # a payload detection's estimate is not held: read against the one it opened on (its
+        # owner may move the anchor earlier); a collision's is held, an actuator's accommodated
+        self._anchored.start(self._estimate if kind == "payload" else None)
         self._peak = self._onset_peak = np.abs(r).copy()  # (the same until ISOLATION)
         if kind == "collision":
             self.active.take_torque_peak(self._peak)
@@ -323,10 +317,16 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
         return self.active
 
     def _continue(
-        self, t: float, r: Array, u: Array, ratio: Array, crossed: Array, d: Detection
-    ) -> None:
+        self, t: float, r: Array, u: Array, ratio: Array, crossed: Array, d: Detection,
+        seen: Array,
+    ) -> None:  # fmt: skip
+        """``seen``: r against the estimate the detection opened on (its peaks and its
+        isolation's; the actuator's tests are on r, the torque the loop misses now)."""
         self._run += 1
-        np.maximum(self._peak, np.abs(r), out=self._peak)
+        np.maximum(self._peak, np.abs(seen), out=self._peak)
+        if seen is not r:
+            assert self.threshold is not None
+            ratio = np.abs(seen) / self.threshold
         if self._run == self.isolation_samples + 1:  # the onset's peak: kept from here
             self._onset_peak = self._peak.copy()
         self._add_fits(r, u)
@@ -389,9 +389,3 @@ class FaultDetector(PayloadRules, ActuatorRules, BiasRules, NewFaultRules, Thres
             # confirmed once the identified mass has had time to settle
             self._pending.append((d, max(t, d.t + PAYLOAD_CONFIRM), self._m_before,
                                   self._peak.copy(), self._onset_peak.copy()))  # fmt: skip
-
-
-def _under(values: list[float], limits: list[float]) -> bool:
-    """Whether |x| ≤ its limit for every x of ``values``, a C-level map on Python floats
-    (numpy's calls cost more on an arm's few joints); a NaN or an infinity is not."""
-    return all(map(operator.le, map(abs, values), limits))

@@ -95,8 +95,13 @@ class IdentificationPaths(Reactions):
                 allowed = self._stiction.step(v, r)
                 if self.detector.armed:
                     seen = allowed
-            self._detect(t, q, seen, u, float(p_res[0]), allowed)
+            new = self._detect(t, q, seen, u, p_res, allowed)
             if self._fed_before is not None:
+                if new is not None and self._fed_before:
+                    # isolated on r against the estimate from before the fault's onset (what a
+                    # collision's hold restores), not on what the identifier took of it since
+                    back = int(round((t - new.t + HOLD_LOOKBACK) / self.period))
+                    self.detector.anchor_estimate(self._fed_at(self.k - back)[1])
                 self._hold_estimate(t)
         return r
 
@@ -132,16 +137,21 @@ class IdentificationPaths(Reactions):
             self._held_until = -1
         self._held = held
 
+    def _fed_at(self, since: int) -> tuple[int, Array, Array]:
+        """The newest kept (sample, fed estimate, observer's) at or before sample ``since``,
+        else the oldest kept (there is one)."""
+        assert self._fed_before
+        for entry in reversed(self._fed_before):
+            if entry[0] <= since:
+                return entry
+        return self._fed_before[0]
+
     def _restore_fed(self, since: int) -> None:
         """The fed estimates back to what they were at sample ``since`` (the newest kept entry
         at or before it, else the oldest kept)."""
         if not self._fed_before:
             return
-        before = self._fed_before[0]
-        for entry in reversed(self._fed_before):
-            if entry[0] <= since:
-                before = entry
-                break
+        before = self._fed_at(since)
         self.feedback.value = before[1].copy()
         self.observer_feedback.value = before[2].copy()
 

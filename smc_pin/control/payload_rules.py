@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from smc_pin.control.anchored import AnchoredResidual
 from smc_pin.control.events import Detection
 from smc_pin.dynamics.interface import Array
 
@@ -63,13 +64,15 @@ class PayloadRules:
     _departing: int
     _along_peak: tuple[float, float]
     _b_d: Array
+    _anchored: AnchoredResidual
+    _estimate: Array | None
     _run: int
     _first: int | None
     persist_samples: int
     # the detector's own steps (see FaultDetector)
     _open: Callable[[float, Array, Array, Array, Array | None], Detection | None]
     _close: Callable[[float, Detection], None]
-    _continue: Callable[[float, Array, Array, Array, Array, Detection], None]
+    _continue: Callable[[float, Array, Array, Array, Array, Detection, Array], None]
     _rebase_fits: Callable[[Array], None]
 
     def _reopens(self, t: float, r: Array, phi_m: Array | None) -> bool:
@@ -84,6 +87,8 @@ class PayloadRules:
         self._reopened = (t, last.end_t) if last.kind == "payload" else None
         last.end_t = None
         self.active = last
+        # (a payload's r against the estimate it re-opens on)
+        self._anchored.start(self._estimate if last.kind == "payload" else None)
         self._low.fill(t)  # (a rise from here may be a new fault's: see _another_crossing)
         self._fallen = True
         return True
@@ -125,12 +130,13 @@ class PayloadRules:
 
     def _departed(
         self, t: float, r: Array, u: Array, shares: tuple[Array, Array], phi_m: Array | None,
-        d: Detection,
+        d: Detection, seen: Array,
     ) -> Detection | None:  # fmt: skip
         """The residual left the payload column while a payload detection lasts: a new
         detection (returned) on a settled payload change, or after one that re-opened (the
         collision dates from the re-opening); else the same event, a collision. ``shares``:
-        |r| and the larger of |r| and |w| over their thresholds."""
+        |r| and the larger of |r| and |w| over their thresholds; ``seen``: r against the
+        estimate the detection opened on (what it is isolated on)."""
         ratio, crossed = shares
         if t - d.t >= PAYLOAD_CONFIRM:  # a new fault on a settled payload change
             self._close(t, d)
@@ -148,14 +154,15 @@ class PayloadRules:
         # collision is (since, the identifier took part of it for a payload, and what it left
         # over the arm crosses on joints the contact does not load)
         assert self.threshold is not None
-        crossed_r = self._found_collision(d, t, self._onset_peak / self.threshold, ratio)
+        now = ratio if seen is r else np.abs(seen) / self.threshold
+        crossed_r = self._found_collision(d, t, self._onset_peak / self.threshold, now)
         self._isolated = self._isolated or crossed_r  # (r has crossed)
         if (ratio > 1.0).any() and (self._first is None or self._run >= self._first):
             # the first actuator test (and the early peak the whole detection's test reads)
             # was a payload's to skip: tested from here, as a detection w opened is once r crosses
             self._rebase_fits(r)
             self._first = self._run + self.persist_samples
-        self._continue(t, r, u, ratio, crossed, d)
+        self._continue(t, r, u, ratio, crossed, d, seen)
         return None
 
     def _departs(self, r: Array, phi_m: Array | None, ratio: Array) -> bool:

@@ -163,14 +163,15 @@ class Reactions(LoopState):
         return u, gain * u if bias is None else gain * u + bias
 
     def _detect(
-        self, t: float, q: Array, r: Array, u_prev: Array, m_hat: float,
+        self, t: float, q: Array, r: Array, u_prev: Array, estimate: Array,
         allowed: Array | None = None,
-    ) -> None:  # fmt: skip
-        """The detector's sample, ``m_hat`` the payload mass the residual ``r`` was measured
-        against (the fed one: held through a collision, a payload change is confirmed on it;
-        ``allowed``: r less the stiction allowance, while the thresholds are learnt): a
-        new detection is recorded and reacted to; an actuator fault is accommodated as soon as
-        it is classified (its gain divides the joint's command)."""
+    ) -> Detection | None:  # fmt: skip
+        """The detector's sample, ``estimate`` the [m̂_p, d̂] the residual ``r`` was measured
+        against (the fed one: held through a collision, a payload change is confirmed on its
+        mass; ``allowed``: r less the stiction allowance, while the thresholds are learnt): a
+        new detection is recorded, reacted to and returned; an actuator fault is accommodated
+        as soon as it is classified (its gain divides the joint's command)."""
+        m_hat = float(estimate[0])
         detector, decoupler = self.detector, self._decoupler
         assert detector is not None and self.residual is not None
         if self._untrusted is not None:
@@ -183,9 +184,10 @@ class Reactions(LoopState):
         else:
             stacked = r
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
-            return
+            return None
         w = stacked[self.n :] if stacked is not r else None
-        new = detector.step(t, r, u_prev, self.residual.regression.phi_m, m_hat, w, allowed)
+        phi_m = self.residual.regression.phi_m
+        new = detector.step(t, r, u_prev, phi_m, m_hat, w, allowed, estimate)
         if detector.reclassified:  # a payload detection a collision, a collision a bias
             found, detector.reclassified = detector.reclassified, []
             for d in found:
@@ -198,14 +200,15 @@ class Reactions(LoopState):
                 # through it), not a collision
                 detector.withdraw_since(new.t)
                 self._measurement.freeze(suspects)
-                return
+                return None
         if new is not None:
             self._detected(new)
             self._react(new.kind, self.observer.q_hat)
-            return
+            return new
         active = detector.active
         if active is not None and active.kind == "actuator" and active.joint is not None:
             self._accommodation(t, active)
+        return None
 
     def _accommodation(self, t: float, active: Detection) -> None:
         """The active actuator fault: accommodated once classified (its gain ĝ divides the
