@@ -256,6 +256,43 @@ def test_the_decoupled_residual_is_diag_h_times_h_inverse_r_refreshed_every_few_
     np.testing.assert_allclose(diag.step(qs[0], rs[0], m_p), rs[0], rtol=1e-12)
 
 
+def test_a_reversals_allowance_on_w_is_what_its_torque_may_make_of_w():
+    """On the UR5 at a posture: a torque within the elbow's allowance, alone, leaves nothing
+    of w (nor of r); the coupled noise pattern H e_2 δ (what w maps to the shoulder alone) with
+    the elbow's allowance on leaves w as it was (the elbow's own w is nil: no friction to take
+    out), where w of the allowed r (the pattern's elbow share removed) put a torque on its
+    neighbours; a contact on the shoulder beside the elbow's friction keeps most of its w."""
+    robot = load_robot("ur5", payload_frame="tool0")
+    q, m_p, n = np.array([0.0, -1.2, 1.3, -1.6, -1.57, 0.0]), 2.0, 6
+    dec = DecoupledResidual(robot)
+    H = robot.mass_matrix(q, m_p)
+    allowance = np.zeros(n)
+    allowance[2] = 2.0  # the elbow near a reversal: up to 2 N·m of its residual allowed
+
+    def allowed_r(r):
+        return np.sign(r) * np.maximum(np.abs(r) - allowance, 0.0)
+
+    friction = np.zeros(n)
+    friction[2] = -1.7
+    out = dec.allowed(dec.stacked(q, friction, m_p), allowed_r(friction), allowance)
+    np.testing.assert_allclose(out, 0.0, atol=1e-12)
+    pattern = H[:, 1] * 0.3  # H δ with δ on the shoulder: w is on the shoulder alone
+    raw = dec.stacked(q, pattern, m_p)
+    assert np.abs(raw[n + np.array([0, 2, 3, 4, 5])]).max() < 1e-9
+    out = dec.allowed(raw, allowed_r(pattern), allowance)
+    np.testing.assert_array_equal(out[:n], allowed_r(pattern))
+    np.testing.assert_allclose(out[n:], raw[n:], atol=1e-9)
+    w_of_allowed = dec.stacked(q, allowed_r(pattern), m_p)[n:]
+    leak = np.abs(w_of_allowed - raw[n:]).max()
+    assert leak > 0.2, leak  # what the allowance did to w before
+    contact = np.zeros(n)
+    contact[1] = 5.0
+    alone = dec.stacked(q, contact, m_p)[n:]
+    both = contact + friction
+    out = dec.allowed(dec.stacked(q, both, m_p), allowed_r(both), allowance)
+    assert 0.85 * alone[1] < out[n + 1] <= alone[1] * 1.5, (out[n + 1], alone[1])
+
+
 class _Diagonal:
     def __init__(self, d):
         self.d = d

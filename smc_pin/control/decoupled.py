@@ -49,3 +49,31 @@ class DecoupledResidual:
             self._stacked = matrix
         self._count += 1
         return matrix.dot(r)
+
+    def allowed(self, stacked: Array, allowed: Array, allowance: Array) -> Array:
+        """[r; w] from :meth:`stacked` on the residual as it is, with r replaced by ``allowed``
+        (r less a stiction ``allowance`` of up to a_j N·m on each joint j near a reversal: see
+        :class:`~smc_pin.control.stiction.StictionAllowance`) and w less what those joints'
+        dry friction f makes of it, M_{:,J} f with M = diag(H) H⁻¹: f the torques on the joints
+        J near a reversal that explain their own w (M_JJ f = w_J), each within its allowance.
+
+        w is not taken of the allowed r: r's noise is coupled over the joints by H, which w
+        undoes; an allowance that removes one joint's share of that noise and keeps the others'
+        breaks the pattern, and H⁻¹ makes the rest a torque on a neighbour (the calibrated
+        ``ur5_mujoco``'s elbow at a reversal: w on ``shoulder_lift`` at 1.07 times its
+        threshold, r there at 0.34). Nor is each w_i moved by the most the allowances could
+        make of it: that hid contacts on other joints for longer."""
+        matrix = self._stacked
+        assert matrix is not None, "stacked() first"
+        n = len(allowed)
+        out = stacked.copy()
+        out[:n] = allowed
+        near = np.flatnonzero(allowance > 0.0)
+        if near.size:
+            m = matrix[n:]
+            w = out[n:]
+            f = np.linalg.solve(m[np.ix_(near, near)], w[near])
+            bound = allowance[near]
+            np.clip(f, -bound, bound, out=f)
+            w -= m[:, near].dot(f)
+        return out

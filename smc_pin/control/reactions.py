@@ -180,7 +180,10 @@ class Reactions(LoopState):
         if decoupler is not None and (
             detector.threshold is None or detector.threshold_decoupled is not None
         ):
-            stacked = decoupler.stacked(q, r, m_hat)  # [r; w]
+            raw = self.residual_torque
+            stacked = decoupler.stacked(q, raw, m_hat)  # [r; w]
+            if r is not raw and self._stiction is not None:  # r less a reversal's allowance
+                stacked = decoupler.allowed(stacked, r, self._stiction.allowance)
         else:
             stacked = r
         if detector.quiet(t, stacked, m_hat):  # the common sample: nothing open, nothing crossed
