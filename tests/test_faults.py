@@ -507,6 +507,39 @@ def test_a_push_read_as_a_payload_is_isolated_against_the_estimate_it_opened_on(
     assert anchored.details["torque_peak"][0] == pytest.approx(8.0, abs=0.1)
 
 
+def test_a_crossing_after_a_refuted_payload_detection_is_its_pushs_tail():
+    """A push along the payload column (joints 1-3) that clears, then 10 ms on a residual on
+    joint 4 off the column: a payload detection's refractory does not take it as its tail (the
+    identifier's columns do not explain it), a collision opens. When the identified mass has
+    not followed the push (0.5 s on), the payload detection is refuted, a collision, and the
+    later one is marked its tail; the fault report counts it as no false alarm (it keeps it,
+    with ``tail_of``). A mass that follows leaves both as they were."""
+    from smc_pin.sim.faults import fault_report
+
+    T, n = 1e-3, 4
+    names = [f"j{i}" for i in range(n)]
+    t = np.arange(0, 2.0, T)
+    u = 10.0 + 5.0 * np.sin(np.outer(t, [100.0, 130.0, 170.0, 210.0]))
+    phi = np.array([1.0, 0.7, 0.4, 0.0])
+    push = np.where((t >= 1.0) & (t < 1.1), np.sin(np.pi * (t - 1.0) / 0.1), 0.0)
+    r = np.outer(6.0 * push, phi)
+    r[:, 3] += np.where((t >= 1.115) & (t < 1.13), 2.0, 0.0)
+    r += 0.02 * np.random.default_rng(3).standard_normal(r.shape)
+
+    def found(mass) -> list[Detection]:
+        d = FaultDetector(joint_names=names, period=T, threshold=1.0, decoupled=False)
+        steps = [d.step(tk, r[k], u[k], phi, mass[k]) for k, tk in enumerate(t)]
+        return [x for x in steps if x is not None]
+
+    pushed, later = found(np.zeros_like(t))
+    assert pushed.kind == "collision" and 1.0 < pushed.t < 1.02 and pushed.end_t < 1.115
+    assert later.kind == "collision" and later.details["tail_of"] == pushed.t
+    log = {"t": t, "tau_ext": np.zeros((len(t), n))}
+    assert fault_report(None, [pushed, later], log, names)["false_alarms"] == 1
+    grasp, after = found(np.where(t > 1.05, 6.0, 0.0))  # the mass followed: a payload
+    assert grasp.kind == "payload" and "tail_of" not in after.details
+
+
 def test_the_actuator_test_needs_the_torque_to_tell_a_gain_from_a_force():
     """r_j = (g − 1) u_j over 30 ms is a loss of gain when u_j varies over the window; when it
     hardly does, a constant force explains r_j as well and the test declines."""

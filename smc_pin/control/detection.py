@@ -171,6 +171,9 @@ class FaultDetector(
         self._now = -math.inf
         self._m_hat = self._m_before = 0.0
         self._pending: list[tuple[Detection, float, float, Array, Array]] = []
+        #: (a payload detection still pending, a collision opened within its refractory): the
+        #: push's tail if the payload is refuted (see PayloadRules._confirm_payload)
+        self._after_payload: list[tuple[Detection, Detection]] = []
         self._departing = 0
         # (see _another_crossing: each joint last under the hysteresis, the gain's last step)
         self._low, self._gain_step, self._fallen = np.full(self.n, -math.inf), -math.inf, False
@@ -276,8 +279,8 @@ class FaultDetector(
         gone = [p[0] for p in self._pending if p[0].t >= t0]
         if gone:
             self._pending = [p for p in self._pending if p[0].t < t0]
-            if self._last in gone:
-                self._last = None
+            self._after_payload = [x for x in self._after_payload if x[0].t < t0]
+            self._last = None if self._last in gone else self._last
         return gone
 
     def hold_off(self, until: float) -> None:
@@ -299,6 +302,12 @@ class FaultDetector(
         self.active = Detection(t=t, kind=kind, joint=None if kind == "payload" else joint,
                                 joint_name=None if kind == "payload" else self.joint_names[joint],
                                 magnitude=0.0)  # fmt: skip
+        last = self._last
+        if (
+            kind == "collision" and last is not None and last.kind == "payload"
+            and t < self._quiet_until and any(p[0] is last for p in self._pending)
+        ):  # fmt: skip
+            self._after_payload.append((last, self.active))
         self._last, self._reopened, self._m_before = self.active, None, self._m_hat
         # a payload detection's estimate is not held: read against the one it opened on (its
         # owner may move the anchor earlier); a collision's is held, an actuator's accommodated

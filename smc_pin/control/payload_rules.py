@@ -64,6 +64,7 @@ class PayloadRules:
     _departing: int
     _along_peak: tuple[float, float]
     _b_d: Array
+    _after_payload: list[tuple[Detection, Detection]]
     _anchored: AnchoredResidual
     _estimate: Array | None
     _run: int
@@ -106,12 +107,20 @@ class PayloadRules:
         followed = implied is None or (
             change * implied > 0 and abs(change) >= PAYLOAD_SHARE * abs(implied)
         )
+        after = [x for x in self._after_payload if x[0] is d]
+        self._after_payload = [x for x in self._after_payload if x[0] is not d]
         if abs(change) >= PAYLOAD_MIN and followed:
             d.magnitude = float(change)
             return
         assert self.threshold is not None
         d.take_torque_peak(peak)
         self._found_collision(d, self._now, onset / self.threshold, peak / self.threshold)
+        for _, later in after:
+            # opened in its refractory as something new because it was a payload's (a step's
+            # fall, or a crossing the identifier's columns did not explain): a collision's
+            # would have re-opened it, the push's tail
+            if later.kind == "collision":
+                later.details["tail_of"] = d.t
 
     def _found_collision(self, d: Detection, when: float, *shares: Array) -> bool:
         """The payload detection ``d`` found a collision at ``when``, isolated to the most
