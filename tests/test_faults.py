@@ -869,7 +869,7 @@ def test_a_reversals_dry_friction_is_no_fault_but_a_contact_beyond_it_is():
 def test_the_mujoco_arms_reversals_are_no_collisions():
     """The calibrated ur5_mujoco: MuJoCo's dry friction sticks at each reversal, which the
     model's smooth F_c tanh(v / v_s) does not; with the stiction band the fault-free run has no
-    false alarm, without it one at several reversals."""
+    false alarm, without it one at several reversals; nor with encoder noise."""
 
     def false_alarms(*overrides):
         _, summary = run(
@@ -879,6 +879,10 @@ def test_the_mujoco_arms_reversals_are_no_collisions():
 
     assert false_alarms() == 0
     assert false_alarms("detection.stiction_band=null") >= 3
+    # with encoder noise: the elbow's reversal at 2.86 s, where w of the allowed r (the
+    # elbow's share of r's coupled noise removed, the shoulder's kept) crossed on shoulder_lift
+    noisy = ["sensor.noise_std=1e-5", "sensor.seed=13003", "sim.duration=3.2"]
+    assert false_alarms(*noisy) == 0
 
 
 def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():
