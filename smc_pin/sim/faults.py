@@ -214,10 +214,8 @@ def fault_report(
     matches it (``_matches``: the first in its window of its kind, else of another fault's
     kind on its joint, detected and misclassified; ``detected_*`` null when missed), and
     ``false_alarms``: the detections of kind collision, actuator or sensor that match no
-    injected fault (payload detections are the identifier's: ``payload_events``), less those
-    the detector found the tail of an earlier one (``details["tail_of"]``: a collision opened
-    within a payload detection's refractory that a collision's would have re-opened, once the
-    payload is refuted: one event, counted once).
+    injected fault (payload detections are the identifier's: ``payload_events``), less the
+    tails the detector found of an earlier push (``details["tail_of"]``: counted once).
 
     A collision's ``joint`` is the joint of the link it acts on (its frame's parent joint: the
     most distal joint it can load), its ``magnitude`` the peak of its true external torque
@@ -259,7 +257,6 @@ def fault_report(
             if d.kind == "sensor":  # what the magnitude is: bad samples, or rad
                 event["detected_mode"] = d.details.get("mode")
         events.append(event)
-    # (a collision the detector later found the tail of an earlier one is that one's)
     false = [d.as_dict() for i, d in enumerate(detections)
              if i not in used and d.kind in FAULT_KINDS and "tail_of" not in d.details]  # fmt: skip
     return {
