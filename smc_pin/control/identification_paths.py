@@ -100,8 +100,7 @@ class IdentificationPaths(Reactions):
                 if new is not None and self._fed_before:
                     # isolated on r against the estimate from before the fault's onset (what a
                     # collision's hold restores), not on what the identifier took of it since
-                    back = int(round((t - new.t + HOLD_LOOKBACK) / self.period))
-                    self.detector.anchor_estimate(self._fed_at(self.k - back)[1])
+                    self.detector.anchor_estimate(self._fed_at(self._looked_back(t, new.t))[1])
                 self._hold_estimate(t)
         return r
 
@@ -129,13 +128,17 @@ class IdentificationPaths(Reactions):
             if self._held_until >= 0:  # held for HOLD_MAX already: the identifier takes it
                 return
             self._held_until = self.k + max(1, int(round(HOLD_MAX / self.period)))
-            back = (t - active.t if t - active.t <= RESTORE_SPAN else 0.0) + HOLD_LOOKBACK
-            self._restore_fed(self.k - int(round(back / self.period)))
+            self._restore_fed(self._looked_back(t, active.t if t - active.t <= RESTORE_SPAN else t))
         elif held and self.k >= self._held_until:
             held = False
         elif not held:
             self._held_until = -1
         self._held = held
+
+    def _looked_back(self, t: float, opened: float) -> int:
+        """The sample ``HOLD_LOOKBACK`` s before ``opened`` (s), sample k being at ``t``: the
+        estimate from before a fault's onset (its detection's delay)."""
+        return self.k - int(round((t - opened + HOLD_LOOKBACK) / self.period))
 
     def _fed_at(self, since: int) -> tuple[int, Array, Array]:
         """The newest kept (sample, fed estimate, observer's) at or before sample ``since``,
