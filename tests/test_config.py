@@ -134,6 +134,11 @@ def test_set_overrides_are_parsed_as_yaml():
     assert data == {"a": {"b": [1, 2], "c": 0.5}, "d": {"e": "text"}}
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         apply_overrides({}, ["novalue"])
+    nested = apply_overrides({"p": {"f": [{"x": [0, 0]}]}}, ["p.f[0].x[1]=2"])
+    assert nested == {"p": {"f": [{"x": [0, 2]}]}}
+    # an item's list not given yet: the message names the whole path to give it at
+    with pytest.raises(ConfigError, match=r"--set p\.f\[0\]\.y=\[\.\.\.\]"):
+        apply_overrides({"p": {"f": [{"x": [0, 0]}]}}, ["p.f[0].y[1]=2"])
 
 
 def test_weak_observer_feedback_is_warned_about():

@@ -49,6 +49,19 @@ def test_a_collision_acts_as_the_transposed_jacobian_of_its_point(rng):
     assert np.all(injector.external_torque(1.0, q) == 0.0)  # over after its duration
 
 
+def test_a_collisions_magnitude_scales_its_force_to_that_norm():
+    fault = "{kind: collision, t: 1, duration: 0.1, frame: wrist_1_link, force: [0, 3, -4]%s}"
+    setup = load_setup(UR5_FAULTS, [f"plant.faults=[{fault % ', magnitude: 20'}]"])
+    assert setup.faults is not None
+    assert setup.faults.faults[0].force == pytest.approx((0.0, 12.0, -16.0))
+    as_given = load_setup(UR5_FAULTS, [f"plant.faults=[{fault % ''}]"])
+    assert as_given.faults is not None
+    assert as_given.faults.faults[0].force == (0.0, 3.0, -4.0)
+    zero = fault.replace("[0, 3, -4]", "[0, 0, 0]") % ", magnitude: 20"
+    with pytest.raises(ConfigError, match=r"plant.faults.*force is \[0, 0, 0\]"):
+        load_setup(UR5_FAULTS, [f"plant.faults=[{zero}]"])
+
+
 def test_actuator_and_sensor_faults_change_what_they_say():
     robot = load_robot("ur5", payload_frame="tool0")
     injector = FaultInjector([

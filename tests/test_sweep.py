@@ -20,6 +20,7 @@ from smc_pin.apps.sweep import (
     parse_random,
     plan_runs,
     run_id,
+    run_sweep,
     split_values,
     sweep,
     write_report,
@@ -125,3 +126,30 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path):
     # every run that finished on disk is a row, even one whose result was still in flight
     assert 2 <= len(lines) - 1 == len(finished) < 12
     assert all(np.isfinite(r["tracking_max_max"]) for r in finished)
+
+
+def test_a_sweep_of_collision_draws_reports_what_the_detection_found(tmp_path):
+    # the sweep's metric check runs a few samples of the config: injected faults come later,
+    # which it refused (a config with faults could not be swept)
+    out = tmp_path / "faults"
+    fault = ("plant.faults=[{kind: collision, t: 3, duration: 0.1, frame: link2, "
+             "force: [0, 0, 1], magnitude: 10, point: [0, 0, 0]}]")  # fmt: skip
+    random = [
+        "plant.faults[0].magnitude=uniform(5, 80)",
+        "plant.faults[0].t=uniform(3, 3.5)",
+        "plant.faults[0].force[0]=normal(0, 1)",
+        "plant.faults[0].force[1]=normal(0, 1)",
+    ]
+    code = run_sweep(CONFIG, [], random, 4, 2, None, out, False, ["sim.duration=4", fault],
+                     "faults_detected", echo=lambda s: None)  # fmt: skip
+    assert code == 0
+    rows = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
+    assert len(rows) == 4 and all(r["faults_injected"] == 1 for r in rows)
+    md = (out / "sweep.md").read_text()
+    detected = sum(r["faults_detected"] for r in rows)
+    within = sum(r["faults_detected"] == 1 and r["fault_delay_max"] <= 0.03 for r in rows)
+    loaded = sum(r["faults_loaded"] for r in rows)
+    assert f"| every fault detected | {detected} of 4 |" in md
+    assert f"| every fault detected within 30 ms | {within} of 4 |" in md
+    assert f"| every fault seen on a joint's residual (loaded) | {loaded} of 4 |" in md
+    assert 0 < detected and "fault-free runs" not in md  # none in this sweep: no row of none

@@ -63,11 +63,15 @@ def threshold_schedule(relearnt: list[dict[str, Any]]) -> list[tuple[float, list
 
 
 def fault_metrics(faults: dict[str, Any]) -> dict[str, Any]:
-    """Scalars of the ``faults`` block, for sweeps: detected, missed, isolated, delay."""
+    """Scalars of the ``faults`` block, for sweeps: injected, loaded (a collision whose true
+    torque reaches its threshold on some joint: the ones a residual can see), detected, isolated
+    (to the loaded joint, an actuator's or a sensor's to its own), the longest delay, false
+    alarms."""
     events = [e for e in faults["events"] if not e.get("after_end")]
     found = [e for e in events if e["detected_t"] is not None]
     return {
         "faults_injected": len(events),
+        "faults_loaded": sum(e.get("loaded_joint", e["joint"]) is not None for e in events),
         "faults_detected": len(found),
         "faults_isolated": sum(
             e["detected_joint"] == e.get("loaded_joint", e["joint"]) for e in found

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from smc_pin.apps.results import write_results
 from smc_pin.apps.run import build, run
+from smc_pin.apps.run_checks import fault_metrics
 from smc_pin.apps.sweep_report import write_report
 from smc_pin.errors import ConfigError, SmcPinError, listing, suggest
 from smc_pin.files import write_text_atomic
@@ -327,12 +328,19 @@ def run_sweep(
 
 
 def metric_names(config: Path, overrides: list[str]) -> list[str]:
-    """The numeric columns a run of ``config`` gives (from a run of a few samples)."""
+    """The numeric columns a run of ``config`` gives (from a run of a few samples, without the
+    injected faults, which act later than it lasts: their columns are added)."""
 
-    setup = load_setup(config, [*overrides, "sim.duration=0.005", "metrics.after=0"])
-    _, summary = run(setup)
+    cfg, _ = load_config(config, overrides)
+    probe = [*overrides, "sim.duration=0.005", "metrics.after=0"]
+    if cfg.plant.faults:
+        probe.append("plant.faults=[]")
+    _, summary = run(load_setup(config, probe))
     flat = flatten_summary(summary)
-    return sorted(k for k, v in flat.items() if isinstance(v, (int, float)) and k != "steps")
+    names = {k for k, v in flat.items() if isinstance(v, (int, float)) and k != "steps"}
+    if cfg.plant.faults:
+        names |= set(fault_metrics({"events": [], "false_alarms": 0}))
+    return sorted(names)
 
 
 def check_metric(config: Path, overrides: list[str], metric: str) -> None:

@@ -9,6 +9,8 @@ from functools import partial
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 from smc_pin.files import write_atomic, write_rows_csv, write_text_atomic
 
 
@@ -42,9 +44,53 @@ def write_report(out: Path, rows: list[dict[str, Any]], keys: list[str], metric:
         for r in failed:
             cells = " | ".join(_cell(r.get(c, "")) for c in cols)
             lines.append(f"| {r['run']} | {cells} | {str(r['error']).replace('|', '/')} |")
+    lines += _fault_lines(ok)
     files.append(write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n"))
     files += _plots(out, ok, keys, metric)
     return files
+
+
+#: s, the delays the faults section counts detections within
+FAULT_WINDOWS = (0.01, 0.03, 0.1)
+
+
+def _fault_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The faults section of ``sweep.md``: what the runs' detection found, summed over the runs
+    (none when no run has a ``faults`` block)."""
+    runs = [r for r in rows if isinstance(r.get("faults_injected"), int)]
+    if not runs:
+        return []
+    faulty = [r for r in runs if r["faults_injected"] > 0]
+    injected = sum(r["faults_injected"] for r in faulty)
+    lines = ["## Faults", "", "| | runs | % |", "|---|---|---|"]
+
+    def row(label: str, n: int, of: int) -> None:
+        if of:  # a row of no runs says nothing
+            lines.append(f"| {label} | {n} of {of} | {100 * n / of:.0f} |")
+
+    row("runs with an injected fault", len(faulty), len(runs))
+    row("every fault seen on a joint's residual (loaded)",
+        sum(r["faults_loaded"] == r["faults_injected"] for r in faulty), len(faulty))  # fmt: skip
+    row("every fault detected", sum(r["faults_detected"] == r["faults_injected"] for r in faulty),
+        len(faulty))  # fmt: skip
+    for window in FAULT_WINDOWS:
+        within = sum(r["faults_detected"] == r["faults_injected"]
+                     and (r["fault_delay_max"] or 0.0) <= window for r in faulty)  # fmt: skip
+        row(f"every fault detected within {1000 * window:g} ms", within, len(faulty))
+    row("every fault isolated", sum(r["faults_isolated"] == r["faults_injected"] for r in faulty),
+        len(faulty))  # fmt: skip
+    row("fault runs with a false alarm", sum(r["false_alarms"] > 0 for r in faulty), len(faulty))
+    clean = [r for r in runs if r["faults_injected"] == 0]
+    row("fault-free runs with a false alarm", sum(r["false_alarms"] > 0 for r in clean), len(clean))
+    delays = [r["fault_delay_max"] for r in faulty if r["fault_delay_max"] is not None]
+    lines += [
+        "",
+        f"{injected} faults injected, {sum(r['false_alarms'] for r in runs)} false alarms.",
+    ]
+    if delays:
+        median, p95 = 1000 * np.percentile(delays, [50, 95])
+        lines.append(f"Delay (a run's longest), median / p95: {median:.1f} / {p95:.1f} ms.")
+    return [*lines, ""]
 
 
 def _cell(v: Any) -> str:

@@ -165,8 +165,10 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             steps.append(m.group("name"))
             steps += [int(i) for i in re.findall(r"-?\d+", m.group("index"))]
         node: Any = out
+        path = ""
         for here, nxt in zip(steps[:-1], steps[1:], strict=True):
-            node = _descend(node, here, isinstance(nxt, int), item)
+            path += f"[{here}]" if isinstance(here, int) else f".{here}" if path else here
+            node = _descend(node, here, isinstance(nxt, int), item, path)
         last = steps[-1]
         if isinstance(last, int):
             _check_index(node, last, item)
@@ -186,7 +188,7 @@ def _check_index(node: Any, index: int, item: str) -> None:
         )
 
 
-def _descend(node: Any, step: str | int, list_next: bool, item: str) -> Any:
+def _descend(node: Any, step: str | int, list_next: bool, item: str, path: str) -> Any:
     if isinstance(step, int):
         _check_index(node, step, item)
         return node[step]
@@ -196,7 +198,7 @@ def _descend(node: Any, step: str | int, list_next: bool, item: str) -> Any:
         if not isinstance(node.get(step), list):
             raise ConfigError(
                 f"--set {item!r}: {step!r} is not a list here (give it whole first: "
-                f"--set {step}=[...])"
+                f"--set {path}=[...])"
             )
         return node[step]
     if not isinstance(node.get(step, {}), dict):

@@ -76,8 +76,9 @@ def build_faults(cfg: Config, robot: RobotModel) -> FaultInjector | None:
                     f"{key}.frame: robot {robot.name!r} has no frame {fc.frame!r}."
                     f"{suggest(fc.frame, robot.frame_names)}"
                 )
-            force, point = tuple(fc.force), tuple(fc.point)
-            faults.append(CollisionFault(fc.t, fc.duration, fc.frame, force, point))  # type: ignore[arg-type]
+            px, py, pz = fc.point
+            force = fc.peak_force()
+            faults.append(CollisionFault(fc.t, fc.duration, fc.frame, force, (px, py, pz)))
             continue
         if fc.joint not in names:
             raise ConfigError(

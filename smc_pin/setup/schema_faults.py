@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, get_args
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from smc_pin.control.lock_test import LOCK_DISTANCE
 from smc_pin.control.reactions import Reaction
@@ -26,9 +26,27 @@ class CollisionFaultConfig(_Section):
     frame: str
     """The frame the force acts at (its origin, or ``point`` in it)."""
     force: list[float] = Field(min_length=3, max_length=3)
-    """N, the peak force in the world frame."""
+    """N, the peak force in the world frame (its direction only, when ``magnitude`` is given)."""
+    magnitude: float | None = Field(None, gt=0)
+    """N, the peak force's norm: ``force`` scaled to it (null: ``force`` as given). A sweep can
+    then draw a direction uniform on the sphere, ``force`` of three ``normal(0, 1)``, and its
+    magnitude apart."""
     point: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
     """m, where the force acts, in the frame's coordinates."""
+
+    @model_validator(mode="after")
+    def _direction(self) -> CollisionFaultConfig:
+        if self.magnitude is not None and not any(self.force):
+            raise ValueError("force is [0, 0, 0]: with magnitude it gives the direction")
+        return self
+
+    def peak_force(self) -> tuple[float, float, float]:
+        """N, the peak force in the world frame: ``force``, scaled to ``magnitude`` if given."""
+        fx, fy, fz = self.force
+        if self.magnitude is None:
+            return fx, fy, fz
+        scale = self.magnitude / (fx * fx + fy * fy + fz * fz) ** 0.5
+        return fx * scale, fy * scale, fz * scale
 
 
 class ActuatorFaultConfig(_Section):
