@@ -12,6 +12,7 @@ from smc_pin import ConfigError, ObserverController, load_robot
 from smc_pin.apps.run import run
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.decoupled import DecoupledResidual
+from smc_pin.control.decoupled_isolation import explaining_joint
 from smc_pin.control.detection import Detection, FaultDetector
 from smc_pin.setup.build import load_setup
 from smc_pin.sim.faults import ActuatorFault, CollisionFault, FaultInjector, SensorFault
@@ -20,6 +21,7 @@ from .conftest import REPO
 
 UR5_FAULTS = REPO / "configs" / "ur5_faults.yaml"
 KINOVA = REPO / "configs" / "kinova.yaml"
+PANDA = REPO / "configs" / "panda.yaml"
 #: configs/ur5.yaml's m_p(t) with the Monte Carlo's 0.8 kg grasp at 6.5 s
 UR5_GRASP = "2 + 0.5*exp(-0.5*t) + 0.8*step(t - 6.5)"
 
@@ -896,6 +898,60 @@ def test_the_mujoco_arms_reversals_are_no_collisions():
     # elbow's share of r's coupled noise removed, the shoulder's kept) crossed on shoulder_lift
     noisy = ["sensor.noise_std=1e-5", "sensor.seed=13003", "sim.duration=3.2"]
     assert false_alarms(*noisy) == 0
+
+
+def test_the_joints_that_explain_the_decoupled_residual_isolate_a_contact(rng):
+    robot = load_setup(PANDA, ["sim.duration=0.01"]).robot
+    # thresholds on w as the Panda's sweep learnt them (N·m)
+    threshold = np.array([4.12, 3.54, 3.87, 2.12, 0.13, 0.6, 0.25])
+
+    def decoupling(q1: float) -> np.ndarray:
+        q = pin.neutral(robot.model)
+        q[1] = q1
+        H = robot.mass_matrix(q, 0.0)
+        return np.diag(H)[:, None] * np.linalg.inv(H)
+
+    # contacts on the first four links that r, its thresholds 2.4-3.5 N·m there, does not see
+    # and that w sees (it crosses on some joint: a detection opened); a pitch joint's torque is
+    # at times explained by the one before it (joints 2 and 4 are parallel): 95-99% on joint 4
+    for q1 in (-0.6, -0.3, 0.05):
+        m = decoupling(q1)
+        for k in range(4):
+            found = []
+            for _ in range(100):
+                tau = np.zeros(robot.nv)
+                tau[: k + 1] = rng.uniform(-0.3, 0.3, k + 1)
+                tau[k] = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 3.0)  # N·m on its own joint
+                w = m @ tau + rng.uniform(-0.05, 0.05, robot.nv) * threshold  # a fifth of the floor
+                if np.max(np.abs(w) / threshold) > 1.0:
+                    found.append(explaining_joint(w, m, threshold, 0.25) == k)
+            assert len(found) >= 50 and np.mean(found) >= (0.9 if k == 3 else 1.0)
+    # near the shoulder's singular posture (joints 1 and 3 aligned) H⁻¹ spreads a torque on the
+    # first joint alone over the arm: w on joints 5 and 7 is a larger share of their thresholds
+    # than on joint 1, so the most distal crossing is no isolation
+    m = decoupling(0.05)
+    w = m @ np.eye(robot.nv)[0]
+    share = np.abs(w) / threshold
+    assert np.flatnonzero(share >= share[0])[-1] >= 4
+    assert explaining_joint(w, m, threshold, 0.25) == 0
+
+
+def test_a_contact_only_w_sees_is_isolated_to_its_joint():
+    # seed 81 of the Panda's sweep set: 40 N on panda_link1, near the axis of joint 1 (0.066 N·m
+    # on it, against its 3.2 N·m threshold on r), near the shoulder's singular posture, where
+    # w = diag(H) H⁻¹ r amplifies a torque on joint 1 alone 35 times. r crosses nowhere; w
+    # crosses, and was isolated to r's largest share (panda_joint7), not to joint 1
+    fault = {"kind": "collision", "t": 4.2698, "duration": 0.1868, "frame": "panda_link1",
+             "force": [1.2305, 0.0448, 1.3404], "magnitude": 40.52,
+             "point": [-0.0403, -0.0222, -0.0455]}  # fmt: skip
+    overrides = ["detection.enabled=true", "sensor.noise_std=1e-5", "sensor.seed=81",
+                 "sim.duration=4.6", f"plant.faults=[{json.dumps(fault)}]"]  # fmt: skip
+    setup = load_setup(PANDA, overrides)
+    _, summary = run(setup)
+    (event,) = summary["faults"]["events"]
+    assert event["loaded_joint"] is None  # no joint's true torque reaches its threshold on r
+    assert event["detected_kind"] == "collision" and event["detected_joint"] == "panda_joint1"
+    assert summary["faults"]["false_alarms"] == 0
 
 
 def test_a_collision_is_judged_against_the_thresholds_in_force_at_its_onset():

@@ -50,6 +50,12 @@ class DecoupledResidual:
         self._count += 1
         return matrix.dot(r)
 
+    @property
+    def matrix(self) -> Array | None:
+        """diag(H) H⁻¹ as :meth:`stacked` last used it (None before its first call)."""
+        stacked = self._stacked
+        return None if stacked is None else stacked[stacked.shape[1] :]
+
     def allowed(self, stacked: Array, allowed: Array, allowance: Array) -> Array:
         """[r; w] from :meth:`stacked` on the residual as it is, with r replaced by ``allowed``
         (r less a stiction ``allowance`` of up to a_j N·m on each joint j near a reversal: see

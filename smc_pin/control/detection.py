@@ -39,6 +39,7 @@ from smc_pin.control.actuator_bias import BiasRules
 from smc_pin.control.actuator_fit import ActuatorFit
 from smc_pin.control.actuator_rules import ActuatorRules
 from smc_pin.control.anchored import AnchoredResidual
+from smc_pin.control.decoupled_isolation import DecoupledIsolation
 from smc_pin.control.events import DETECTION_KINDS, Detection, DetectionKind
 from smc_pin.control.new_fault import NewFaultRules
 from smc_pin.control.payload_rules import PAYLOAD_CONFIRM, PayloadRules, implied_mass
@@ -62,9 +63,8 @@ REFIT = 0.2
 REFRACTORY = 0.3
 
 
-class FaultDetector(
-    QuietSample, PayloadRules, ActuatorRules, BiasRules, NewFaultRules, ThresholdLearning
-):
+class FaultDetector(QuietSample, PayloadRules, ActuatorRules, BiasRules, NewFaultRules,
+                    ThresholdLearning, DecoupledIsolation):  # fmt: skip
     """Thresholds on the momentum residual, per joint, and the classification above.
 
     Args:
@@ -73,24 +73,21 @@ class FaultDetector(
         threshold: N·m per joint (or one for all); None: learnt as ``factor`` times the
             residual's largest magnitude over the warm-up window, and at least ``min_threshold``.
         warmup: (start, end) s of the fault-free window the thresholds are learnt over, after
-            the loop's start (:meth:`reset`'s ``t0``: a loop on a robot's clock starts where it
-            starts).
+            the loop's start (:meth:`reset`'s ``t0``: a robot's clock starts where it starts).
         factor: the margin over the warm-up floor.
         min_threshold: N·m, the smallest threshold learnt.
         hysteresis: a detection clears when every residual is below this share of its threshold.
         persist: s a residual must last, dominated by one joint and proportional to its torque,
             to be an actuator fault (a collision is over sooner).
         alignment: |cos| between r and the payload column above which a detection is a payload.
-        residual_response: the residual's loop (an observer told r): an actuator's first gain
-            is then fitted on it from the fault's onset, and refined on it, over the (t, r, u,
-            the gains in force) the caller appends to :attr:`torques` each sample; None: the
-            first-order fits from the opening and from each step of the gain.
+        residual_response: the residual's loop (an observer told r): an actuator's gain is then
+            fitted on it from the fault's onset, and refined, over the (t, r, u, gains in force)
+            the caller appends to :attr:`torques`; None: first-order fits from the opening.
         relearn_after: s a collision detection may stay open with learnt thresholds: then it is
             no transient but the floor of a motion the warm-up did not see (a model error): it
             closes, ``details["persistent"]`` set, and the thresholds are learnt again over
-            ``relearn_window`` from then, never below what they were (recorded in
-            :attr:`relearnt`; no detection meanwhile). None: it stays open until the residuals
-            clear.
+            ``relearn_window``, never below what they were (:attr:`relearnt`; no detection
+            meanwhile). None: it stays open until the residuals clear.
         relearn_window: s each relearning lasts (after a persistent detection, a lock, a
             sensor's offset); None: the warm-up's length.
         residual_lag: the residual's first-order factor per sample (1 − e^{−K_O T}): the torque
@@ -99,9 +96,8 @@ class FaultDetector(
         decoupled: also detect on the decoupled residual w passed to :meth:`step` (its
             thresholds learnt over the warm-up as r's are; not with given thresholds).
         disturbance_input: B_d (n × k), the identifier's disturbance columns: a crossing just
-            after a payload change that lies in the span of the payload column and B_d is the
-            identifier re-converging (one detection), else a new fault. None: the payload
-            column alone.
+            after a payload change in the span of the payload column and B_d is the identifier
+            re-converging (one detection), else a new fault. None: the payload column alone.
     """
 
     def __init__(
@@ -165,6 +161,7 @@ class FaultDetector(
         self._reset_thresholds()
         self._stacked = (None, None, [])  # (see QuietSample._limits)
         self._isolated = True  # whether the active collision's joint crossed on r
+        self._w = self._decoupling = self._w_peak = None  # (see DecoupledIsolation)
         self._first: int | None = None  # see _open
         self.active: Detection | None = None
         self._quiet_until = -math.inf
@@ -205,6 +202,7 @@ class FaultDetector(
     def step(
         self, t: float, r: Array, u: Array, phi_m: Array | None = None, m_hat: float = 0.0,
         w: Array | None = None, allowed: Array | None = None, estimate: Array | None = None,
+        decoupling: Array | None = None,
     ) -> Detection | None:  # fmt: skip
         """One sample of the residual ``r``, the torque ``u`` it was measured under, the
         payload column ``phi_m``, the identified payload mass ``m_hat`` and the decoupled
@@ -217,7 +215,8 @@ class FaultDetector(
         estimate is not held) is isolated, and its torque identified, on r against the
         estimate it opened on (:class:`~smc_pin.control.anchored.AnchoredResidual`; see
         :meth:`anchor_estimate`), not on what the identifier has taken of the fault since,
-        also once it is found a collision; None: on r.
+        also once it is found a collision; None: on r. ``decoupling``: the diag(H) H⁻¹ w came
+        from (a collision only w sees is isolated on it: :mod:`.decoupled_isolation`).
 
         A residual along the payload column is a payload change when the identified mass has
         moved by ``PAYLOAD_MIN`` kg when it clears, else a push along the same pattern (a
@@ -226,6 +225,7 @@ class FaultDetector(
         (``STEP_PEAK``, ``STEP_DECAY``): then a payload change, and the departure a new
         detection."""
         self._m_hat, self._now, self._phi, self._estimate = m_hat, t, phi_m, estimate
+        self._w, self._decoupling = w, decoupling
         threshold = self.threshold
         if threshold is None:
             self._learn(t, r, w, allowed)
@@ -256,16 +256,16 @@ class FaultDetector(
         return self._open(t, r, u, ratio, phi_m)
 
     def anchor_estimate(self, estimate: Array) -> None:
-        """An open detection that opened as a payload change is read against ``estimate``
-        from here (the estimate [m̂_p, d̂] from before the fault's onset, kept by the caller:
-        what the identifier took of the fault between its onset and the opening is then not
-        lost either; what a collision's hold restores)."""
+        """An open detection that opened as a payload change is read against ``estimate`` from
+        here (the [m̂_p, d̂] from before the fault's onset, kept by the caller, which a
+        collision's hold restores: what the identifier took of the fault before the opening
+        is then not lost either)."""
         if self.active is not None and self._anchored.anchor is not None:
             self._anchored.move_anchor(estimate)
 
     def withdraw_since(self, t0: float) -> Detection | None:
-        """The active detection, when it opened at ``t0`` or later: dropped (a sensor fault
-        found since caused it) and returned; None otherwise."""
+        """The active detection if it opened at ``t0`` or later (a sensor fault caused it):
+        dropped and returned; None otherwise."""
         d = self.active
         if d is None or d.t < t0:
             return None
@@ -284,18 +284,18 @@ class FaultDetector(
         return gone
 
     def hold_off(self, until: float) -> None:
-        """Open no detection before ``until`` (s): the observer re-anchored after a sensor
-        fault, the residual settling."""
+        """Open no detection before ``until`` (s): the residual settling after a sensor fault."""
         self._hold_until = max(self._hold_until, until)
 
     def _open(
         self, t: float, r: Array, u: Array, ratio: Array, phi_m: Array | None
     ) -> Detection | None:
         """A new detection at ``t``: isolated to the most distal joint above threshold on r
-        (or, when only w crossed, provisionally to r's largest share until a joint crosses)."""
+        (or, when only w crossed, provisionally on w until a joint crosses: :meth:`_by_w`)."""
         above = ratio > 1.0
         self._isolated = bool(above.any())
-        joint = int(np.flatnonzero(above)[-1]) if self._isolated else int(np.argmax(ratio))
+        self._w_peak = None
+        joint = int(np.flatnonzero(above)[-1]) if self._isolated else self._by_w(ratio)
         kind = "payload" if self._along(r, phi_m) else "collision"
         if kind == "payload" and t < self._quiet_until:
             return None  # the identifier re-converging after a fault, not a new payload
@@ -356,7 +356,7 @@ class FaultDetector(
                     d.joint_name = self.joint_names[d.joint]
                 elif not self._isolated:
                     assert self.threshold is not None
-                    d.joint = int(np.argmax(self._peak / self.threshold))
+                    d.joint = self._by_w(self._peak / self.threshold)
                     d.joint_name = self.joint_names[d.joint]
             d.take_torque_peak(self._peak)
             self._actuator_window(d, r)

@@ -190,7 +190,8 @@ class Reactions(LoopState):
             return None
         w = stacked[self.n :] if stacked is not r else None
         phi_m = self.residual.regression.phi_m
-        new = detector.step(t, r, u_prev, phi_m, m_hat, w, allowed, estimate)
+        decoupling = decoupler.matrix if w is not None and decoupler is not None else None
+        new = detector.step(t, r, u_prev, phi_m, m_hat, w, allowed, estimate, decoupling)
         if detector.reclassified:  # a payload detection a collision, a collision a bias
             found, detector.reclassified = detector.reclassified, []
             for d in found:
