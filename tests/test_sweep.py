@@ -25,6 +25,7 @@ from smc_pin.apps.sweep import (
     sweep,
     write_report,
 )
+from smc_pin.apps.sweep_report import _fault_lines
 from smc_pin.setup.loading import load_config
 
 from .conftest import REPO
@@ -153,3 +154,8 @@ def test_a_sweep_of_collision_draws_reports_what_the_detection_found(tmp_path):
     assert f"| every fault detected within 30 ms | {within} of 4 |" in md
     assert f"| every fault seen on a joint's residual (loaded) | {loaded} of 4 |" in md
     assert 0 < detected and "fault-free runs" not in md  # none in this sweep: no row of none
+    # a row resumed from an older run, without faults_loaded, is left out and said so
+    older = {k: v for k, v in rows[0].items() if k != "faults_loaded"}
+    lines = _fault_lines([*rows, older])
+    assert "| runs with an injected fault | 4 of 4 | 100 |" in lines
+    assert "1 runs without every column of this section are left out of it." in lines

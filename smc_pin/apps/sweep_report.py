@@ -52,14 +52,18 @@ def write_report(out: Path, rows: list[dict[str, Any]], keys: list[str], metric:
 
 #: s, the delays the faults section counts detections within
 FAULT_WINDOWS = (0.01, 0.03, 0.1)
+#: the columns the faults section sums (a row resumed from an older run may lack one)
+FAULT_COLUMNS = ("faults_injected", "faults_loaded", "faults_detected", "faults_isolated",
+                 "false_alarms")  # fmt: skip
 
 
 def _fault_lines(rows: list[dict[str, Any]]) -> list[str]:
     """The faults section of ``sweep.md``: what the runs' detection found, summed over the runs
     (none when no run has a ``faults`` block)."""
-    runs = [r for r in rows if isinstance(r.get("faults_injected"), int)]
+    runs = [r for r in rows if all(isinstance(r.get(k), int) for k in FAULT_COLUMNS)]
     if not runs:
         return []
+    older = sum("faults_injected" in r for r in rows) - len(runs)
     faulty = [r for r in runs if r["faults_injected"] > 0]
     injected = sum(r["faults_injected"] for r in faulty)
     lines = ["## Faults", "", "| | runs | % |", "|---|---|---|"]
@@ -87,6 +91,8 @@ def _fault_lines(rows: list[dict[str, Any]]) -> list[str]:
         "",
         f"{injected} faults injected, {sum(r['false_alarms'] for r in runs)} false alarms.",
     ]
+    if older:
+        lines.append(f"{older} runs without every column of this section are left out of it.")
     if delays:
         median, p95 = 1000 * np.percentile(delays, [50, 95])
         lines.append(f"Delay (a run's longest), median / p95: {median:.1f} / {p95:.1f} ms.")
