@@ -72,17 +72,18 @@ def _fault_lines(rows: list[dict[str, Any]]) -> list[str]:
         if of:  # a row of no runs says nothing
             lines.append(f"| {label} | {n} of {of} | {100 * n / of:.0f} |")
 
+    def every(key: str, within: float = math.inf) -> int:
+        """The fault runs where ``key`` counts every injected fault (detected: within s)."""
+        return sum(r[key] == r["faults_injected"] and (r["fault_delay_max"] or 0.0) <= within
+                   for r in faulty)  # fmt: skip
+
     row("runs with an injected fault", len(faulty), len(runs))
-    row("every fault seen on a joint's residual (loaded)",
-        sum(r["faults_loaded"] == r["faults_injected"] for r in faulty), len(faulty))  # fmt: skip
-    row("every fault detected", sum(r["faults_detected"] == r["faults_injected"] for r in faulty),
-        len(faulty))  # fmt: skip
+    row("every fault seen on a joint's residual (loaded)", every("faults_loaded"), len(faulty))
+    row("every fault detected", every("faults_detected"), len(faulty))
     for window in FAULT_WINDOWS:
-        within = sum(r["faults_detected"] == r["faults_injected"]
-                     and (r["fault_delay_max"] or 0.0) <= window for r in faulty)  # fmt: skip
-        row(f"every fault detected within {1000 * window:g} ms", within, len(faulty))
-    row("every fault isolated", sum(r["faults_isolated"] == r["faults_injected"] for r in faulty),
-        len(faulty))  # fmt: skip
+        row(f"every fault detected within {1000 * window:g} ms",
+            every("faults_detected", window), len(faulty))  # fmt: skip
+    row("every fault isolated", every("faults_isolated"), len(faulty))
     row("fault runs with a false alarm", sum(r["false_alarms"] > 0 for r in faulty), len(faulty))
     clean = [r for r in runs if r["faults_injected"] == 0]
     row("fault-free runs with a false alarm", sum(r["false_alarms"] > 0 for r in clean), len(clean))
